@@ -1,0 +1,182 @@
+"""The ``ascent`` command line: the edge where SI values become km and degrees for people.
+
+Sub-commands (more arrive with later work):
+
+* ``ascent scenarios [--export NAME] [--format toml|json]``: list the presets, or print one as a
+  scenario file to start your own from.
+* ``ascent demo [--scenario S]``: the quick-start job: the presets, then a nominal burn of the
+  scenario (default: the built-in default) under a targeted linear pitch program, as a table.
+
+Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+from ascent_gym.envs.orbits import planar_orbit
+from ascent_gym.envs.scenario_files import FORMATS, dumps_scenario, resolve_scenario
+from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+
+M_PER_KM = 1000.0
+
+
+def _km(value_m: float) -> float:
+    return value_m / M_PER_KM
+
+
+def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """Render rows as a Markdown table with right-aligned columns."""
+    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = [
+        "| " + " | ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) + " |" for r in cells
+    ]
+    lines.insert(1, "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|")
+    return "\n".join(lines)
+
+
+def scenarios_table() -> str:
+    """Key figures of every preset, in km, km/s, t and degrees."""
+    rows = []
+    for name, sc in SCENARIOS.items():
+        v, s, t = sc.vehicle, sc.initial_state, sc.target
+        rows.append(
+            [
+                name + (" (default)" if name == DEFAULT_SCENARIO else ""),
+                sc.body.name,
+                f"{v.gross_mass_kg / 1000:.3f}",
+                f"{v.propellant_mass_kg / 1000:.3f}",
+                f"{v.engine.thrust_n / 1000:.1f}",
+                f"{v.engine.specific_impulse_s:.1f}",
+                f"{v.thrust_to_weight(sc.body.surface_gravity_m_s2):.2f}",
+                f"{v.ideal_delta_v_m_s / 1000:.3f}",
+                f"{_km(s.altitude_m):.1f} / {s.speed_m_s / 1000:.3f} / "
+                f"{math.degrees(s.flight_path_angle_rad):.2f}",
+                f"{_km(t.periapsis_altitude_m):.2f} x {_km(t.apoapsis_altitude_m):.2f}",
+                f"{math.degrees(t.inclination_rad):.2f}",
+            ]
+        )
+    headers = [
+        "scenario",
+        "body",
+        "m0 [t]",
+        "propellant [t]",
+        "thrust [kN]",
+        "Isp [s]",
+        "T/W0",
+        "ideal dv [km/s]",
+        "start h [km] / v [km/s] / fpa [deg]",
+        "target [km]",
+        "incl [deg]",
+    ]
+    return format_table(headers, rows)
+
+
+def nominal_burn_report(scenario: Scenario, every_s: float = 25.0) -> str:
+    """Fly the targeted linear pitch program and tabulate it."""
+    from ascent_gym.baselines.linear_pitch import fly_pitch_program, target_linear_pitch
+
+    program = target_linear_pitch(scenario)
+    flight = fly_pitch_program(scenario, program, record=True)
+    body = scenario.body
+    rows = []
+    next_t = 0.0
+    for i, (t, s, pitch) in enumerate(flight.samples):
+        if t + 1e-9 >= next_t or i == len(flight.samples) - 1:
+            rows.append(
+                [
+                    f"{t:.1f}",
+                    f"{_km(s.radius_m - body.radius_m):.3f}",
+                    f"{_km(s.downrange_rad * body.radius_m):.1f}",
+                    f"{s.radial_speed_m_s:.2f}",
+                    f"{s.horizontal_speed_m_s:.2f}",
+                    f"{s.mass_kg:.0f}",
+                    f"{math.degrees(pitch):.2f}",
+                ]
+            )
+            next_t += every_s
+    end = flight.final_state
+    rp, ra, ecc = planar_orbit(
+        end.radius_m, end.radial_speed_m_s, end.horizontal_speed_m_s, body.mu_m3_s2
+    )
+    used = scenario.vehicle.gross_mass_kg - end.mass_kg
+    lines = [
+        f"Nominal burn of {scenario.name!r}: linear pitch program "
+        f"{math.degrees(program.initial_pitch_rad):.3f} deg "
+        f"{math.degrees(program.pitch_rate_rad_s):+.5f} deg/s, targeted by Newton shooting",
+        "",
+        format_table(
+            [
+                "t [s]",
+                "altitude [km]",
+                "downrange [km]",
+                "v_r [m/s]",
+                "v_h [m/s]",
+                "mass [kg]",
+                "pitch [deg]",
+            ],
+            rows,
+        ),
+        "",
+        f"end of burn: {flight.termination} at t = {flight.burn_time_s:.3f} s",
+        f"achieved orbit: periapsis {_km(rp - body.radius_m):.4f} km, apoapsis "
+        f"{_km(ra - body.radius_m):.4f} km, eccentricity {ecc:.3e} (target "
+        f"{_km(scenario.target.periapsis_altitude_m):.1f} x "
+        f"{_km(scenario.target.apoapsis_altitude_m):.1f} km)",
+        f"propellant used {used:.0f} kg of {scenario.vehicle.propellant_mass_kg:.0f} kg "
+        f"(margin {100 * (1 - used / scenario.vehicle.propellant_mass_kg):.1f} %)",
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    if args.export:
+        print(dumps_scenario(resolve_scenario(args.export), args.format), end="")
+    else:
+        print(scenarios_table())
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    scenario = resolve_scenario(args.scenario)
+    print("Scenario presets\n")
+    print(scenarios_table())
+    print()
+    print(nominal_burn_report(scenario))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``ascent``."""
+    parser = argparse.ArgumentParser(
+        prog="ascent", description="ascent-gym: powered ascent and finite-burn insertion suite"
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("scenarios", help="list scenario presets or export one as a file")
+    p.add_argument(
+        "--export", metavar="NAME", help="print preset (or file) NAME as a scenario file"
+    )
+    p.add_argument("--format", choices=FORMATS, default="toml", help="file format for --export")
+    p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("demo", help="the quick-start job on the default scenario")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``ascent``; return the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, RuntimeError, OSError) as err:
+        print(f"ascent: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
