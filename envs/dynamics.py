@@ -36,6 +36,7 @@ so a batch row equals the single-state result bit for bit.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -56,6 +57,10 @@ EVENT_NAMES = ("none", "cutoff", "propellant_exhausted")
 
 CUTOFF_KINDS = ("horizontal_speed", "energy", "angular_momentum")
 
+_NO_LOCAL_FRAME = (
+    "the local (radial, along-track, cross-track) frame is undefined for zero angular momentum "
+    "(purely radial motion); give the thrust direction in inertial axes"
+)
 _ROOT_TOLERANCE_S = 1e-9
 _ROOT_MAX_ITERATIONS = 60
 
@@ -404,7 +409,7 @@ def _substep_plan(
 def _validate_interval(duration_s: float, substeps: int) -> None:
     if not (duration_s >= 0.0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s = {duration_s!r} must be finite and >= 0")
-    if not isinstance(substeps, int) or substeps < 1:
+    if isinstance(substeps, bool) or not isinstance(substeps, numbers.Integral) or substeps < 1:
         raise ValueError(f"substeps = {substeps!r} must be a positive integer")
 
 
@@ -519,6 +524,8 @@ def propagate_cartesian(
     t_exhaust = (m - dry_mass_kg) / mass_flow_kg_s if burning else math.inf
     if burning and t_exhaust <= 0.0:
         return Propagation(CartesianState(x, y, z, vx, vy, vz, m), 0.0, EVENT_PROPELLANT_EXHAUSTED)
+    if local_frame and x * vy - y * vx == 0.0 and y * vz - z * vy == 0.0 and z * vx - x * vz == 0.0:
+        raise ValueError(_NO_LOCAL_FRAME)
     h, n, exhausts = _substep_plan(duration_s, substeps, t_exhaust)
     elapsed = 0.0
     cur = (x, y, z, vx, vy, vz, m)
@@ -607,7 +614,7 @@ def propagate_planar_batch(
     r, phi, vr, vh, m = states.T
     with np.errstate(divide="ignore", invalid="ignore"):
         t_exhaust = np.where(mdot > 0.0, (m - dry) / mdot, np.inf)
-    special = t_exhaust < duration_s
+    special = (t_exhaust < duration_s) | (t_exhaust <= 0.0)
     if cutoff is not None:
         special |= cutoff.planar_value(r, vr, vh, mu) >= 0.0
     h = duration_s / substeps
@@ -680,9 +687,14 @@ def propagate_cartesian_batch(
     mu = mu_m3_s2
     cols = tuple(states.T)
     m = cols[6]
+    if local_frame:
+        x, y, z, vx, vy, vz = cols[:6]
+        radial = (x * vy - y * vx == 0.0) & (y * vz - z * vy == 0.0) & (z * vx - x * vz == 0.0)
+        if radial.any():
+            raise ValueError(f"{_NO_LOCAL_FRAME} (rows {np.flatnonzero(radial).tolist()})")
     with np.errstate(divide="ignore", invalid="ignore"):
         t_exhaust = np.where(mdot > 0.0, (m - dry) / mdot, np.inf)
-    special = t_exhaust < duration_s
+    special = (t_exhaust < duration_s) | (t_exhaust <= 0.0)
     if cutoff is not None:
         special |= cutoff.cartesian_value(*cols[:6], mu, np.sqrt) >= 0.0
     h = duration_s / substeps
@@ -729,3 +741,28 @@ def cartesian_to_planar(state: CartesianState | tuple[float, ...]) -> PlanarStat
     vr = (x * vx + y * vy + z * vz) / r
     vh = (x * vy - y * vx) / r
     return PlanarState(r, phi, vr, vh, m)
+
+
+def cartesian_derivative(
+    t: float,
+    y: np.ndarray,
+    thrust_n: float,
+    mass_flow_kg_s: float,
+    direction: np.ndarray,
+    mu_m3_s2: float,
+) -> np.ndarray:
+    """Right-hand side of the 3-D equations with a fixed inertial thrust direction.
+
+    The form ``scipy.integrate.solve_ivp`` expects (``y = (x, y, z, v_x, v_y, v_z, m)``); the
+    variable-step reference integration (DOP853) of the targeter uses it.
+    """
+    del t
+    r = y[:3]
+    r2 = float(r @ r)
+    g = -mu_m3_s2 / (r2 * math.sqrt(r2))
+    a = thrust_n / y[6]
+    out = np.empty(7)
+    out[:3] = y[3:6]
+    out[3:6] = g * r + a * direction
+    out[6] = -mass_flow_kg_s
+    return out
