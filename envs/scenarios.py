@@ -262,21 +262,27 @@ _SIVB_VEHICLE = Vehicle(
 _SIVB_STAGING = InitialState(altitude_m=185e3, speed_m_s=6960.0, flight_path_angle_rad=_deg(0.65))
 
 # --- Lunar orbit insertion, Barbieri & Wyatt, NASA TM-X-66180 (1972), illustrative example ---
-# Mass 317.37 kg, exhaust velocity 2.84 km/s, target inclination 88.7 deg (text; the table
-# prints 88.76), radius of closest approach 2428.88 km, minimum eccentricity, burn 60 s (the
-# Table I row with 4 iterations). The report does not give the approach: we use a documented
-# selenocentric hyperbola, v_inf = 0.8 km/s, periapsis radius 2428.88 km, inclination 88.7 deg,
-# and start the coast 1800 s before periapsis (derived in tests/envs/test_scenarios.py).
-# The engine is sized, as in the report, so the propellant lasts exactly the burn duration:
-# propellant = m0 (1 - exp(-dv / c_e)), dv = impulsive dv to a circular orbit at RCA.
+# Mass 317.37 kg, exhaust velocity 2.84 km/s, target inclination 88.7 deg (the text's constraint;
+# the table prints 88.76), radius of closest approach (RCA) 2428.88 km, minimum eccentricity.
+# The report does not give the approach; we construct one (derivation and checks in
+# tests/envs/test_scenarios.py and experiments/loi.py):
+# * selenocentric hyperbola, v_inf = 834 m/s, periapsis radius 2428.439 km (0.441 km below RCA),
+#   in the 88.7 deg target plane, so it crosses r = RCA at a flight-path angle of +-0.8268 deg;
+# * the burn is centred on the outbound crossing, 28.09 s after periapsis; the coast starts
+#   1800 s before that crossing.
+# * The engine is sized, as the report says, before the run: the propellant gives an ideal
+#   delta-v equal to the speed difference v(RCA) - v_circ(RCA) = 754.71 m/s, which ignores the
+#   0.83 deg rotation of the velocity (and the finite-burn loss): a 0.43 m/s shortfall.
+# These two numbers (v_inf, periapsis) reproduce the report's 5 s row: pitch -178.50 deg and
+# e = 0.0006. The preset burns for 60 s (the Table I row with 4 iterations); experiments/loi.py
+# re-sizes the engine for each burn duration of the table.
 _LOI_MASS_KG = 317.37
 _LOI_EXHAUST_VELOCITY_M_S = 2840.0
 _LOI_RCA_M = 2428.88e3
-_LOI_V_INF_M_S = 800.0
+_LOI_V_INF_M_S = 834.0
 _LOI_BURN_S = 60.0
-_LOI_DV_M_S = math.sqrt(2 * MOON.mu_m3_s2 / _LOI_RCA_M + _LOI_V_INF_M_S**2) - math.sqrt(
-    MOON.mu_m3_s2 / _LOI_RCA_M
-)
+_LOI_SPEED_AT_RCA_M_S = math.sqrt(MOON.mu_m3_s2 * (2.0 / _LOI_RCA_M) + _LOI_V_INF_M_S**2)
+_LOI_DV_M_S = _LOI_SPEED_AT_RCA_M_S - math.sqrt(MOON.mu_m3_s2 / _LOI_RCA_M)
 _LOI_PROPELLANT_KG = _LOI_MASS_KG * (1.0 - math.exp(-_LOI_DV_M_S / _LOI_EXHAUST_VELOCITY_M_S))
 _LOI_VEHICLE = Vehicle(
     name="Lunar orbiter of NASA TM-X-66180, 60 s burn",
@@ -288,16 +294,16 @@ _LOI_VEHICLE = Vehicle(
     ),
 )
 _LOI_INCLINATION_RAD = _deg(88.7)
-# On the v_inf = 0.8 km/s, r_p = 2428.88 km hyperbola (e = 1.31706), 1800 s before periapsis:
-# hyperbolic Kepler equation solved for the eccentric anomaly, then r, v (vis-viva) and the
-# flight-path angle; argument of periapsis 0, so the argument of latitude is the true anomaly.
+# On that hyperbola (e = 1.344521), 1800 s before the outbound crossing: hyperbolic Kepler
+# equation solved for the anomaly, then r, v and the flight-path angle; argument of periapsis 0,
+# so the argument of latitude is the true anomaly (5.1164 rad = -67.2 deg).
 _LOI_APPROACH = InitialState(
-    altitude_m=1997178.2209187746,
-    speed_m_s=1807.103893023946,
-    flight_path_angle_rad=-0.6787795360794783,
+    altitude_m=1987535.1065595997,
+    speed_m_s=1824.2745677383123,
+    flight_path_angle_rad=-0.680105969882712,
     inclination_rad=_LOI_INCLINATION_RAD,
     raan_rad=0.0,
-    argument_of_latitude_rad=-1.1756772171962884,
+    argument_of_latitude_rad=5.116356178353646,
 )
 
 SCENARIOS: dict[str, Scenario] = {
@@ -342,7 +348,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             name="loi-tmx66180",
             description="Lunar orbit insertion of NASA TM-X-66180 (Barbieri & Wyatt 1972): "
-            "317.37 kg, c_e 2.84 km/s, 60 s burn from a v_inf = 0.8 km/s approach into a "
+            "317.37 kg, c_e 2.84 km/s, 60 s burn from a v_inf = 0.834 km/s approach into a "
             "circular orbit of radius 2428.88 km at 88.7 deg inclination.",
             body=MOON,
             vehicle=_LOI_VEHICLE,

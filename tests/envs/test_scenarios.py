@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ascent_gym.envs.bodies import EARTH, MOON, get_body
-from ascent_gym.envs.orbits import state_to_elements
+from ascent_gym.envs.orbits import flight_path_angle, kepler_propagate, state_to_elements
 from ascent_gym.envs.scenarios import (
     DEFAULT_SCENARIO,
     SCENARIOS,
@@ -80,8 +80,13 @@ def test_range_message_states_value_and_bounds():
 
 def test_presets_have_sources_and_names():
     assert DEFAULT_SCENARIO in SCENARIOS
-    assert {"falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185",
-            "loi-tmx66180"} <= set(SCENARIOS)
+    assert {
+        "falcon9-leo200",
+        "falcon9-200x400",
+        "centaur-leo185",
+        "sivb-parking185",
+        "loi-tmx66180",
+    } <= set(SCENARIOS)
     for name, sc in SCENARIOS.items():
         assert sc.name == name
         assert sc.description
@@ -118,11 +123,19 @@ def test_loi_preset_is_the_documented_approach_hyperbola():
     mu = MOON.mu_m3_s2
     el = state_to_elements(r, v, mu)
     v_inf = math.sqrt(-mu / el.semi_major_axis_m)
-    assert v_inf == pytest.approx(800.0, rel=1e-10)
-    assert el.periapsis_radius_m == pytest.approx(2428.88e3, rel=1e-10)
+    assert v_inf == pytest.approx(834.0, rel=1e-10)
+    assert el.periapsis_radius_m == pytest.approx(2428.439e3, rel=1e-10)
+    # It crosses r = RCA at +-0.8268 deg flight-path angle, 28.09 s after periapsis (outbound),
+    # 1800 s after the coast starts.
+    r_end, v_end = kepler_propagate(r, v, 1800.0, mu)
+    assert np.linalg.norm(r_end) == pytest.approx(2428.88e3, abs=0.01)
+    assert math.degrees(flight_path_angle(r_end, v_end)) == pytest.approx(0.8268, abs=1e-4)
     assert math.degrees(el.inclination_rad) == pytest.approx(88.7, abs=1e-10)
     assert r @ v < 0  # inbound, before periapsis
-    # Report: 317.37 kg, c_e 2.84 km/s; engine sized so the propellant lasts the 60 s burn.
+    # Report: 317.37 kg, c_e 2.84 km/s; engine sized so the propellant lasts the 60 s burn, its
+    # ideal delta-v being the speed difference at RCA.
+    v_rca = math.sqrt(2 * mu / 2428.88e3 + 834.0**2)
+    assert sc.vehicle.ideal_delta_v_m_s == pytest.approx(v_rca - math.sqrt(mu / 2428.88e3))
     assert sc.vehicle.gross_mass_kg == 317.37
     assert sc.vehicle.engine.exhaust_velocity_m_s == 2840.0
     assert sc.vehicle.burn_time_s == pytest.approx(60.0, rel=1e-12)

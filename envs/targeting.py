@@ -1,0 +1,823 @@
+"""Finite-burn targeting by the method of Barbieri & Wyatt, NASA TM-X-66180 (1972).
+
+Given a coast trajectory, an engine and a set of terminal constraints on the orbit after the
+burn, find the ignition time ``t0`` on the coast and the thrust direction, held fixed in inertial
+space for the whole burn, that minimise the weighted squared distance between the achieved and
+the desired constraint values. The equations of motion are the report's nonlinear point-mass
+equations, integrated through the burn by the shared dynamics core (fixed-step RK4,
+:func:`ascent_gym.envs.dynamics.propagate_cartesian`) or, selectable, by scipy's DOP853 with
+tight tolerances (the report's variable-step option). The coast to ignition is the exact Kepler
+solution (:func:`ascent_gym.envs.orbits.kepler_propagate`), which the report's integrator
+approximates.
+
+Control parameters
+------------------
+``y = (t0, pitch, yaw)``. The report iterates on the three direction cosines ``E1, E2, E3``
+and ``t0``; we keep the unit norm by construction, with the two angles of the report's
+Figure II measured in the coast orbit's frame at ignition: pitch from the velocity vector to the
+projection of the thrust vector on the orbit plane, positive towards the outward in-plane normal
+of the velocity (``v_hat x h_hat``, "up"); yaw from that projection to the thrust vector, positive
+towards the orbit normal ``h_hat``. Pitch +-180 deg is retrograde. A subset of the three may be
+held fixed (``free=``), e.g. yaw for a planar ascent.
+
+Constraints
+-----------
+Any subset of :data:`CONSTRAINT_NAMES` (the report's list), each with a target, a tolerance (the
+size of a residual that counts as met) and a weight; the weighting matrix is
+``W_a = diag(weight / tolerance^2)`` so residuals enter in units of their tolerance. The special
+name ``"min_eccentricity"`` asks for the eccentricity to be as small as the burn allows (target 0,
+no tolerance), as in the report's example. It enters the least-squares problem as the two
+in-plane components of the eccentricity vector at burnout (:func:`eccentricity_components`),
+whose squares sum to ``e^2``: minimising the same quantity, but through smooth residuals. A
+literal residual ``0 - e`` has a cone-shaped minimum at ``e = 0`` where Gauss-Newton steps
+zig-zag (tried: the 20 s case then needs 40+ iterations).
+
+Iteration (MINMAX)
+------------------
+Each iteration forms the Jacobian ``G = dTheta/dy`` by central differences (step
+``cbrt(eps) * max(|y_k|, typical_k)``, scaling with the parameter) and takes the damped step
+``dy = (G^T W_a G + lambda W_b)^-1 G^T W_a (Theta_D - Theta)`` with
+``W_b = diag(1 / step_scale_k^2)``, first raising ``lambda`` until the step bound
+``dy^T W_b dy <= S0`` holds. A step is accepted only if the performance index
+``J = (Theta_D - Theta)^T W_a (Theta_D - Theta)`` decreases; then ``lambda`` is divided by 10,
+otherwise multiplied by 10 and the step retried. It stops when every constraint with a tolerance
+is met and the last step changed ``J`` by less than ``stationary_rtol`` (or, without a
+``min_eccentricity`` term, as soon as every constraint is met), or when it cannot make progress.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ascent_gym.envs.dynamics import (
+    EVENT_CUTOFF,
+    EVENT_NONE,
+    CartesianState,
+    Cutoff,
+    cartesian_derivative,
+    propagate_cartesian,
+)
+from ascent_gym.envs.orbits import ClassicalElements, kepler_propagate, state_to_elements
+from ascent_gym.envs.orbits import time_since_periapsis as _time_since_periapsis
+from ascent_gym.envs.validation import require_range
+
+CONTROL_NAMES = ("ignition_time", "pitch", "yaw", "pitch_rate")
+INTEGRATORS = ("rk4", "dop853")
+
+#: Extra weight of the transverse eccentricity component in a ``min_eccentricity`` term. The
+#: periapsis radius of a near-circular orbit, ``p / (1 + |e|)``, is strongly curved in ``e_t``
+#: (curvature ~ r / |e_r|), so a Gauss-Newton model of an RCA constraint is only valid once
+#: ``e_t`` is near zero. ``e_t`` (the flight-path angle at burnout) costs almost nothing to
+#: null, so weighting it up leaves the minimiser in place but linearises RCA: on Table I this
+#: cut the iterations from 7-40 to 3-5 (measured, tests/envs/test_targeting.py).
+TRANSVERSE_WEIGHT = 100.0
+
+_Value = Callable[["FlownBurn", ClassicalElements, np.ndarray, np.ndarray, float], float]
+
+_CONSTRAINTS: dict[str, tuple[_Value, bool, float]] = {
+    # name: (value of the achieved orbit, is an angle, default tolerance in SI units)
+    "semi_major_axis_m": (lambda f, el, r, v, mu: el.semi_major_axis_m, False, 10.0),
+    "eccentricity": (lambda f, el, r, v, mu: el.eccentricity, False, 1e-5),
+    "inclination_rad": (lambda f, el, r, v, mu: el.inclination_rad, True, math.radians(1e-3)),
+    "argument_of_periapsis_rad": (
+        lambda f, el, r, v, mu: el.argument_of_periapsis_rad,
+        True,
+        math.radians(1e-2),
+    ),
+    "raan_rad": (lambda f, el, r, v, mu: el.raan_rad, True, math.radians(1e-3)),
+    "true_anomaly_rad": (lambda f, el, r, v, mu: el.true_anomaly_rad, True, math.radians(1e-2)),
+    "periapsis_radius_m": (lambda f, el, r, v, mu: el.periapsis_radius_m, False, 10.0),
+    "periapsis_speed_m_s": (
+        lambda f, el, r, v, mu: math.sqrt(mu * el.semi_latus_rectum_m) / el.periapsis_radius_m,
+        False,
+        0.01,
+    ),
+    "c3_m2_s2": (
+        lambda f, el, r, v, mu: float(v @ v) - 2.0 * mu / float(np.linalg.norm(r)),
+        False,
+        100.0,
+    ),
+    "energy_j_kg": (
+        lambda f, el, r, v, mu: 0.5 * float(v @ v) - mu / float(np.linalg.norm(r)),
+        False,
+        50.0,
+    ),
+    "angular_momentum_m2_s": (
+        lambda f, el, r, v, mu: float(np.linalg.norm(np.cross(r, v))),
+        False,
+        1e4,
+    ),
+    "time_from_periapsis_s": (lambda f, el, r, v, mu: _time_since_periapsis(el, mu), False, 0.1),
+    "min_eccentricity": (lambda f, el, r, v, mu: el.eccentricity, False, 1e-3),
+    "min_burn_duration": (lambda f, el, r, v, mu: f.burn_duration_s, False, 100.0),
+}
+
+#: Names a constraint may have: the report's list, plus two objectives ("make it as small as the
+#: other constraints allow"): ``min_eccentricity`` (the report's example) and
+#: ``min_burn_duration`` (minimum propellant for a burn that ends by a cutoff rule).
+CONSTRAINT_NAMES = tuple(_CONSTRAINTS)
+OBJECTIVE_NAMES = ("min_eccentricity", "min_burn_duration")
+
+
+class TargetingError(RuntimeError):
+    """The targeter did not converge; the message names the residuals."""
+
+    def __init__(self, message: str, result: TargetingResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One terminal condition on the orbit after the burn.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONSTRAINT_NAMES`.
+    target : float
+        Desired value, SI units (radians for angles). Must be 0 for ``"min_eccentricity"``.
+    tolerance : float, optional
+        Residual below which the constraint counts as met; also its scale in ``W_a``. Defaults
+        per name (e.g. 10 m for radii, 1e-3 deg for inclination). ``min_eccentricity`` uses it
+        only as a scale: it has no "met" threshold.
+    weight : float
+        Extra relative weight in ``W_a``.
+    """
+
+    name: str
+    target: float = 0.0
+    tolerance: float | None = None
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.name not in _CONSTRAINTS:
+            raise ValueError(
+                f"unknown constraint {self.name!r}; valid constraints: {list(CONSTRAINT_NAMES)}"
+            )
+        require_range("Constraint", "target", self.target)
+        if self.is_objective and self.target != 0.0:
+            raise ValueError(f"Constraint {self.name!r} is an objective: its target is 0")
+        if self.tolerance is not None:
+            require_range("Constraint", "tolerance", self.tolerance, 0.0, low_inclusive=False)
+        require_range("Constraint", "weight", self.weight, 0.0, low_inclusive=False)
+
+    @property
+    def scale(self) -> float:
+        """The tolerance in use (given or default)."""
+        return self.tolerance if self.tolerance is not None else _CONSTRAINTS[self.name][2]
+
+    @property
+    def is_objective(self) -> bool:
+        """Whether this is a "make it as small as possible" term rather than an equality."""
+        return self.name in OBJECTIVE_NAMES
+
+    @property
+    def rows(self) -> int:
+        """Rows this term occupies in the residual vector (two for ``min_eccentricity``)."""
+        return 2 if self.name == "min_eccentricity" else 1
+
+    def value(self, flown: FlownBurn, r: np.ndarray, v: np.ndarray, mu: float) -> float:
+        """Achieved value of this quantity on a flown burn."""
+        assert flown.elements is not None
+        return float(_CONSTRAINTS[self.name][0](flown, flown.elements, r, v, mu))
+
+    def residual(self, achieved: float) -> float:
+        """``target - achieved``, wrapped to (-pi, pi] for angles."""
+        d = self.target - achieved
+        if _CONSTRAINTS[self.name][1]:
+            d = math.remainder(d, 2.0 * math.pi)
+        return d
+
+
+@dataclass(frozen=True)
+class Burn:
+    """The engine firing of the maneuver.
+
+    Parameters
+    ----------
+    thrust_n, mass_flow_kg_s : float
+        Constant thrust and mass flow.
+    duration_s : float, optional
+        Known burn duration (engine sized, as in the report). Give either this or ``cutoff``.
+    cutoff : Cutoff, optional
+        Burn until this rule is met (ascent use), at most until ``max_duration_s``.
+    max_duration_s : float
+        Longest burn allowed with a cutoff rule (the propellant available), s.
+    """
+
+    thrust_n: float
+    mass_flow_kg_s: float
+    duration_s: float | None = None
+    cutoff: Cutoff | None = None
+    max_duration_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        require_range("Burn", "thrust_n", self.thrust_n, 0.0, low_inclusive=False)
+        require_range("Burn", "mass_flow_kg_s", self.mass_flow_kg_s, 0.0, low_inclusive=False)
+        if (self.duration_s is None) == (self.cutoff is None):
+            raise ValueError("Burn needs exactly one of duration_s and cutoff")
+        if self.duration_s is not None:
+            require_range("Burn", "duration_s", self.duration_s, 0.0, 1e6, low_inclusive=False)
+        if self.cutoff is not None and not (self.max_duration_s > 0.0):
+            raise ValueError(f"Burn.max_duration_s = {self.max_duration_s!r} must be > 0")
+
+
+@dataclass(frozen=True)
+class MinmaxSettings:
+    """Knobs of the MINMAX iteration (see the module docstring).
+
+    ``step_scales`` are the ``W_b`` scales of (ignition time [s], pitch [rad], yaw [rad],
+    pitch rate [rad/s]); ``bound`` is ``S0``: with ``S0 = 1`` no step moves a parameter by more
+    than its scale. The ignition-time scale of 1 s keeps ``t0``, which (i, RCA, e) observe only
+    weakly, near its guess, as in the report; larger scales let the first steps wander along
+    the weak valley (tried: 3 s and 20 s need 40+ iterations on some Table I rows).
+    """
+
+    step_scales: tuple[float, float, float, float] = (1.0, 0.1, 0.1, 1e-3)
+    bound: float = 1.0
+    initial_lambda: float = 1e-3
+    lambda_up: float = 10.0
+    lambda_down: float = 0.1
+    max_iterations: int = 40
+    max_function_evaluations: int = 400
+    stationary_rtol: float = 1e-3
+    stationary_atol: float = 1e-4
+    jacobian_typical: tuple[float, float, float, float] = (100.0, 1.0, 1.0, 1e-3)
+
+
+@dataclass(frozen=True)
+class TargetingProblem:
+    """A complete finite-burn targeting problem.
+
+    Parameters
+    ----------
+    mu_m3_s2 : float
+        Gravitational parameter of the central body.
+    coast_state : CartesianState
+        State at time 0 on the coast trajectory (position, velocity, mass).
+    burn : Burn
+        The engine firing.
+    constraints : tuple of Constraint
+        Terminal conditions.
+    ignition_guess_s, pitch_guess_rad, yaw_guess_rad, pitch_rate_guess_rad_s : float
+        Initial guess of the controls. A pitch rate turns the thrust vector at a constant rate
+        about the ignition orbit's normal (the report's option (iv)); 0 is its fixed attitude.
+    free : tuple of str
+        Which of :data:`CONTROL_NAMES` the iteration varies; the others stay at the guess.
+    ignition_bounds_s : tuple of float
+        Allowed ignition times (e.g. not before staging); steps are projected onto them.
+    integrator : str
+        ``"rk4"`` (shared core) or ``"dop853"`` (scipy, rtol 1e-12).
+    rk4_step_s : float
+        Longest RK4 step through the burn; the burn is split in equal steps.
+    min_radius_m : float
+        A trajectory that dips below this radius (the surface) is rejected as infeasible.
+    """
+
+    mu_m3_s2: float
+    coast_state: CartesianState
+    burn: Burn
+    constraints: tuple[Constraint, ...]
+    ignition_guess_s: float
+    pitch_guess_rad: float
+    yaw_guess_rad: float = 0.0
+    pitch_rate_guess_rad_s: float = 0.0
+    free: tuple[str, ...] = ("ignition_time", "pitch", "yaw")
+    ignition_bounds_s: tuple[float, float] = (-math.inf, math.inf)
+    integrator: str = "rk4"
+    rk4_step_s: float = 1.0
+    min_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.constraints:
+            raise ValueError("TargetingProblem needs at least one constraint")
+        unknown = [f for f in self.free if f not in CONTROL_NAMES]
+        if unknown or not self.free or len(set(self.free)) != len(self.free):
+            raise ValueError(f"TargetingProblem.free = {self.free!r}: choose from {CONTROL_NAMES}")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(
+                f"TargetingProblem.integrator = {self.integrator!r}: one of {INTEGRATORS}"
+            )
+        require_range(
+            "TargetingProblem", "rk4_step_s", self.rk4_step_s, 0.0, 100.0, low_inclusive=False
+        )
+        lo, hi = self.ignition_bounds_s
+        if not lo <= self.ignition_guess_s <= hi:
+            raise ValueError(
+                f"TargetingProblem.ignition_guess_s = {self.ignition_guess_s!r} is "
+                f"outside ignition_bounds_s = {self.ignition_bounds_s!r}"
+            )
+        if self.burn.duration_s is not None:
+            mass = self.coast_state[6]
+            if self.burn.mass_flow_kg_s * self.burn.duration_s >= mass:
+                raise ValueError(
+                    "Burn uses more mass than the vehicle has: "
+                    f"{self.burn.mass_flow_kg_s * self.burn.duration_s} kg >= {mass} kg"
+                )
+
+    @property
+    def guess(self) -> np.ndarray:
+        """Full control vector (t0, pitch, yaw, pitch rate) of the initial guess."""
+        return np.array(
+            [
+                self.ignition_guess_s,
+                self.pitch_guess_rad,
+                self.yaw_guess_rad,
+                self.pitch_rate_guess_rad_s,
+            ]
+        )
+
+
+@dataclass(frozen=True)
+class FlownBurn:
+    """One trajectory integration: coast to ``t0``, burn, achieved orbit."""
+
+    ignition_state: CartesianState
+    direction: np.ndarray
+    pitch_rate_rad_s: float
+    final_state: CartesianState
+    burn_duration_s: float
+    elements: ClassicalElements | None
+    feasible: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class TargetingResult:
+    """Outcome of :func:`solve`.
+
+    Attributes
+    ----------
+    ignition_time_s, pitch_rad, yaw_rad, pitch_rate_rad_s : float
+        The solution (or the best point reached).
+    direction : numpy.ndarray
+        Inertial unit thrust vector at ignition, shape (3,).
+    flown : FlownBurn
+        The trajectory of the solution.
+    achieved : dict
+        Achieved value of every constraint quantity.
+    residuals : dict
+        ``target - achieved`` per constraint.
+    iterations : int
+        Accepted MINMAX steps (Jacobian evaluations).
+    function_evaluations : int
+        Trajectory integrations, Jacobians included.
+    converged : bool
+        Whether the stopping rule was met.
+    reason : str
+        Why the iteration stopped.
+    performance_index : float
+        Final ``J``.
+    history : tuple
+        ``(t0, pitch, yaw, pitch rate, J)`` after each accepted step, the guess first.
+    """
+
+    ignition_time_s: float
+    pitch_rad: float
+    yaw_rad: float
+    pitch_rate_rad_s: float
+    direction: np.ndarray
+    flown: FlownBurn
+    achieved: dict[str, float]
+    residuals: dict[str, float]
+    iterations: int
+    function_evaluations: int
+    converged: bool
+    reason: str
+    performance_index: float
+    history: tuple[tuple[float, ...], ...] = field(default=())
+
+    def require_converged(self) -> TargetingResult:
+        """Return ``self`` if converged, else raise :class:`TargetingError` naming residuals."""
+        if not self.converged:
+            raise TargetingError(
+                f"targeting did not converge ({self.reason}); residuals: "
+                + ", ".join(f"{k} = {v:.6g}" for k, v in self.residuals.items()),
+                self,
+            )
+        return self
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def attitude_frame(position_m: np.ndarray, velocity_m_s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Unit vectors (velocity, up in-plane normal ``v_hat x h_hat``, orbit normal) of a state."""
+    v_hat = velocity_m_s / np.linalg.norm(velocity_m_s)
+    h = np.cross(position_m, velocity_m_s)
+    h_hat = h / np.linalg.norm(h)
+    up = np.cross(v_hat, h_hat)
+    return v_hat, up, h_hat
+
+
+def _direction(frame: tuple[np.ndarray, ...], pitch: float, yaw: float) -> np.ndarray:
+    v_hat, up, h_hat = frame
+    cy = math.cos(yaw)
+    return cy * (math.cos(pitch) * v_hat + math.sin(pitch) * up) + math.sin(yaw) * h_hat
+
+
+def thrust_direction(
+    position_m: np.ndarray, velocity_m_s: np.ndarray, pitch_rad: float, yaw_rad: float
+) -> np.ndarray:
+    """Inertial unit thrust vector for pitch/yaw measured in the state's orbit frame."""
+    return _direction(attitude_frame(position_m, velocity_m_s), pitch_rad, yaw_rad)
+
+
+def pitch_yaw_of(
+    position_m: np.ndarray, velocity_m_s: np.ndarray, direction: np.ndarray
+) -> tuple[float, float]:
+    """Inverse of :func:`thrust_direction`: pitch and yaw (rad) of a unit vector."""
+    v_hat, up, h_hat = attitude_frame(position_m, velocity_m_s)
+    yaw = math.asin(max(-1.0, min(1.0, float(direction @ h_hat))))
+    pitch = math.atan2(float(direction @ up), float(direction @ v_hat))
+    return pitch, yaw
+
+
+def _burn_chunks(problem: TargetingProblem) -> tuple[float, int]:
+    """Step length and count of a fixed-duration burn."""
+    duration = problem.burn.duration_s
+    assert duration is not None
+    n = max(1, math.ceil(duration / problem.rk4_step_s))
+    return duration / n, n
+
+
+def _integrate_burn(
+    problem: TargetingProblem,
+    start: CartesianState,
+    frame: tuple[np.ndarray, ...],
+    pitch: float,
+    yaw: float,
+    pitch_rate: float,
+) -> tuple[CartesianState, float, str]:
+    """Integrate the burn; return final state, burn duration and '' or a failure reason.
+
+    With a pitch rate the direction is held over each step at its mid-step value (the zero-order
+    hold the environment applies to its actions); without one it is constant, as in the report.
+    """
+    burn, mu = problem.burn, problem.mu_m3_s2
+
+    def direction_at(t: float) -> np.ndarray:
+        return _direction(frame, pitch + pitch_rate * t, yaw)
+
+    if burn.duration_s is not None:
+        h, n = _burn_chunks(problem)
+        if pitch_rate == 0.0:
+            return (
+                _burn_segment(problem, start, burn.duration_s, n, direction_at(0.0)),
+                burn.duration_s,
+                "",
+            )
+        state = start
+        for k in range(n):
+            state = _burn_segment(problem, state, h, 1, direction_at((k + 0.5) * h))
+        return state, burn.duration_s, ""
+    state, elapsed = start, 0.0
+    dt = problem.rk4_step_s
+    common = dict(
+        thrust_n=burn.thrust_n,
+        mass_flow_kg_s=burn.mass_flow_kg_s,
+        dry_mass_kg=0.0,
+        local_frame=False,
+        mu_m3_s2=mu,
+        substeps=1,
+        cutoff=burn.cutoff,
+    )
+    while elapsed < burn.max_duration_s:
+        step = min(dt, burn.max_duration_s - elapsed)
+        d = direction_at(elapsed + 0.5 * step)
+        if problem.integrator == "dop853":
+            seg = _dop853_segment(problem, state, step, d, burn.cutoff)
+            state, used, hit = seg
+        else:
+            res = propagate_cartesian(
+                state, step, direction=(float(d[0]), float(d[1]), float(d[2])), **common
+            )
+            state, used, hit = res.state, res.elapsed_s, res.event == EVENT_CUTOFF
+            assert hit or res.event == EVENT_NONE
+        elapsed += used
+        if hit:
+            return state, elapsed, ""
+        if math.hypot(*state[:3]) < problem.min_radius_m:
+            return state, elapsed, "trajectory falls below the surface"
+    return state, elapsed, "cutoff rule not met within the available propellant"
+
+
+def _burn_segment(
+    problem: TargetingProblem, state: CartesianState, duration: float, n: int, direction: np.ndarray
+) -> CartesianState:
+    """Fixed-direction burn of ``duration`` in ``n`` RK4 steps (or one DOP853 solve)."""
+    if problem.integrator == "dop853":
+        return _dop853_segment(problem, state, duration, direction, None)[0]
+    burn = problem.burn
+    res = propagate_cartesian(
+        state,
+        duration,
+        thrust_n=burn.thrust_n,
+        mass_flow_kg_s=burn.mass_flow_kg_s,
+        dry_mass_kg=0.0,
+        direction=(float(direction[0]), float(direction[1]), float(direction[2])),
+        local_frame=False,
+        mu_m3_s2=problem.mu_m3_s2,
+        substeps=n,
+    )
+    return res.state
+
+
+def _dop853_segment(
+    problem: TargetingProblem,
+    state: CartesianState,
+    duration: float,
+    direction: np.ndarray,
+    cutoff: Cutoff | None,
+) -> tuple[CartesianState, float, bool]:
+    """DOP853 (rtol 1e-12) over one fixed-direction segment, stopping at ``cutoff`` if given."""
+    burn, mu = problem.burn, problem.mu_m3_s2
+    events = None
+    if cutoff is not None:
+
+        def hit(t: float, y: np.ndarray, *a: object) -> float:
+            return cutoff.cartesian_value(*y[:6], mu, math.sqrt)
+
+        hit.terminal = True  # type: ignore[attr-defined]
+        hit.direction = 1.0  # type: ignore[attr-defined]
+        events = [hit]
+    sol = solve_ivp(
+        cartesian_derivative,
+        (0.0, duration),
+        np.asarray(state, float),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-9,
+        events=events,
+        args=(burn.thrust_n, burn.mass_flow_kg_s, direction, mu),
+    )
+    if not sol.success:
+        raise RuntimeError(f"DOP853 failed: {sol.message}")
+    if cutoff is not None and sol.t_events[0].size:
+        return CartesianState(*sol.y_events[0][0]), float(sol.t_events[0][0]), True
+    return CartesianState(*sol.y[:, -1]), float(sol.t[-1]), False
+
+
+def fly(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
+    """Coast to ``t0`` (exact Kepler), burn with the fixed direction, return the outcome."""
+    t0, pitch, yaw, pitch_rate = (float(c) for c in controls)
+    s0 = problem.coast_state
+    r, v = kepler_propagate(np.array(s0[:3]), np.array(s0[3:6]), t0, problem.mu_m3_s2)
+    ignition = CartesianState(*r, *v, s0[6])
+    frame = attitude_frame(r, v)
+    direction = _direction(frame, pitch, yaw)
+    try:
+        final, duration, reason = _integrate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
+    except (RuntimeError, ValueError) as err:
+        final, duration, reason = ignition, 0.0, f"integration failed: {err}"
+    rf, vf = np.array(final[:3]), np.array(final[3:6])
+    if not reason and float(np.linalg.norm(rf)) < problem.min_radius_m:
+        reason = "trajectory ends below the surface"
+    elements = None
+    if not reason:
+        try:
+            elements = state_to_elements(rf, vf, problem.mu_m3_s2)
+        except ValueError as err:
+            reason = f"final state has no orbit elements: {err}"
+    return FlownBurn(ignition, direction, pitch_rate, final, duration, elements, not reason, reason)
+
+
+def eccentricity_components(r: np.ndarray, v: np.ndarray, mu: float) -> tuple[float, float]:
+    """Eccentricity vector along the local radial and transverse (in-plane) directions.
+
+    ``e_r = r v_t^2 / mu - 1`` and ``e_t = -r v_r v_t / mu``: smooth functions of the state whose
+    squares sum to ``e^2``, unlike ``e`` itself, which has a cone-shaped minimum at 0.
+    """
+    rn = float(np.linalg.norm(r))
+    v_r = float(r @ v) / rn
+    v_t = float(np.linalg.norm(np.cross(r, v))) / rn
+    return rn * v_t * v_t / mu - 1.0, -rn * v_r * v_t / mu
+
+
+def _evaluate(problem: TargetingProblem, flown: FlownBurn) -> tuple[dict[str, float], np.ndarray]:
+    """Achieved values and the weighted-problem residual vector (two rows for min e)."""
+    assert flown.elements is not None
+    r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+    mu = problem.mu_m3_s2
+    achieved = {c.name: c.value(flown, r, v, mu) for c in problem.constraints}
+    rows: list[float] = []
+    for c in problem.constraints:
+        if c.name == "min_eccentricity":
+            e_r, e_t = eccentricity_components(r, v, mu)
+            rows += [-e_r, -e_t]
+        else:
+            rows.append(c.residual(achieved[c.name]))
+    return achieved, np.array(rows)
+
+
+def solve(
+    problem: TargetingProblem,
+    settings: MinmaxSettings | None = None,
+    *,
+    require_converged: bool = False,
+) -> TargetingResult:
+    """Run the MINMAX iteration on ``problem``.
+
+    Parameters
+    ----------
+    problem : TargetingProblem
+        What to solve.
+    settings : MinmaxSettings, optional
+        Iteration knobs; defaults suit both the report's example and ascent burns.
+    require_converged : bool
+        Raise :class:`TargetingError` (naming the residuals) instead of returning an
+        unconverged result.
+
+    Returns
+    -------
+    TargetingResult
+        The solution, or the best point with ``converged=False`` and the reason.
+    """
+    settings = settings or MinmaxSettings()
+    free = [CONTROL_NAMES.index(f) for f in problem.free]
+    scales = np.array(settings.step_scales)[free]
+    w_b = np.diag(1.0 / scales**2)
+    row_of = [c for c in problem.constraints for _ in range(c.rows)]
+    w_a = np.diag([c.weight / c.scale**2 for c in row_of])
+    for k, c in enumerate(row_of):
+        if c.rows == 2 and k + 1 < len(row_of) and row_of[k + 1] is c:
+            w_a[k + 1, k + 1] *= TRANSVERSE_WEIGHT
+    typical = np.array(settings.jacobian_typical)[free]
+    objectives = any(c.is_objective for c in problem.constraints)
+    nfev = 0
+
+    def model(y_full: np.ndarray) -> tuple[FlownBurn, dict[str, float] | None, np.ndarray | None]:
+        nonlocal nfev
+        nfev += 1
+        flown = fly(problem, y_full)
+        if not flown.feasible:
+            return flown, None, None
+        achieved, rho = _evaluate(problem, flown)
+        return flown, achieved, rho
+
+    def met(rho: np.ndarray) -> bool:
+        return all(c.is_objective or abs(r) <= c.scale for c, r in zip(row_of, rho, strict=True))
+
+    y = problem.guess.astype(float)
+    flown, achieved, rho = model(y)
+    if rho is None:
+        return _result(
+            problem,
+            y,
+            flown,
+            {},
+            None,
+            0,
+            nfev,
+            False,
+            f"initial guess infeasible: {flown.reason}",
+            math.inf,
+            (),
+        )
+    psi = float(rho @ w_a @ rho)
+    lam = settings.initial_lambda
+    history = [(*y, psi)]
+    iterations = 0
+    reason = "maximum iterations reached"
+    converged = False
+    if met(rho) and not objectives:
+        return _result(
+            problem,
+            y,
+            flown,
+            achieved,
+            rho,
+            0,
+            nfev,
+            True,
+            "constraints met at guess",
+            psi,
+            tuple(history),
+        )
+    eps3 = np.finfo(float).eps ** (1.0 / 3.0)
+    while iterations < settings.max_iterations:
+        # Central-difference Jacobian of the residual; dTheta/dy = -drho/dy.
+        g = np.empty((len(rho), len(free)))
+        ok = True
+        for j, k in enumerate(free):
+            h = eps3 * max(abs(y[k]), typical[j])
+            yp, ym = y.copy(), y.copy()
+            yp[k] += h
+            ym[k] -= h
+            if k == 0:  # one-sided at a bound keeps the difference inside the allowed interval
+                yp[0] = min(yp[0], problem.ignition_bounds_s[1])
+                ym[0] = max(ym[0], problem.ignition_bounds_s[0])
+            _, _, rp = model(yp)
+            _, _, rm = model(ym)
+            if rp is None or rm is None:
+                ok = False
+                break
+            g[:, j] = -(rp - rm) / (yp[k] - ym[k])
+        if not ok:
+            reason = "infeasible trajectory inside the finite-difference step"
+            break
+        a = g.T @ w_a @ g
+        b = g.T @ w_a @ rho
+        accepted = False
+        while nfev < settings.max_function_evaluations:
+            dy = np.linalg.solve(a + lam * w_b, b)
+            while float(dy @ w_b @ dy) > settings.bound:
+                lam = max(lam * settings.lambda_up, 1e-12)
+                dy = np.linalg.solve(a + lam * w_b, b)
+            predicted = psi - float((rho - g @ dy) @ w_a @ (rho - g @ dy))
+            if met(rho) and predicted <= max(
+                settings.stationary_rtol * psi, settings.stationary_atol
+            ):
+                break
+            y_try = y.copy()
+            y_try[free] += dy
+            y_try[0] = min(
+                max(y_try[0], problem.ignition_bounds_s[0]), problem.ignition_bounds_s[1]
+            )
+            flown_t, achieved_t, rho_t = model(y_try)
+            psi_t = float(rho_t @ w_a @ rho_t) if rho_t is not None else math.inf
+
+            if psi_t < psi:
+                accepted = True
+                break
+            lam *= settings.lambda_up
+            if lam > 1e16:
+                break
+        if not accepted:
+            converged = met(rho)
+            if converged:
+                reason = "constraints met; objective stationary"
+            elif nfev >= settings.max_function_evaluations:
+                reason = "maximum function evaluations reached"
+            else:
+                reason = "no step decreases the performance index"
+            break
+        iterations += 1
+        decrease = (psi - psi_t) / psi if psi > 0 else 0.0
+        psi_before = psi
+        y, flown, achieved, rho, psi = y_try, flown_t, achieved_t, rho_t, psi_t
+        history.append((*y, psi))
+        lam = max(lam * settings.lambda_down, 1e-12)
+        if met(rho) and (
+            not objectives
+            or decrease < settings.stationary_rtol
+            or psi_before - psi < settings.stationary_atol
+        ):
+            converged = True
+            reason = "constraints met" + ("; objective stationary" if objectives else "")
+            break
+        if nfev >= settings.max_function_evaluations:
+            reason = "maximum function evaluations reached"
+            break
+    result = _result(
+        problem, y, flown, achieved, rho, iterations, nfev, converged, reason, psi, tuple(history)
+    )
+    return result.require_converged() if require_converged else result
+
+
+def _result(
+    problem: TargetingProblem,
+    y: np.ndarray,
+    flown: FlownBurn,
+    achieved: dict[str, float] | None,
+    rho: np.ndarray | None,
+    iterations: int,
+    nfev: int,
+    converged: bool,
+    reason: str,
+    psi: float,
+    history: tuple[tuple[float, ...], ...],
+) -> TargetingResult:
+    residuals = {
+        c.name: (c.target - achieved[c.name] if c.is_objective else c.residual(achieved[c.name]))
+        if achieved
+        else math.nan
+        for c in problem.constraints
+    }
+    return TargetingResult(
+        ignition_time_s=float(y[0]),
+        pitch_rad=float(y[1]),
+        yaw_rad=float(y[2]),
+        pitch_rate_rad_s=float(y[3]),
+        direction=flown.direction,
+        flown=flown,
+        achieved=dict(achieved or {}),
+        residuals=residuals,
+        iterations=iterations,
+        function_evaluations=nfev,
+        converged=converged,
+        reason=reason,
+        performance_index=psi,
+        history=history,
+    )
+
+
+def with_integrator(problem: TargetingProblem, integrator: str) -> TargetingProblem:
+    """The same problem integrated by ``integrator``."""
+    return replace(problem, integrator=integrator)
