@@ -616,6 +616,29 @@ def _evaluate(problem: TargetingProblem, flown: FlownBurn) -> tuple[dict[str, fl
     return achieved, np.array(rows)
 
 
+def residual_weights(problem: TargetingProblem) -> np.ndarray:
+    """Diagonal of ``W_a``, one entry per residual row (``min_eccentricity`` has two)."""
+    rows = [c for c in problem.constraints for _ in range(c.rows)]
+    w = np.array([c.weight / c.scale**2 for c in rows])
+    for k, c in enumerate(rows):
+        if c.rows == 2 and k + 1 < len(rows) and rows[k + 1] is c:
+            w[k + 1] *= TRANSVERSE_WEIGHT
+    return w
+
+
+def residuals(problem: TargetingProblem, controls: np.ndarray) -> np.ndarray | None:
+    """Residual rows ``Theta_D - Theta`` of one trajectory integration, or None if infeasible.
+
+    ``controls`` is the full vector (t0, pitch, yaw, pitch rate). ``sqrt(residual_weights) *
+    residuals`` is the vector whose squared norm is the performance index ``J``: the form other
+    least-squares solvers take, so they can be compared on exactly this model.
+    """
+    flown = fly(problem, np.asarray(controls, dtype=float))
+    if not flown.feasible:
+        return None
+    return _evaluate(problem, flown)[1]
+
+
 def solve(
     problem: TargetingProblem,
     settings: MinmaxSettings | None = None,
@@ -644,10 +667,7 @@ def solve(
     scales = np.array(settings.step_scales)[free]
     w_b = np.diag(1.0 / scales**2)
     row_of = [c for c in problem.constraints for _ in range(c.rows)]
-    w_a = np.diag([c.weight / c.scale**2 for c in row_of])
-    for k, c in enumerate(row_of):
-        if c.rows == 2 and k + 1 < len(row_of) and row_of[k + 1] is c:
-            w_a[k + 1, k + 1] *= TRANSVERSE_WEIGHT
+    w_a = np.diag(residual_weights(problem))
     typical = np.array(settings.jacobian_typical)[free]
     objectives = any(c.is_objective for c in problem.constraints)
     nfev = 0
