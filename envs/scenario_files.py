@@ -47,6 +47,8 @@ def _build(cls: type, data: Any, path: str) -> Any:
         value = data[name]
         if dataclasses.is_dataclass(hint):
             kwargs[name] = _build(hint, value, sub)
+        elif typing.get_origin(hint) is tuple:
+            kwargs[name] = _table_of_numbers(value, sub)
         elif hint is float:
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"scenario field {sub!r} must be a number, got {value!r}")
@@ -57,6 +59,17 @@ def _build(cls: type, data: Any, path: str) -> Any:
         return cls(**kwargs)
     except ValueError as err:
         raise ValueError(f"scenario field {path or '<root>'!r}: {err}") from None
+
+
+def _table_of_numbers(value: Any, path: str) -> tuple[tuple[float, ...], ...]:
+    if not isinstance(value, list | tuple) or not all(isinstance(r, list | tuple) for r in value):
+        raise ValueError(f"scenario field {path!r} must be a table (list of rows), got {value!r}")
+    rows = []
+    for row in value:
+        if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in row):
+            raise ValueError(f"scenario field {path!r} must hold numbers only, got row {row!r}")
+        rows.append(tuple(float(x) for x in row))
+    return tuple(rows)
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
@@ -81,6 +94,8 @@ def _toml_value(value: Any) -> str:
         return repr(value)
     if isinstance(value, bool | int):
         return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 

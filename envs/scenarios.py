@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from ascent_gym.envs.bodies import EARTH, MOON, Body
+from ascent_gym.envs.dispersions import Dispersions
 from ascent_gym.envs.dynamics import CUTOFF_KINDS, CartesianState, Cutoff, PlanarState
 from ascent_gym.envs.validation import require_range
 from ascent_gym.envs.vehicles import Engine, Vehicle
@@ -146,6 +147,8 @@ class Scenario:
         Coast state before ignition.
     target : TargetOrbit
         Orbit to insert into.
+    dispersions : Dispersions
+        Error model of the coast state and the engine (Monte Carlo mode, episode resets).
     control_interval_s : float
         Interval over which a pitch command is held, s, in (0, 60].
     cutoff : str
@@ -159,6 +162,7 @@ class Scenario:
     vehicle: Vehicle
     initial_state: InitialState
     target: TargetOrbit
+    dispersions: Dispersions
     control_interval_s: float = 1.0
     cutoff: str = "horizontal_speed"
 
@@ -168,6 +172,7 @@ class Scenario:
             ("vehicle", Vehicle),
             ("initial_state", InitialState),
             ("target", TargetOrbit),
+            ("dispersions", Dispersions),
         ):
             if not isinstance(getattr(self, field), kind):
                 raise ValueError(
@@ -210,6 +215,27 @@ class Scenario:
 
 def _deg(value: float) -> float:
     return math.radians(value)
+
+
+# Staging dispersions for the ascent presets (our choice, typical of a guided first stage at
+# separation): 1-sigma 100 m radial, 300 m along-track, 100 m cross-track; 1 m/s radial and
+# along-track, 0.5 m/s cross-track; thrust 1 %; pointing 0.1 deg in pitch and yaw.
+_ASCENT_DISPERSIONS = Dispersions.from_sigmas(
+    position_sigma_m=(100.0, 300.0, 100.0),
+    velocity_sigma_m_s=(1.0, 1.0, 0.5),
+    thrust_sigma_fraction=0.01,
+    pitch_sigma_rad=_deg(0.1),
+    yaw_sigma_rad=_deg(0.1),
+)
+# Lunar approach (our choice; the report gives no numbers): 1 km per axis and 0.5 m/s per axis
+# (a 1970s Earth-based orbit determination of the approach), thrust 1 %, pointing 0.2 deg.
+_LOI_DISPERSIONS = Dispersions.from_sigmas(
+    position_sigma_m=(1000.0, 1000.0, 1000.0),
+    velocity_sigma_m_s=(0.5, 0.5, 0.5),
+    thrust_sigma_fraction=0.01,
+    pitch_sigma_rad=_deg(0.2),
+    yaw_sigma_rad=_deg(0.2),
+)
 
 
 # --- Falcon 9 (Full Thrust / Block 5) second stage ------------------------------------------
@@ -317,6 +343,7 @@ SCENARIOS: dict[str, Scenario] = {
             vehicle=_F9_VEHICLE,
             initial_state=_F9_STAGING,
             target=TargetOrbit(periapsis_altitude_m=200e3, apoapsis_altitude_m=200e3),
+            dispersions=_ASCENT_DISPERSIONS,
         ),
         Scenario(
             name="falcon9-200x400",
@@ -326,6 +353,7 @@ SCENARIOS: dict[str, Scenario] = {
             vehicle=_F9_VEHICLE,
             initial_state=_F9_STAGING,
             target=TargetOrbit(periapsis_altitude_m=200e3, apoapsis_altitude_m=400e3),
+            dispersions=_ASCENT_DISPERSIONS,
         ),
         Scenario(
             name="centaur-leo185",
@@ -335,6 +363,7 @@ SCENARIOS: dict[str, Scenario] = {
             vehicle=_CENTAUR_VEHICLE,
             initial_state=_CENTAUR_STAGING,
             target=TargetOrbit(periapsis_altitude_m=185e3, apoapsis_altitude_m=185e3),
+            dispersions=_ASCENT_DISPERSIONS,
         ),
         Scenario(
             name="sivb-parking185",
@@ -344,6 +373,7 @@ SCENARIOS: dict[str, Scenario] = {
             vehicle=_SIVB_VEHICLE,
             initial_state=_SIVB_STAGING,
             target=TargetOrbit(periapsis_altitude_m=185e3, apoapsis_altitude_m=185e3),
+            dispersions=_ASCENT_DISPERSIONS,
         ),
         Scenario(
             name="loi-tmx66180",
@@ -358,6 +388,7 @@ SCENARIOS: dict[str, Scenario] = {
                 apoapsis_altitude_m=_LOI_RCA_M - MOON.radius_m,
                 inclination_rad=_LOI_INCLINATION_RAD,
             ),
+            dispersions=_LOI_DISPERSIONS,
         ),
     )
 }

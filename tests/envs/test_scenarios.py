@@ -164,4 +164,25 @@ def test_scenario_is_frozen():
 
 def test_scenario_type_checks():
     with pytest.raises(ValueError, match="vehicle"):
-        Scenario("x", "", EARTH, "f9", F9.initial_state, F9.target)  # type: ignore[arg-type]
+        Scenario("x", "", EARTH, "f9", F9.initial_state, F9.target, F9.dispersions)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="dispersions"):
+        dataclasses.replace(F9, dispersions=None)
+
+
+def test_dispersion_presets_and_validation():
+    from ascent_gym.envs.dispersions import Dispersions
+
+    d = F9.dispersions
+    assert np.sqrt(np.diag(d.state_covariance)).tolist() == [100.0, 300.0, 100.0, 1.0, 1.0, 0.5]
+    asym = [list(row) for row in d.state_covariance]
+    asym[0][1] = 5.0
+    with pytest.raises(ValueError, match="not symmetric positive semi-definite"):
+        Dispersions(tuple(map(tuple, asym)), 0.01, 0.0, 0.0)
+    indefinite = [[0.0] * 6 for _ in range(6)]
+    indefinite[0][0], indefinite[1][1], indefinite[0][1], indefinite[1][0] = 1.0, 1.0, 2.0, 2.0
+    with pytest.raises(ValueError, match="smallest eigenvalue"):
+        Dispersions(tuple(map(tuple, indefinite)), 0.01, 0.0, 0.0)
+    with pytest.raises(ValueError, match="6 x 6"):
+        Dispersions(((1.0,),), 0.01, 0.0, 0.0)
+    with pytest.raises(ValueError, match="thrust_sigma_fraction"):
+        dataclasses.replace(d, thrust_sigma_fraction=-0.1)
