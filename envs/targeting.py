@@ -564,14 +564,41 @@ def _dop853_segment(
     return CartesianState(*sol.y[:, -1]), float(sol.t[-1]), False
 
 
-def fly(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
-    """Coast to ``t0`` (exact Kepler), burn with the fixed direction, return the outcome."""
+def fly(
+    problem: TargetingProblem,
+    controls: np.ndarray,
+    *,
+    coast_state: CartesianState | None = None,
+    frame: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    thrust_factor: float = 1.0,
+    pointing_error_rad: tuple[float, float] = (0.0, 0.0),
+) -> FlownBurn:
+    """Coast to ``t0`` (exact Kepler), burn with the planned attitude, return the outcome.
+
+    The keyword arguments fly a dispersed sample with a nominal plan (Monte Carlo mode): another
+    coast state; the attitude frame of the *nominal* ignition state, so the commanded inertial
+    direction is the plan's and not re-derived from the dispersed state; a thrust factor (mass
+    flow scales with it); and pitch/yaw pointing errors added to the commanded angles.
+    """
     t0, pitch, yaw, pitch_rate = (float(c) for c in controls)
-    s0 = problem.coast_state
+    s0 = problem.coast_state if coast_state is None else coast_state
     r, v = kepler_propagate(np.array(s0[:3]), np.array(s0[3:6]), t0, problem.mu_m3_s2)
     ignition = CartesianState(*r, *v, s0[6])
-    frame = attitude_frame(r, v)
+    if frame is None:
+        frame = attitude_frame(r, v)
+    pitch += pointing_error_rad[0]
+    yaw += pointing_error_rad[1]
     direction = _direction(frame, pitch, yaw)
+    if thrust_factor != 1.0:
+        burn = problem.burn
+        problem = replace(
+            problem,
+            burn=replace(
+                burn,
+                thrust_n=burn.thrust_n * thrust_factor,
+                mass_flow_kg_s=burn.mass_flow_kg_s * thrust_factor,
+            ),
+        )
     try:
         final, duration, reason = _integrate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
     except (RuntimeError, ValueError) as err:
