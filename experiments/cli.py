@@ -4,6 +4,9 @@ Sub-commands (more arrive with later work):
 
 * ``ascent scenarios [--export NAME] [--format toml|json]``: list the presets, or print one as a
   scenario file to start your own from.
+* ``ascent target loi|SCENARIO [--json F] [--monte-carlo N] [--seed K] [--plot F]``: the
+  finite-burn targeter: Table I of NASA TM-X-66180 reproduced, or an ascent scenario's ignition
+  plan, optionally with a Monte Carlo run of the plan (statistics and a histogram plot).
 * ``ascent demo [--scenario S]``: the quick-start job: the presets, then a nominal burn of the
   scenario (default: the built-in default) under a targeted linear pitch program, as a table.
 
@@ -20,23 +23,13 @@ from collections.abc import Sequence
 from ascent_gym.envs.orbits import planar_orbit
 from ascent_gym.envs.scenario_files import FORMATS, dumps_scenario, resolve_scenario
 from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.experiments.tables import format_table
 
 M_PER_KM = 1000.0
 
 
 def _km(value_m: float) -> float:
     return value_m / M_PER_KM
-
-
-def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """Render rows as a Markdown table with right-aligned columns."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    lines = [
-        "| " + " | ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) + " |" for r in cells
-    ]
-    lines.insert(1, "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|")
-    return "\n".join(lines)
 
 
 def scenarios_table() -> str:
@@ -150,6 +143,61 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_target(args: argparse.Namespace) -> int:
+    from ascent_gym.envs.ignition import plan_ignition
+    from ascent_gym.envs.monte_carlo import run_monte_carlo
+    from ascent_gym.experiments import loi, target_report
+    from ascent_gym.experiments.atomic import write_json_atomic
+    from ascent_gym.experiments.plots import plot_monte_carlo
+
+    if args.monte_carlo is not None and args.monte_carlo < 1:
+        raise ValueError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
+    data: dict[str, object]
+    if args.case == "loi":
+        scenario = SCENARIOS[loi.SCENARIO_NAME]
+        rows = loi.reproduce_table(integrator=args.integrator)
+        print(target_report.loi_table_text(rows))
+        data = {
+            "case": "loi",
+            "scenario": scenario.name,
+            "integrator": args.integrator,
+            "rows": rows,
+            "report": [r.__dict__ for r in loi.TABLE_I],
+        }
+        problem, solution = loi.nominal_solution(scenario.vehicle.burn_time_s)
+        title = f"LOI, {scenario.vehicle.burn_time_s:g} s burn"
+    else:
+        scenario = resolve_scenario(args.case)
+        plan = plan_ignition(scenario)
+        print(target_report.plan_text(scenario, plan))
+        problem, solution = plan.problem, plan.result
+        data = {
+            "case": scenario.name,
+            "ignition_time_s": plan.ignition_time_s,
+            "initial_pitch_rad": plan.initial_pitch_rad,
+            "pitch_rate_rad_s": plan.pitch_rate_rad_s,
+            "burn_time_s": plan.burn_time_s,
+            "iterations": solution.iterations,
+            "function_evaluations": solution.function_evaluations,
+        }
+        title = f"{scenario.name}, open-loop plan"
+    if args.monte_carlo:
+        mc = run_monte_carlo(problem, solution, scenario.dispersions, args.monte_carlo, args.seed)
+        print()
+        print(target_report.monte_carlo_text(mc, scenario.body.radius_m))
+        data["monte_carlo"] = target_report.monte_carlo_json(mc)
+        plot_path = (
+            args.plot
+            or f"results/target-{args.case if args.case == 'loi' else scenario.name}-mc.png"
+        )
+        plot_monte_carlo(mc, plot_path, title, scenario.body.radius_m)
+        print(f"\nplot written to {plot_path}")
+    if args.json:
+        write_json_atomic(args.json, data)
+        print(f"JSON written to {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ascent``."""
     parser = argparse.ArgumentParser(
@@ -162,6 +210,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--format", choices=FORMATS, default="toml", help="file format for --export")
     p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser(
+        "target", help="finite-burn targeter: 'loi' (NASA TM-X-66180 Table I) or a scenario's plan"
+    )
+    p.add_argument("case", help="'loi', or an ascent preset name or scenario file")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--monte-carlo", type=int, metavar="N", help="fly N dispersed samples")
+    p.add_argument("--seed", type=int, default=0, help="base seed of the Monte Carlo run")
+    p.add_argument("--plot", metavar="FILE", help="Monte Carlo plot path (PNG)")
+    p.add_argument(
+        "--integrator",
+        choices=("rk4", "dop853"),
+        default="rk4",
+        help="integrator through the burn (loi)",
+    )
+    p.set_defaults(func=_cmd_target)
     p = sub.add_parser("demo", help="the quick-start job on the default scenario")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
     p.set_defaults(func=_cmd_demo)

@@ -26,17 +26,20 @@ ascent burn (S-IVB first burn to a 185 km parking orbit, cutoff rule, free pitch
 
 Integrations are counted by a wrapper around the residual function that counts every call,
 finite-difference probes included; for MINMAX, by wrapping ``targeting.fly`` for the duration of
-the solve (cross-checked against ``function_evaluations``). The wrapper also tracks the best
-``J`` seen, and the key figure, ``to J*``, is the number of integrations after which a solver
-has first evaluated a point with ``J <= J*``, where ``J*`` is MINMAX's final ``J`` (for MINMAX
-itself: when it first evaluated its final point, before the integrations it spends confirming
-that it has stopped). Residuals are reported in natural units (inclination in deg, radii and
-semi-major axis in m, and the eccentricity ``e`` for ``min_eccentricity``), with the ignition-time
-shift from the guess (``t0`` is weakly observable from (i, RCA, e)), the final pitch and the wall
-time of the solve (one run each: timings are indicative).
+the solve (cross-checked against ``function_evaluations``) and replaying the recorded controls
+through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the best ``J``
+seen; the key figure, ``to J*``, is the number of integrations after which a solver has first
+evaluated a point with ``J <= J*`` (to 1e-9 relative), ``J*`` being MINMAX's final ``J``. For
+MINMAX itself that is when it first evaluated its final point (or a probe as good), before the
+integrations it spends confirming that it has stopped. ``to met`` is the same count for the
+first point that meets every constraint tolerance (objectives have none). Residuals are in
+natural units (inclination in deg, radii and semi-major axis in m, and the achieved eccentricity
+``e`` for ``min_eccentricity``), with the ignition-time shift from the guess (``t0`` is weakly
+observable from (i, RCA, e)), the final pitch and the wall time of the solve (one run each:
+timings are indicative).
 
 Run: ``python -m ascent_gym.experiments.benchmarks.targeting_solvers [--no-ascent]``
-(about 10 s on a laptop core).
+(under 10 s on one core).
 """
 
 from __future__ import annotations
@@ -45,11 +48,11 @@ import argparse
 import contextlib
 import math
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import OptimizeResult, least_squares
 
 from ascent_gym.envs import targeting
 from ascent_gym.envs.scenarios import SCENARIOS
@@ -65,6 +68,9 @@ from ascent_gym.experiments.loi import DURATIONS_S, loi_problem
 #: Weighted residual returned, per row, for an infeasible trajectory: far above any ``J`` a
 #: feasible point of these problems has (the worst guess has ``J`` ~ 4e8, this gives ~ 1e12).
 INFEASIBLE_RESIDUAL = 1e6
+#: ``J <= J* (1 + REACH_RTOL)`` counts as reaching ``J*``: MINMAX's ``J`` and the same point's
+#: squared residual norm differ in the last bits, which would otherwise decide the comparison.
+REACH_RTOL = 1e-9
 #: Table I rows, on which the targets are stated.
 TABLE_I_DURATIONS_S = (5.0, 20.0, 60.0)
 #: Target: MINMAX converges within this many integrations on each Table I row.
@@ -146,6 +152,8 @@ class Run:
     to_reference : int or None
         Integrations until a point with ``J <= J*`` (MINMAX's final ``J``) was first evaluated;
         None if never, or (MINMAX) if the count could not be taken.
+    to_met : int or None
+        Integrations until a point meeting every tolerance was first evaluated; None if never.
     performance_index : float
         Final ``J``.
     residuals : dict
@@ -168,6 +176,7 @@ class Run:
     iterations_inferred: bool
     integrations: int
     to_reference: int | None
+    to_met: int | None
     performance_index: float
     residuals: dict[str, float]
     t0_shift_s: float
@@ -270,7 +279,8 @@ class CountingResiduals:
     problem : TargetingProblem
         The problem.
     reference_j : float
-        ``J*``: the call count at which ``J <= J*`` is first seen is kept in ``first_reach``.
+        ``J*``: the call count at which ``J <= J*`` is first seen is kept in ``first_reach``;
+        the count at which every tolerance is first met, in ``first_met``.
     """
 
     def __init__(self, problem: TargetingProblem, reference_j: float) -> None:
@@ -281,6 +291,7 @@ class CountingResiduals:
         self.infeasible = 0
         self.best_j = math.inf
         self.first_reach: int | None = None
+        self.first_met: int | None = None
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Weighted residuals at free controls ``x`` (one trajectory integration)."""
@@ -292,9 +303,17 @@ class CountingResiduals:
         f = self.sqrt_w * rho
         j = float(f @ f)
         self.best_j = min(self.best_j, j)
-        if self.first_reach is None and j <= self.reference_j:
+        if self.first_reach is None and j <= self.reference_j * (1.0 + REACH_RTOL):
             self.first_reach = self.calls
+        if self.first_met is None and tolerances_met(self.problem, rho):
+            self.first_met = self.calls
         return f
+
+
+def tolerances_met(problem: TargetingProblem, rho: np.ndarray) -> bool:
+    """Whether every constraint with a tolerance is within it (objectives have none)."""
+    rows = [c for c in problem.constraints for _ in range(c.rows)]
+    return all(c.is_objective or abs(r) <= c.scale for c, r in zip(rows, rho, strict=True))
 
 
 def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[dict, bool]:
@@ -306,17 +325,15 @@ def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[
     if rho is None:
         return {c.name: math.nan for c in problem.constraints}, False
     out: dict[str, float] = {}
-    met = True
     k = 0
     for c in problem.constraints:
         rows = rho[k : k + c.rows]
         k += c.rows
         if c.name == "min_eccentricity":
             out[c.name] = float(math.hypot(*rows))
-            continue
-        met = met and abs(float(rows[0])) <= c.scale
-        out[c.name] = math.degrees(rows[0]) if c.name.endswith("_rad") else float(rows[0])
-    return out, met
+        else:
+            out[c.name] = math.degrees(rows[0]) if c.name.endswith("_rad") else float(rows[0])
+    return out, tolerances_met(problem, rho)
 
 
 @contextlib.contextmanager
@@ -340,19 +357,35 @@ def _shorten(reason: str) -> str:
     return reason.replace("constraints met", "met").replace("objective stationary", "stationary")
 
 
+def _timed(solve: Callable[[], object], repeats: int) -> tuple[object, float]:
+    """The first call's result and the best wall time of ``repeats`` calls."""
+    best, first = math.inf, None
+    for k in range(max(1, repeats)):
+        start = time.perf_counter()
+        out = solve()
+        best = min(best, time.perf_counter() - start)
+        first = out if k == 0 else first
+    return first, best
+
+
 def run_minmax(
-    problem: TargetingProblem, settings: MinmaxSettings | None = None
+    problem: TargetingProblem, settings: MinmaxSettings | None = None, repeats: int = 1
 ) -> tuple[Run, TargetingResult]:
-    """Solve with MINMAX; the run and the full result."""
+    """Solve with MINMAX; the run and the full result (wall time: best of ``repeats``)."""
     with _counting_fly() as calls:
         start = time.perf_counter()
         res = targeting.solve(problem, settings)
         wall = time.perf_counter() - start
+    if repeats > 1:
+        wall = min(wall, _timed(lambda: targeting.solve(problem, settings), repeats - 1)[1])
     y = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad, res.pitch_rate_rad_s])
-    # First evaluation of the final point (None if the count is not MINMAX's own).
-    to_ref = None
+    # Replay MINMAX's evaluations through the counter (uncounted, untimed) for "to J*" and
+    # "to met"; skipped if the recorded calls are not MINMAX's own count.
+    replay = CountingResiduals(problem, res.performance_index)
     if len(calls) == res.function_evaluations:
-        to_ref = next((k + 1 for k, c in enumerate(calls) if np.array_equal(c, y)), None)
+        free = free_indices(problem)
+        for c in calls:
+            replay(c[free])
     resid, met = natural_residuals(problem, y)
     run = Run(
         label="MINMAX (targeting.solve)",
@@ -362,7 +395,8 @@ def run_minmax(
         iterations=res.iterations,
         iterations_inferred=False,
         integrations=res.function_evaluations,
-        to_reference=to_ref,
+        to_reference=replay.first_reach,
+        to_met=replay.first_met,
         performance_index=res.performance_index,
         residuals=resid,
         t0_shift_s=res.ignition_time_s - problem.ignition_guess_s,
@@ -385,28 +419,39 @@ def applicability(problem: TargetingProblem, variant: Variant) -> str:
     """'' if ``variant`` applies to ``problem``, else why not."""
     if variant.method != "lm":
         return ""
+    why = []
     lo, hi = _bounds(problem)
     if np.isfinite(lo).any() or np.isfinite(hi).any():
-        return "lm takes no bounds"
+        why.append("lm takes no bounds (t0 is bounded)")
     if len(targeting.residual_weights(problem)) < len(problem.free):
-        return "lm needs residuals >= unknowns"
-    return ""
+        why.append("lm needs at least as many residuals as unknowns")
+    return "; ".join(why)
 
 
-def run_least_squares(problem: TargetingProblem, variant: Variant, reference_j: float) -> Run:
-    """Solve with one ``least_squares`` variant, counting integrations against ``J*``."""
-    fun = CountingResiduals(problem, reference_j)
+def run_least_squares(
+    problem: TargetingProblem, variant: Variant, reference_j: float, repeats: int = 1
+) -> Run:
+    """Solve with one ``least_squares`` variant, counting integrations against ``J*``.
+
+    The counts are those of the first solve; the wall time is the best of ``repeats``.
+    """
+    counters: list[CountingResiduals] = []
     free = free_indices(problem)
-    start = time.perf_counter()
-    res = least_squares(
-        fun,
-        problem.guess[free].astype(float),
-        jac=variant.jac,
-        bounds=_bounds(problem),
-        method=variant.method,
-        x_scale=variant.x_scale,
-    )
-    wall = time.perf_counter() - start
+
+    def solve() -> OptimizeResult:
+        counters.append(CountingResiduals(problem, reference_j))
+        return least_squares(
+            counters[-1],
+            problem.guess[free].astype(float),
+            jac=variant.jac,
+            bounds=_bounds(problem),
+            method=variant.method,
+            x_scale=variant.x_scale,
+        )
+
+    res, wall = _timed(solve, repeats)
+    assert isinstance(res, OptimizeResult)
+    fun = counters[0]
     probes = len(free) * (2 if variant.jac == "3-point" else 1)
     inferred = res.njev is None
     iterations = (fun.calls - res.nfev) // probes if inferred else int(res.njev)
@@ -421,6 +466,7 @@ def run_least_squares(problem: TargetingProblem, variant: Variant, reference_j: 
         iterations_inferred=inferred,
         integrations=fun.calls,
         to_reference=fun.first_reach,
+        to_met=fun.first_met,
         performance_index=float(res.fun @ res.fun),
         residuals=resid,
         t0_shift_s=float(y[0] - problem.ignition_guess_s),
@@ -435,18 +481,22 @@ def benchmark_case(
     problem: TargetingProblem,
     settings: MinmaxSettings | None = None,
     variants: Sequence[Variant] = VARIANTS,
+    repeats: int = 1,
 ) -> Case:
-    """MINMAX, then every applicable ``least_squares`` variant, on one problem."""
+    """MINMAX, then every applicable ``least_squares`` variant, on one problem.
+
+    Wall times are the best of ``repeats`` solves.
+    """
     f0 = weighted_residuals(problem, problem.guess)
     case = Case(name, problem, float(f0 @ f0))
-    minmax, _ = run_minmax(problem, settings)
+    minmax, _ = run_minmax(problem, settings, repeats)
     case.runs.append(minmax)
     for v in variants:
         why = applicability(problem, v)
         if why:
             case.skipped.append(f"{v.label}: {why}")
         else:
-            case.runs.append(run_least_squares(problem, v, minmax.performance_index))
+            case.runs.append(run_least_squares(problem, v, minmax.performance_index, repeats))
     return case
 
 
@@ -455,7 +505,7 @@ def format_case(case: Case) -> str:
     names = [c.name for c in case.problem.constraints]
     head = (
         f"{'solver':<26} {'conv':>4} {'met':>3} {'stop':<16} {'iter':>4} {'integ':>5} "
-        f"{'to J*':>5} {'J':>13} "
+        f"{'to J*':>5} {'to met':>6} {'J':>13} "
         + " ".join(f"{_LABELS.get(n, n):>10}" for n in names)
         + f" {'dt0 s':>9} {'pitch deg':>10} {'wall ms':>8}"
     )
@@ -468,11 +518,12 @@ def format_case(case: Case) -> str:
     ]
     for r in case.runs:
         it = f"~{r.iterations}" if r.iterations_inferred else str(r.iterations)
-        reach = "never" if r.to_reference is None else str(r.to_reference)
+        reach = _reach(r)
+        to_met = "never" if r.to_met is None else str(r.to_met)
         vals = " ".join(_fmt_residual(n, r.residuals[n]) for n in names)
         lines.append(
             f"{r.label:<26} {_yn(r.converged):>4} {_yn(r.met):>3} {r.stop[:16]:<16} {it:>4} "
-            f"{r.integrations:>5} {reach:>5} {r.performance_index:>13.8g} {vals} "
+            f"{r.integrations:>5} {reach:>5} {to_met:>6} {r.performance_index:>13.8g} {vals} "
             f"{r.t0_shift_s:>+9.4f} {r.pitch_deg:>10.4f} {1e3 * r.wall_s:>8.1f}"
         )
     lines += [f"   n/a  {s}" for s in case.skipped]
@@ -594,6 +645,13 @@ def _case_verdict(c: Case) -> str:
             s += f", fastest {best.label} at {best.to_reference}"
             s += f" (stops at {best.integrations})"
         parts.append(s + ".")
+    met = [r for r in _least_squares_runs(c) if r.to_met is not None]
+    if met:
+        best = min(met, key=lambda r: r.to_met or 0)
+        parts.append(
+            f" Tolerances first met: MINMAX at {m.to_met}, least_squares fastest at "
+            f"{best.to_met} ({best.label})."
+        )
     lower = _lower(c)
     if lower:
         best = min(lower, key=lambda r: r.performance_index)
@@ -622,11 +680,18 @@ def _case_verdict(c: Case) -> str:
     return "".join(parts)
 
 
-def run_all(durations: Sequence[float] = DURATIONS_S, ascent: bool = True) -> list[Case]:
+def run_all(
+    durations: Sequence[float] = DURATIONS_S, ascent: bool = True, repeats: int = 1
+) -> list[Case]:
     """Every case: the insertion rows, then (optionally) the ascent."""
-    cases = [benchmark_case(_loi_name(d), loi_problem(d)) for d in durations]
+    targeting.residuals(loi_problem(5.0), loi_problem(5.0).guess)  # warm-up, untimed
+    cases = [benchmark_case(_loi_name(d), loi_problem(d), repeats=repeats) for d in durations]
     if ascent:
-        cases.append(benchmark_case("ascent sivb-parking185", ascent_problem(), ASCENT_SETTINGS))
+        cases.append(
+            benchmark_case(
+                "ascent sivb-parking185", ascent_problem(), ASCENT_SETTINGS, repeats=repeats
+            )
+        )
     return cases
 
 
@@ -637,15 +702,17 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--durations", type=float, nargs="+", default=list(DURATIONS_S), help="LOI burns, s"
     )
     parser.add_argument("--no-ascent", action="store_true", help="skip the ascent problem")
+    parser.add_argument("--repeats", type=int, default=3, help="wall time: best of N solves")
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    cases = run_all(args.durations, ascent=not args.no_ascent)
+    cases = run_all(args.durations, ascent=not args.no_ascent, repeats=args.repeats)
     print(
-        "MINMAX vs scipy.optimize.least_squares, same model and weights; 'integ' counts every "
-        "trajectory integration (finite-difference probes included); 'to J*' is the count at "
-        "which J <= MINMAX's final J was first evaluated; 'iter' is MINMAX steps or njev "
-        "(~: inferred for lm); 'conv' the solver's own verdict, 'met' all tolerances met; "
-        "2pt/3pt: forward/central differences.\n"
+        "MINMAX vs scipy.optimize.least_squares, same model and weights.\n"
+        "integ: trajectory integrations, finite-difference probes included; to J*: "
+        "integrations until J <= MINMAX's final J was first evaluated; to met: until every "
+        "tolerance was first met;\niter: MINMAX steps or least_squares njev (~: inferred for "
+        "lm); conv: the solver's own verdict; met: every tolerance met at the end; 2pt/3pt: "
+        f"forward/central differences;\nwall: best of {args.repeats} solves.\n"
     )
     for c in cases:
         print(format_case(c))
