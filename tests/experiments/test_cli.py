@@ -51,7 +51,76 @@ def test_bad_usage_exits_2():
 
 
 def test_console_script_installed():
-    res = subprocess.run([sys.executable, "-m", "ascent_gym.experiments.cli", "scenarios"],
-                         capture_output=True, text=True, check=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "ascent_gym.experiments.cli", "scenarios"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert res.returncode == 0
     assert "loi-tmx66180" in res.stdout
+
+
+def test_target_loi_json_rows(tmp_path, capsys):
+    import json
+
+    path = tmp_path / "loi.json"
+    assert main(["target", "loi", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "Table I of NASA TM-X-66180" in out
+    data = json.loads(path.read_text())
+    keys = {
+        "burn_duration_s",
+        "inclination_deg",
+        "rca_km",
+        "eccentricity",
+        "pitch_deg",
+        "yaw_deg",
+        "iterations",
+        "function_evaluations",
+        "t0_shift_s",
+        "converged",
+    }
+    assert [row["burn_duration_s"] for row in data["rows"]] == [5.0, 20.0, 60.0, 900.0]
+    for row in data["rows"]:
+        assert keys <= set(row)
+        assert row["converged"] is True
+        assert abs(row["inclination_deg"] - 88.7) < 1e-3
+        assert abs(row["rca_km"] - 2428.88) < 0.01
+        assert row["function_evaluations"] <= 60
+    # The finite-burn loss grows with the burn duration.
+    losses = [row["gravity_loss_m_s"] for row in data["rows"]]
+    assert losses == sorted(losses) and losses[0] < 0.05 < 1.0 < losses[-1]
+
+
+def test_target_scenario_monte_carlo(tmp_path, capsys):
+    import json
+
+    path, plot = tmp_path / "plan.json", tmp_path / "mc.png"
+    args = [
+        "target",
+        "sivb-parking185",
+        "--monte-carlo",
+        "20",
+        "--seed",
+        "3",
+        "--json",
+        str(path),
+        "--plot",
+        str(plot),
+    ]
+    assert main(args) == 0
+    assert "Ignition plan of 'sivb-parking185'" in capsys.readouterr().out
+    data = json.loads(path.read_text())
+    assert data["monte_carlo"]["samples"] == 20
+    assert data["monte_carlo"]["base_seed"] == 3
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(args) == 0  # same seed, same statistics
+    again = json.loads(path.read_text())
+    assert again["monte_carlo"]["statistics"] == data["monte_carlo"]["statistics"]
+
+
+def test_target_rejects_bad_input(capsys):
+    assert main(["target", "loi", "--monte-carlo", "0"]) == 1
+    assert "--monte-carlo" in capsys.readouterr().err
+    assert main(["target", "nope"]) == 1
