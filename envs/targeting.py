@@ -34,15 +34,26 @@ zig-zag (tried: the 20 s case then needs 40+ iterations).
 
 Iteration (MINMAX)
 ------------------
-Each iteration forms the Jacobian ``G = dTheta/dy`` by central differences (step
-``cbrt(eps) * max(|y_k|, typical_k)``, scaling with the parameter) and takes the damped step
-``dy = (G^T W_a G + lambda W_b)^-1 G^T W_a (Theta_D - Theta)`` with
-``W_b = diag(1 / step_scale_k^2)``, first raising ``lambda`` until the step bound
-``dy^T W_b dy <= S0`` holds. A step is accepted only if the performance index
-``J = (Theta_D - Theta)^T W_a (Theta_D - Theta)`` decreases; then ``lambda`` is divided by 10,
-otherwise multiplied by 10 and the step retried. It stops when every constraint with a tolerance
-is met and the last step changed ``J`` by less than ``stationary_rtol`` (or, without a
-``min_eccentricity`` term, as soon as every constraint is met), or when it cannot make progress.
+The Jacobian ``G = dTheta/dy`` is formed by central differences (step
+``cbrt(eps) * max(|y_k|, typical_k)``, scaling with the parameter) and the damped step is
+``dy = (G^T W_a G + lambda W_b)^-1 G^T W_a (Theta_D - Theta)`` with ``W_b = diag(1 /
+step_scale_k^2)``, ``lambda`` first raised until the step bound ``dy^T W_b dy <= S0`` holds. A step
+is accepted only if the performance index ``J = (Theta_D - Theta)^T W_a (Theta_D - Theta)``
+decreases; then ``lambda`` is divided by 10, otherwise multiplied by 10 and the step retried.
+
+Two additions to the report's scheme, both measured on Table I
+(``experiments/benchmarks/targeting_solvers.py``):
+
+* Between central-difference Jacobians, ``G`` is updated by Broyden's rank-one formula from each
+  accepted step (``MinmaxSettings.jacobian_update="broyden"``, the default; ``"none"`` is the
+  plain scheme). A fresh central-difference Jacobian is formed when a step with an updated one
+  fails, and always to confirm convergence. Integrations per Table I row: 25/25/28/36 instead
+  of 28/35/42/70 for 5/20/60/900 s.
+* Convergence: every constraint with a tolerance is met and the decrease of ``J`` that the
+  linear model promises within the step bound (at the least damping) is below
+  ``max(stationary_rtol J, stationary_atol)``; without an objective, meeting the tolerances is
+  enough. Judging it at the current ``lambda`` instead stopped the 900 s row 7 % above its
+  minimum.
 """
 
 from __future__ import annotations
@@ -76,6 +87,7 @@ INTEGRATORS = ("rk4", "dop853")
 #: null, so weighting it up leaves the minimiser in place but linearises RCA: on Table I this
 #: cut the iterations from 7-40 to 3-5 (measured, tests/envs/test_targeting.py).
 TRANSVERSE_WEIGHT = 100.0
+_LAMBDA_FLOOR = 1e-12
 
 _Value = Callable[["FlownBurn", ClassicalElements, np.ndarray, np.ndarray, float], float]
 
@@ -234,18 +246,20 @@ class MinmaxSettings:
 
     ``step_scales`` are the ``W_b`` scales of (ignition time [s], pitch [rad], yaw [rad],
     pitch rate [rad/s]); ``bound`` is ``S0``: with ``S0 = 1`` no step moves a parameter by more
-    than its scale. The ignition-time scale of 1 s keeps ``t0``, which (i, RCA, e) observe only
-    weakly, near its guess, as in the report; larger scales let the first steps wander along
-    the weak valley (tried: 3 s and 20 s need 40+ iterations on some Table I rows).
+    than its scale. (i, RCA, e) observe the ignition time only weakly, and the 60 s Table I row
+    has a second minimum 18 s earlier (RCA off by 370 m): a 20 s scale lets the first steps
+    fall into it, 1 s crawls (the 900 s row needs 168 integrations); 3-10 s work on every row
+    (measured), and 10 s is the default.
     """
 
-    step_scales: tuple[float, float, float, float] = (1.0, 0.1, 0.1, 1e-3)
+    step_scales: tuple[float, float, float, float] = (10.0, 0.1, 0.1, 1e-3)
     bound: float = 1.0
     initial_lambda: float = 1e-3
     lambda_up: float = 10.0
     lambda_down: float = 0.1
     max_iterations: int = 40
     max_function_evaluations: int = 400
+    jacobian_update: str = "broyden"
     stationary_rtol: float = 1e-3
     stationary_atol: float = 1e-4
     jacobian_typical: tuple[float, float, float, float] = (100.0, 1.0, 1.0, 1e-3)
@@ -748,10 +762,10 @@ def solve(
             tuple(history),
         )
     eps3 = np.finfo(float).eps ** (1.0 / 3.0)
-    while iterations < settings.max_iterations:
-        # Central-difference Jacobian of the residual; dTheta/dy = -drho/dy.
+
+    def jacobian(y: np.ndarray) -> np.ndarray | None:
+        """Central differences of Theta (= -rho); None if a probe is infeasible."""
         g = np.empty((len(rho), len(free)))
-        ok = True
         for j, k in enumerate(free):
             h = eps3 * max(abs(y[k]), typical[j])
             yp, ym = y.copy(), y.copy()
@@ -763,25 +777,51 @@ def solve(
             _, _, rp = model(yp)
             _, _, rm = model(ym)
             if rp is None or rm is None:
-                ok = False
-                break
+                return None
             g[:, j] = -(rp - rm) / (yp[k] - ym[k])
-        if not ok:
-            reason = "infeasible trajectory inside the finite-difference step"
-            break
+        return g
+
+    def bounded_step(g: np.ndarray, lam: float) -> tuple[np.ndarray, float]:
+        """Damped step, with lambda raised until ``dy^T W_b dy <= S0``."""
         a = g.T @ w_a @ g
         b = g.T @ w_a @ rho
+
+        def solve_damped(lam: float) -> np.ndarray:
+            # lstsq: the minimum-norm step if an undamped system is singular (a control that
+            # does not act on any residual, e.g. yaw in a planar problem).
+            return np.linalg.lstsq(a + lam * w_b, b, rcond=None)[0]
+
+        dy = solve_damped(lam)
+        while float(dy @ w_b @ dy) > settings.bound:
+            lam = max(lam * settings.lambda_up, _LAMBDA_FLOOR)
+            dy = solve_damped(lam)
+        return dy, lam
+
+    g: np.ndarray | None = None
+    fresh = False
+    while iterations < settings.max_iterations:
+        if g is None:
+            g = jacobian(y)
+            fresh = True
+            if g is None:
+                reason = "infeasible trajectory inside the finite-difference step"
+                break
+        # Stationarity: the best decrease the linear model promises within the step bound
+        # (the least damping allowed), not at the current lambda, which may still be large
+        # from far-away early steps and would promise too little. A Broyden-updated Jacobian
+        # only suggests it; a fresh central-difference one must confirm it.
+        dy_best, _ = bounded_step(g, _LAMBDA_FLOOR)
+        promised = psi - float((rho - g @ dy_best) @ w_a @ (rho - g @ dy_best))
+        if met(rho) and promised <= max(settings.stationary_rtol * psi, settings.stationary_atol):
+            if fresh:
+                converged = True
+                reason = "constraints met" + ("; objective stationary" if objectives else "")
+                break
+            g = None
+            continue
         accepted = False
         while nfev < settings.max_function_evaluations:
-            dy = np.linalg.solve(a + lam * w_b, b)
-            while float(dy @ w_b @ dy) > settings.bound:
-                lam = max(lam * settings.lambda_up, 1e-12)
-                dy = np.linalg.solve(a + lam * w_b, b)
-            predicted = psi - float((rho - g @ dy) @ w_a @ (rho - g @ dy))
-            if met(rho) and predicted <= max(
-                settings.stationary_rtol * psi, settings.stationary_atol
-            ):
-                break
+            dy, lam = bounded_step(g, lam)
             y_try = y.copy()
             y_try[free] += dy
             y_try[0] = min(
@@ -789,14 +829,18 @@ def solve(
             )
             flown_t, achieved_t, rho_t = model(y_try)
             psi_t = float(rho_t @ w_a @ rho_t) if rho_t is not None else math.inf
-
             if psi_t < psi:
                 accepted = True
                 break
+            if not fresh:
+                break  # a stale Jacobian may be why: refresh it before damping harder
             lam *= settings.lambda_up
             if lam > 1e16:
                 break
         if not accepted:
+            if not fresh and nfev < settings.max_function_evaluations:
+                g = None
+                continue
             converged = met(rho)
             if converged:
                 reason = "constraints met; objective stationary"
@@ -806,18 +850,23 @@ def solve(
                 reason = "no step decreases the performance index"
             break
         iterations += 1
-        decrease = (psi - psi_t) / psi if psi > 0 else 0.0
-        psi_before = psi
+        step = (y_try - y)[free]
+        if settings.jacobian_update == "broyden" and float(step @ step) > 0.0:
+            # Broyden's rank-one update of dTheta/dy from the step just taken (no integration).
+            assert rho_t is not None
+            g = g - np.outer((rho_t - rho) + g @ step, step) / float(step @ step)
+            fresh = False
+        else:
+            g = None
         y, flown, achieved, rho, psi = y_try, flown_t, achieved_t, rho_t, psi_t
         history.append((*y, psi))
-        lam = max(lam * settings.lambda_down, 1e-12)
-        if met(rho) and (
-            not objectives
-            or decrease < settings.stationary_rtol
-            or psi_before - psi < settings.stationary_atol
-        ):
+        lam = max(lam * settings.lambda_down, _LAMBDA_FLOOR)
+        # Without an objective, meeting every tolerance is the solution. With one, stationarity
+        # is judged at the next iteration from the promised decrease: an accepted step's own
+        # decrease can be small merely because lambda was still large.
+        if met(rho) and not objectives:
             converged = True
-            reason = "constraints met" + ("; objective stationary" if objectives else "")
+            reason = "constraints met"
             break
         if nfev >= settings.max_function_evaluations:
             reason = "maximum function evaluations reached"
