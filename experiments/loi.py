@@ -151,7 +151,13 @@ def loi_problem(
 
 
 def exact_budget_dv_m_s(burn_duration_s: float, settings: MinmaxSettings | None = None) -> float:
-    """Ideal delta-v at which the targeted burn reaches e = 0 (radial e-component sign change)."""
+    """Ideal delta-v at which the targeted burn reaches e = 0 (radial e-component sign change).
+
+    Raises
+    ------
+    RuntimeError
+        If no sign change is found within 64 m/s above the speed-difference budget.
+    """
     base = speed_difference_dv_m_s()
 
     def radial_e(dv: float) -> float:
@@ -161,7 +167,16 @@ def exact_budget_dv_m_s(burn_duration_s: float, settings: MinmaxSettings | None 
             np.array(fs[:3]), np.array(fs[3:6]), _scenario().body.mu_m3_s2
         )[0]
 
-    return brentq(radial_e, base - 5.0, base + 60.0, xtol=1e-4)
+    # A short budget leaves the orbit too fast (e_r > 0, burnout at periapsis). Step up from the
+    # speed-difference budget to bracket the sign change; past it, over-braking solutions are
+    # far from the guess and need not converge, so the bracket stays as tight as possible.
+    low, f_low = base, radial_e(base)
+    for extra in (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0):
+        high = base + extra
+        if radial_e(high) < 0.0 <= f_low:
+            return brentq(radial_e, low, high, xtol=1e-4)
+        low = high
+    raise RuntimeError(f"no exact delta-v budget found within 64 m/s of {base:.3f} m/s")
 
 
 def table_row(
