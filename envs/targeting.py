@@ -87,6 +87,11 @@ INTEGRATORS = ("rk4", "dop853")
 #: null, so weighting it up leaves the minimiser in place but linearises RCA: on Table I this
 #: cut the iterations from 7-40 to 3-5 (measured, tests/envs/test_targeting.py).
 TRANSVERSE_WEIGHT = 100.0
+#: Above this share of the weighted index from the extra transverse weight, the two indices
+#: disagree at the first-stage solution and :func:`solve` continues with the true one. On
+#: Table I the share is 2e-4 / 7e-5 / 1e-3 (5/20/60 s, no second stage needed) and 2e-2 for the
+#: 900 s burn, whose second stage moves t0 by 32 s and lowers e from 0.0141 to 0.0120.
+TRANSVERSE_SHARE_LIMIT = 1e-2
 _LAMBDA_FLOOR = 1e-12
 
 _Value = Callable[["FlownBurn", ClassicalElements, np.ndarray, np.ndarray, float], float]
@@ -204,6 +209,8 @@ class Constraint:
         d = self.target - achieved
         if _CONSTRAINTS[self.name][1]:
             d = math.remainder(d, 2.0 * math.pi)
+            if d <= -math.pi:  # remainder gives -pi for an odd multiple; keep (-pi, pi]
+                d += 2.0 * math.pi
         return d
 
 
@@ -327,13 +334,15 @@ class TargetingProblem:
                 f"TargetingProblem.ignition_guess_s = {self.ignition_guess_s!r} is "
                 f"outside ignition_bounds_s = {self.ignition_bounds_s!r}"
             )
-        if self.burn.duration_s is not None:
-            mass = self.coast_state[6]
-            if self.burn.mass_flow_kg_s * self.burn.duration_s >= mass:
-                raise ValueError(
-                    "Burn uses more mass than the vehicle has: "
-                    f"{self.burn.mass_flow_kg_s * self.burn.duration_s} kg >= {mass} kg"
-                )
+        longest = (
+            self.burn.duration_s if self.burn.duration_s is not None else self.burn.max_duration_s
+        )
+        mass = self.coast_state[6]
+        if math.isfinite(longest) and self.burn.mass_flow_kg_s * longest >= mass:
+            raise ValueError(
+                "Burn uses more mass than the vehicle has: "
+                f"{self.burn.mass_flow_kg_s * longest} kg >= {mass} kg"
+            )
 
     @property
     def guess(self) -> np.ndarray:
@@ -353,7 +362,7 @@ class FlownBurn:
     """One trajectory integration: coast to ``t0``, burn, achieved orbit."""
 
     ignition_state: CartesianState
-    direction: np.ndarray
+    direction: np.ndarray = field(compare=False)
     pitch_rate_rad_s: float
     final_state: CartesianState
     burn_duration_s: float
@@ -396,7 +405,7 @@ class TargetingResult:
     pitch_rad: float
     yaw_rad: float
     pitch_rate_rad_s: float
-    direction: np.ndarray
+    direction: np.ndarray = field(compare=False)
     flown: FlownBurn
     achieved: dict[str, float]
     residuals: dict[str, float]
@@ -502,8 +511,10 @@ def _integrate_burn(
         substeps=1,
         cutoff=burn.cutoff,
     )
-    while elapsed < burn.max_duration_s:
-        step = min(dt, burn.max_duration_s - elapsed)
+    # The vehicle's whole mass bounds any burn: never integrate to (or past) zero mass.
+    limit = min(burn.max_duration_s, 0.999 * start[6] / burn.mass_flow_kg_s)
+    while elapsed < limit:
+        step = min(dt, limit - elapsed)
         d = direction_at(elapsed + 0.5 * step)
         if problem.integrator == "dop853":
             seg = _dop853_segment(problem, state, step, d, burn.cutoff)
@@ -611,11 +622,13 @@ def fly(
                 burn,
                 thrust_n=burn.thrust_n * thrust_factor,
                 mass_flow_kg_s=burn.mass_flow_kg_s * thrust_factor,
+                # The propellant load, not the nominal burn time, limits a cutoff-rule burn.
+                max_duration_s=burn.max_duration_s / thrust_factor,
             ),
         )
     try:
         final, duration, reason = _integrate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
-    except (RuntimeError, ValueError) as err:
+    except (RuntimeError, ValueError, ArithmeticError) as err:
         final, duration, reason = ignition, 0.0, f"integration failed: {err}"
     rf, vf = np.array(final[:3]), np.array(final[3:6])
     if not reason and float(np.linalg.norm(rf)) < problem.min_radius_m:
@@ -657,13 +670,18 @@ def _evaluate(problem: TargetingProblem, flown: FlownBurn) -> tuple[dict[str, fl
     return achieved, np.array(rows)
 
 
-def residual_weights(problem: TargetingProblem) -> np.ndarray:
-    """Diagonal of ``W_a``, one entry per residual row (``min_eccentricity`` has two)."""
+def residual_weights(problem: TargetingProblem, transverse_weight: float = 1.0) -> np.ndarray:
+    """Diagonal of ``W_a``, one entry per residual row (``min_eccentricity`` has two).
+
+    With the default ``transverse_weight = 1`` this defines the performance index ``J`` the
+    solution minimises; the first stage of :func:`solve` iterates with
+    :data:`TRANSVERSE_WEIGHT` instead.
+    """
     rows = [c for c in problem.constraints for _ in range(c.rows)]
     w = np.array([c.weight / c.scale**2 for c in rows])
     for k, c in enumerate(rows):
         if c.rows == 2 and k + 1 < len(rows) and rows[k + 1] is c:
-            w[k + 1] *= TRANSVERSE_WEIGHT
+            w[k + 1] *= transverse_weight
     return w
 
 
@@ -688,6 +706,12 @@ def solve(
 ) -> TargetingResult:
     """Run the MINMAX iteration on ``problem``.
 
+    With a ``min_eccentricity`` term it first iterates with the transverse eccentricity
+    component weighted by :data:`TRANSVERSE_WEIGHT` (which linearises an RCA constraint
+    quickly); if that weight still carries more than :data:`TRANSVERSE_SHARE_LIMIT` of the index
+    at the solution, it continues from there with the true, unweighted index, so the solution
+    minimises ``e`` itself. Counts and history cover both stages.
+
     Parameters
     ----------
     problem : TargetingProblem
@@ -704,11 +728,60 @@ def solve(
         The solution, or the best point with ``converged=False`` and the reason.
     """
     settings = settings or MinmaxSettings()
+    if not any(c.name == "min_eccentricity" for c in problem.constraints):
+        result = _iterate(problem, settings, problem.guess, 1.0)
+    else:
+        first = _iterate(problem, settings, problem.guess, TRANSVERSE_WEIGHT)
+        result = first
+        if first.converged and _transverse_share(problem, first) > TRANSVERSE_SHARE_LIMIT:
+            start = np.array(
+                [first.ignition_time_s, first.pitch_rad, first.yaw_rad, first.pitch_rate_rad_s]
+            )
+            second = _iterate(problem, settings, start, 1.0)
+            merged = replace(
+                second,
+                iterations=first.iterations + second.iterations,
+                function_evaluations=first.function_evaluations + second.function_evaluations,
+                history=first.history + second.history[1:],
+            )
+            result = (
+                merged
+                if second.converged
+                else replace(
+                    first, reason=f"{first.reason}; the unweighted stage failed: {second.reason}"
+                )
+            )
+    if result.flown.feasible and result.achieved:
+        # Report the true (unweighted) index whichever stage ended the iteration.
+        rho = _evaluate(problem, result.flown)[1]
+        result = replace(result, performance_index=float(rho @ (residual_weights(problem) * rho)))
+    return result.require_converged() if require_converged else result
+
+
+def _transverse_share(problem: TargetingProblem, result: TargetingResult) -> float:
+    """Fraction of the weighted ``J`` that the extra transverse weight contributes at ``result``."""
+    fs = result.flown.final_state
+    _, e_t = eccentricity_components(np.array(fs[:3]), np.array(fs[3:6]), problem.mu_m3_s2)
+    scale = next(
+        c.scale / math.sqrt(c.weight) for c in problem.constraints if c.name == "min_eccentricity"
+    )
+    extra = (TRANSVERSE_WEIGHT - 1.0) * (e_t / scale) ** 2
+    weighted = result.performance_index  # the first stage's own (weighted) index
+    return extra / weighted if weighted > 0 else 0.0
+
+
+def _iterate(
+    problem: TargetingProblem,
+    settings: MinmaxSettings,
+    start: np.ndarray,
+    transverse_weight: float,
+) -> TargetingResult:
+    """One MINMAX run from ``start`` (full control vector) with the given ``W_a``."""
     free = [CONTROL_NAMES.index(f) for f in problem.free]
     scales = np.array(settings.step_scales)[free]
     w_b = np.diag(1.0 / scales**2)
     row_of = [c for c in problem.constraints for _ in range(c.rows)]
-    w_a = np.diag(residual_weights(problem))
+    w_a = np.diag(residual_weights(problem, transverse_weight))
     typical = np.array(settings.jacobian_typical)[free]
     objectives = any(c.is_objective for c in problem.constraints)
     nfev = 0
@@ -725,7 +798,7 @@ def solve(
     def met(rho: np.ndarray) -> bool:
         return all(c.is_objective or abs(r) <= c.scale for c, r in zip(row_of, rho, strict=True))
 
-    y = problem.guess.astype(float)
+    y = np.array(start, dtype=float)
     flown, achieved, rho = model(y)
     if rho is None:
         return _result(
@@ -781,21 +854,44 @@ def solve(
             g[:, j] = -(rp - rm) / (yp[k] - ym[k])
         return g
 
+    lo, hi = problem.ignition_bounds_s
+
     def bounded_step(g: np.ndarray, lam: float) -> tuple[np.ndarray, float]:
-        """Damped step, with lambda raised until ``dy^T W_b dy <= S0``."""
-        a = g.T @ w_a @ g
-        b = g.T @ w_a @ rho
+        """Damped step, with lambda raised until ``dy^T W_b dy <= S0``.
 
-        def solve_damped(lam: float) -> np.ndarray:
-            # lstsq: the minimum-norm step if an undamped system is singular (a control that
-            # does not act on any residual, e.g. yaw in a planar problem).
-            return np.linalg.lstsq(a + lam * w_b, b, rcond=None)[0]
+        An ignition time on a bound whose step points outwards is held there (its row and
+        column dropped), so neither the step nor the promised decrease counts a move the bound
+        would clip away.
+        """
+        keep = np.ones(len(free), dtype=bool)
+        for _ in range(2):
+            a = (g.T @ w_a @ g)[np.ix_(keep, keep)]
+            b = (g.T @ w_a @ rho)[keep]
+            wb = w_b[np.ix_(keep, keep)]
 
-        dy = solve_damped(lam)
-        while float(dy @ w_b @ dy) > settings.bound:
-            lam = max(lam * settings.lambda_up, _LAMBDA_FLOOR)
-            dy = solve_damped(lam)
-        return dy, lam
+            def solve_damped(
+                lam: float, a: np.ndarray = a, b: np.ndarray = b, wb: np.ndarray = wb
+            ) -> np.ndarray:
+                # lstsq: the minimum-norm step if an undamped system is singular (a control
+                # that does not act on any residual, e.g. yaw in a planar problem).
+                return np.linalg.lstsq(a + lam * wb, b, rcond=None)[0]
+
+            lam_k = lam
+            part = solve_damped(lam_k)
+            while float(part @ wb @ part) > settings.bound:
+                lam_k = max(lam_k * settings.lambda_up, _LAMBDA_FLOOR)
+                part = solve_damped(lam_k)
+            dy = np.zeros(len(free))
+            dy[keep] = part
+            if (
+                free[0] == 0
+                and keep[0]
+                and ((y[0] <= lo and dy[0] < 0.0) or (y[0] >= hi and dy[0] > 0.0))
+            ):
+                keep[0] = False
+                continue
+            return dy, lam_k
+        return dy, lam_k
 
     g: np.ndarray | None = None
     fresh = False
@@ -871,10 +967,9 @@ def solve(
         if nfev >= settings.max_function_evaluations:
             reason = "maximum function evaluations reached"
             break
-    result = _result(
+    return _result(
         problem, y, flown, achieved, rho, iterations, nfev, converged, reason, psi, tuple(history)
     )
-    return result.require_converged() if require_converged else result
 
 
 def _result(

@@ -76,7 +76,10 @@ def test_sample_statistics_match_model():
     samples = [draw(DISP, rng) for _ in range(n)]
     x = np.array([s.state_offset for s in samples])
     engine = np.array(
-        [(s.engine.thrust_factor, s.engine.pitch_error_rad, s.engine.yaw_error_rad) for s in samples]
+        [
+            (s.engine.thrust_factor, s.engine.pitch_error_rad, s.engine.yaw_error_rad)
+            for s in samples
+        ]
     )
     # Covariance: for Gaussian data the estimator C_hat_ij has variance
     # (C_ii C_jj + C_ij^2) / n; allow 5 of its standard deviations per element.
@@ -272,7 +275,7 @@ def test_bad_offsets_raise(bad):
 def test_non_psd_covariance_rejected():
     cov = np.diag([1e4, 9e4, 1e4, 1.0, 1.0, 0.25])
     cov[0, 0] = -1.0
-    with pytest.raises(ValueError, match="not symmetric positive semi-definite.*eigenvalue"):
+    with pytest.raises(ValueError, match=r"not symmetric positive semi-definite.*eigenvalue"):
         Dispersions(_as_table(cov), 0.0, 0.0, 0.0)
     # Symmetric with positive diagonal but a correlation above 1: indefinite.
     cov = np.diag([1e4, 1e4, 1.0, 1.0, 1.0, 1.0])
@@ -284,7 +287,7 @@ def test_non_psd_covariance_rejected():
 def test_asymmetric_covariance_rejected():
     cov = COV.copy()
     cov[0, 3] += 1e-3 * np.max(np.abs(COV))
-    with pytest.raises(ValueError, match="not symmetric positive semi-definite.*not symmetric"):
+    with pytest.raises(ValueError, match=r"not symmetric positive semi-definite.*not symmetric"):
         Dispersions(_as_table(cov), 0.0, 0.0, 0.0)
 
 

@@ -172,8 +172,9 @@ def test_yaw_error_alone_tilts_plane_by_dv_over_v(loi):
     quadratic = 2.0 * a0**2 * loi["v_final"] / loi["mu"] * loi["dv"] * (1.0 - np.cos(yaw))
     assert np.all(np.abs(da) <= 3.0 * quadratic + 1.0)
     # ...which is ~1e-3 of what 1 % of thrust does (30 km).
-    assert np.max(np.abs(da)) < 1e-2 * 0.01 * abs(2.0 * a0**2 * loi["v_final"] / loi["mu"]) * (
-        loi["ddv_df"]
+    assert (
+        np.max(np.abs(da))
+        < 1e-2 * 0.01 * abs(2.0 * a0**2 * loi["v_final"] / loi["mu"]) * (loi["ddv_df"])
     )
     # No engine draw other than yaw reached the flight.
     assert all(r.sample.engine.thrust_factor == 1.0 for r in mc.records)
@@ -217,9 +218,7 @@ def test_pitch_error_moves_transverse_eccentricity(loi, dpitch):
     # Nominal pitch 180.9 deg: a positive error turns the thrust down, v_r falls, e_t rises.
     assert e_t - e_t0 == pytest.approx(loi["dv"] * math.sin(dpitch) / loi["v_final"], rel=0.1)
     assert abs(e_r - e_r0) < 0.2 * abs(e_t - e_t0)
-    assert flown.elements.inclination_rad == pytest.approx(
-        loi["nominal"].inclination_rad, abs=1e-9
-    )
+    assert flown.elements.inclination_rad == pytest.approx(loi["nominal"].inclination_rad, abs=1e-9)
 
 
 def test_radial_position_error_alone_moves_periapsis(loi):
@@ -274,9 +273,7 @@ def test_statistics_match_numpy(loi):
         dev = np.abs(x - mc.nominal[name])
         assert s["p95_abs_dev"] == pytest.approx(np.percentile(dev, 95), rel=1e-12)
         # Relative to the nominal, not to the sample mean.
-        assert s["p95_abs_dev"] != pytest.approx(
-            np.percentile(np.abs(x - x.mean()), 95), rel=1e-9
-        )
+        assert s["p95_abs_dev"] != pytest.approx(np.percentile(np.abs(x - x.mean()), 95), rel=1e-9)
     cov = mc.covariance()
     assert cov.shape == (5, 5)
     np.testing.assert_allclose(
@@ -323,7 +320,7 @@ def test_unconverged_plan_and_bad_counts_rejected(loi):
         with pytest.raises(ValueError, match="n_samples"):
             run_monte_carlo(problem, solution, LOI_DISPERSIONS, n)
     for idx in ([10], [-1], [2, 11]):
-        with pytest.raises(ValueError, match="outside 0..9"):
+        with pytest.raises(ValueError, match=r"outside 0\.\.9"):
             run_monte_carlo(problem, solution, LOI_DISPERSIONS, 10, indices=idx)
 
 
@@ -365,11 +362,6 @@ def test_sivb_ascent_campaign_spread():
 # --- bug isolation ---------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG envs/targeting.py fly(): thrust_factor scales the mass flow but not "
-    "Burn.max_duration_s, so a low-thrust sample runs 'out of propellant' with propellant left",
-)
 def test_low_thrust_sample_limited_by_propellant_not_by_nominal_burn_time():
     """A 7 % low-thrust Falcon-9-like sample needs ~380 s of burn, within its propellant.
 

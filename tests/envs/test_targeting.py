@@ -19,7 +19,10 @@ References used here, all independent of the code under test:
   at a constant rate (``scipy.integrate.quad``);
 * ``scipy``'s DOP853 at rtol 1e-12 (the targeter's own reference integrator option).
 
-The measured figures quoted in comments are from this suite (run ``pytest -s`` to print them).
+The measured figures quoted in comments are from this suite (run ``pytest -s`` to print them), at
+commit 41b0ca8 (Broyden MINMAX); where the plain scheme of 667549c differed it is quoted too. Tests
+marked ``xfail(strict=True)`` isolate bugs found while writing this file (the reason names the
+place and the fix); they flip to failures once fixed, to be unmarked.
 """
 
 from __future__ import annotations
@@ -187,11 +190,6 @@ def test_angle_residuals_wrap_and_are_target_minus_achieved():
     assert tg.Constraint("periapsis_radius_m", 10.0).residual(10.0 + 7.0) == pytest.approx(-7.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG targeting.py:194: math.remainder(-pi, 2 pi) = -pi, outside the documented "
-    "(-pi, pi]; map d == -pi to +pi after the remainder",
-)
 def test_angle_residual_never_returns_minus_pi():
     # target 0, achieved 180 deg: target - achieved = -pi, which (-pi, pi] writes as +pi.
     d = tg.Constraint("raan_rad", 0.0).residual(math.pi)
@@ -258,11 +256,6 @@ def _sivb_cutoff_problem(**burn_kw: object) -> tg.TargetingProblem:
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG targeting.py:316: the mass check only covers duration_s burns; a cutoff burn "
-    "whose mass_flow * max_duration_s (default inf) >= the vehicle mass is accepted",
-)
 def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
     sc = SCENARIOS["sivb-parking185"]
     # 167 t at 242 kg/s is gone after 689.5 s; max_duration_s = 1000 s cannot be flown.
@@ -271,13 +264,6 @@ def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
         _sivb_cutoff_problem(cutoff=sc.cutoff_rule, max_duration_s=1000.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ZeroDivisionError,
-    reason="BUG targeting.py:485/502/604: with max_duration_s = inf a cutoff that is never met "
-    "burns to zero mass (dry_mass_kg=0.0): ZeroDivisionError in rk4_cartesian escapes fly(), "
-    "which only catches RuntimeError/ValueError; should come back infeasible",
-)
 def test_unreachable_cutoff_is_reported_infeasible():
     # An energy cutoff far above escape is never met: the whole 167 t would be burnt.
     problem = _sivb_cutoff_problem(cutoff=Cutoff("energy", 1e12))
@@ -324,7 +310,9 @@ def test_thrust_direction_and_pitch_yaw_of_are_inverses():
         # and the other way round, from a random unit vector
         u = rng.normal(size=3)
         u /= np.linalg.norm(u)
-        np.testing.assert_allclose(tg.thrust_direction(r, v, *tg.pitch_yaw_of(r, v, u)), u, 0, 1e-13)
+        np.testing.assert_allclose(
+            tg.thrust_direction(r, v, *tg.pitch_yaw_of(r, v, u)), u, 0, 1e-13
+        )
 
 
 def test_reference_attitudes():
@@ -371,22 +359,22 @@ def test_hohmann_first_burn_targeted_from_scratch():
         f"{math.degrees(res.pitch_rad):.4f} deg, yaw {math.degrees(res.yaw_rad):.4f} deg, "
         f"residuals {res.residuals}"
     )
-    # measured: 5 iterations, 36 integrations
+    # measured: 6 iterations, 13 integrations (667549c: 5 / 36)
     assert res.converged, res.reason
     assert res.iterations <= 10
     for c in problem.constraints:
         assert abs(res.residuals[c.name]) <= c.scale
     el = res.flown.elements
     assert el is not None
-    # ra = 2 a - rp, so the two 10 m tolerances allow 30 m of apoapsis error (measured -9.9 m).
+    # ra = 2 a - rp, so the two 10 m tolerances allow 30 m of apoapsis error (measured -12.0 m).
     assert abs(el.apoapsis_radius_m - R2) <= 30.0
     # The 10 m tolerance on a is a delta-v tolerance of 10 m / (da/dv) = 5.1 mm/s. A yaw beta
     # costs dv (1 - cos beta): within 5.1 mm/s only if |beta| <= sqrt(2 * 5.1e-3 / 190) = 0.42
     # deg; the same cosine bound holds for the pitch around the centred attitude -nT/2.
     angle_bound = math.sqrt(2.0 * 10.0 / semi_major_axis_per_dv() / DV_HOHMANN)
     assert math.degrees(angle_bound) == pytest.approx(0.42, abs=0.01)
-    assert abs(res.yaw_rad) <= angle_bound  # measured -0.14 deg
-    assert abs(res.pitch_rad + 0.5 * N1 * BURN_S) <= angle_bound  # measured -0.146 deg
+    assert abs(res.yaw_rad) <= angle_bound  # measured 0.078 deg
+    assert abs(res.pitch_rad + 0.5 * N1 * BURN_S) <= angle_bound  # measured pitch -0.067 deg
     # The ignition time along a circular orbit is a symmetry: it must not wander.
     assert abs(res.ignition_time_s) < 1e-3
     # The mass used is exactly the burn's: rocket equation gives the Hohmann impulse.
@@ -433,8 +421,10 @@ def test_pitch_rate_tracking_the_velocity_removes_the_steering_loss():
     aligned_at_ignition = a_short(0.0, 0.0)
     tracking = a_short(0.0, -N1)
     half_rate = a_short(-0.25 * N1 * BURN_S, -0.5 * N1)
-    print(f"\na short: centred {centred:.4f}, aligned {aligned_at_ignition:.4f}, "
-          f"tracking {tracking:.4f}, half rate {half_rate:.4f} m")
+    print(
+        f"\na short: centred {centred:.4f}, aligned {aligned_at_ignition:.4f}, "
+        f"tracking {tracking:.4f}, half rate {half_rate:.4f} m"
+    )
     # measured: 2.0864, 8.3226, 0.1201, 0.5869 m
     expected = centred_steering_loss() * semi_major_axis_per_dv()
     assert centred == pytest.approx(expected, rel=2e-3)
@@ -459,15 +449,17 @@ def test_plane_change_yaw_matches_the_node_formula():
         free=("yaw",),
         min_radius_m=R_EARTH,
     )
-    # yaw scale 1 rad: the default 0.1 rad W_b scale also converges but needs ~24 iterations
+    # yaw scale 1 rad: the default 0.1 rad W_b scale also converges but needs ~20 iterations
     settings = tg.MinmaxSettings(step_scales=(1.0, 0.1, 1.0, 1e-3))
     asc = tg.solve(base, settings)
     # half a period later: the descending node
     desc = tg.solve(replace(base, ignition_guess_s=-0.5 * BURN_S + math.pi / N1), settings)
-    print(f"\nplane change: yaw {math.degrees(asc.yaw_rad):.5f} / {math.degrees(desc.yaw_rad):.5f}"
-          f" deg, {asc.iterations} / {desc.iterations} it")
+    print(
+        f"\nplane change: yaw {math.degrees(asc.yaw_rad):.5f} / {math.degrees(desc.yaw_rad):.5f}"
+        f" deg, {asc.iterations} / {desc.iterations} it"
+    )
     for res in (asc, desc):
-        assert res.converged and res.iterations <= 6  # measured 4
+        assert res.converged and res.iterations <= 6  # measured 5
         assert abs(res.residuals["inclination_rad"]) <= 1e-9
     # Thrust towards +h at the ascending node raises the inclination; at the descending node it
     # lowers it, so the yaw flips sign there.
@@ -504,7 +496,8 @@ def test_every_accepted_step_respects_the_step_bound():
     assert np.all(np.sum(steps**2, axis=1) <= settings.bound * (1 + 1e-12))
     assert np.all(np.diff(h[:, 4]) < 0.0)  # J decreases at every accepted step
     # Surprising but documented here: the x10 lambda ladder makes the bounded steps only ~15 %
-    # of S0 (0.83 deg of yaw each), so a 42 deg change takes ~20 iterations (measured 20).
+    # of S0 (0.83 deg of yaw each, the S0 = 1 bound allows 5.7 deg), so a 42 deg change takes
+    # ~20 iterations (measured 20, 23 integrations; 2-4 with a 1 rad yaw scale).
     assert res.iterations >= 10
 
 
@@ -698,7 +691,8 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
         f"{objective.flown.burn_duration_s:.8f} s ({objective.iterations} it), t0 "
         f"{plain.ignition_time_s:.4f} / {objective.ignition_time_s:.4f} s"
     )
-    # measured: 127.97886407 s / 127.97886217 s, 7 / 7 iterations, t0 41.075 s
+    # measured: 127.89001681 s / 127.88999912 s, 10 / 10 iterations, t0 39.461 s (667549c:
+    # 127.97886407 / 127.97886217 s, 7 / 7 iterations, t0 41.075 s)
     for res in (plain, objective):
         assert res.converged, res.reason
         assert 0.0 <= res.ignition_time_s <= 600.0
@@ -714,16 +708,17 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
     assert objective.reason == "constraints met; objective stationary"
     assert objective.residuals["min_burn_duration"] == -objective.flown.burn_duration_s
     # Not longer than without the objective. The margin 1e-6 s is 1000x the 1e-9 s to which the
-    # cutoff instant is located; the objective's gain here is only 1.9e-6 s (see the xfail below).
+    # cutoff instant is located; the objective's gain here is only 1.8e-5 s (667549c: 1.9e-6 s),
+    # although 0.75 s is there to take (see the xfail below).
     assert objective.flown.burn_duration_s <= plain.flown.burn_duration_s + 1e-6
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="BUG targeting.py solve() (~l.760-820): with min_burn_duration the iteration stops "
-    "'objective stationary' at t0 = 41 s, 127.979 s of burn, while t0 = 0 (inside the bounds) "
-    "meets the constraints to 2 mm with 127.143 s and a lower J (1.6165 vs 1.6379): "
-    "Gauss-Newton steps along the curved constraint valley are rejected",
+    reason="BUG targeting.py solve(): with min_burn_duration the iteration stops 'objective "
+    "stationary' at t0 = 39.5 s and 127.890 s of burn (667549c: 41.1 s, 127.979 s), while t0 = "
+    "0 (inside the bounds) meets the constraints to 2 mm with 127.143 s and a lower J (1.6165 "
+    "vs 1.6356): Gauss-Newton steps along the curved constraint valley are rejected",
 )
 def test_min_burn_duration_reaches_the_shorter_burn_at_the_ignition_bound(sivb_solutions):
     _, objective = sivb_solutions
@@ -741,28 +736,57 @@ def test_min_burn_duration_reaches_the_shorter_burn_at_the_ignition_bound(sivb_s
     assert objective.flown.burn_duration_s <= at_bound.flown.burn_duration_s + 0.05
 
 
+def _bounded_loi() -> tuple[tg.TargetingProblem, float]:
+    problem = loi.loi_problem(20.0)
+    g = problem.ignition_guess_s
+    return replace(problem, ignition_bounds_s=(g - 0.1, g + 0.1)), g
+
+
 def test_ignition_bounds_are_respected():
     problem = loi.loi_problem(20.0)
     free_t0 = tg.solve(problem).ignition_time_s - problem.ignition_guess_s
-    assert free_t0 == pytest.approx(-0.4426, abs=0.01)  # measured; the report allows 0.4 s
-    g = problem.ignition_guess_s
-    bounded = tg.solve(replace(problem, ignition_bounds_s=(g - 0.1, g + 0.1)))
-    assert bounded.converged, bounded.reason
+    # measured -0.446 s (667549c: -0.443 s); the report's t0 moved by at most 0.4 s
+    assert free_t0 == pytest.approx(-0.444, abs=0.01)
+    bounded_problem, g = _bounded_loi()
+    bounded = tg.solve(bounded_problem)
     assert g - 0.1 <= bounded.ignition_time_s <= g + 0.1
-    # The solution wants to go earlier: it sits on the lower bound.
+    # The solution wants to go earlier: it ends on the lower bound, and never left the interval.
     assert bounded.ignition_time_s == pytest.approx(g - 0.1, abs=1e-9)
     assert all(g - 0.1 - 1e-9 <= row[0] <= g + 0.1 + 1e-9 for row in bounded.history)
+    assert abs(bounded.residuals["inclination_rad"]) <= math.radians(1e-3)
+    assert abs(bounded.residuals["periapsis_radius_m"]) <= 10.0
+    # 0.35 s later than it wants costs a little eccentricity (measured 0.000618 vs 0.000607)
+    assert (
+        0.0
+        < bounded.achieved["min_eccentricity"]
+        - loi.table_row(20.0, with_exact_budget=False)["eccentricity"]
+        < 5e-5
+    )
     # a guess outside the bounds is refused
     with pytest.raises(ValueError, match="outside ignition_bounds_s"):
         replace(problem, ignition_bounds_s=(g + 1.0, g + 2.0))
 
 
+def test_solution_on_an_ignition_bound_converges():
+    bounded_problem, g = _bounded_loi()
+    bounded = tg.solve(bounded_problem)
+    # The same problem with t0 held at the bound converges (measured: 7 iterations, 20 fev).
+    held = tg.solve(replace(bounded_problem, ignition_guess_s=g - 0.1, free=("pitch", "yaw")))
+    assert held.converged
+    assert bounded.converged, bounded.reason
+    assert bounded.function_evaluations <= 80  # 667549c: 9 iterations, 72 integrations
+
+
 def test_transverse_weight_speeds_up_table_i(monkeypatch):
     problem = loi.loi_problem(20.0)
-    w = tg.residual_weights(problem)
     tol_i, tol_r = math.radians(1e-3), 10.0
     np.testing.assert_allclose(
-        w, [1 / tol_i**2, 1 / tol_r**2, 1e6, tg.TRANSVERSE_WEIGHT * 1e6], rtol=1e-12
+        tg.residual_weights(problem), [1 / tol_i**2, 1 / tol_r**2, 1e6, 1e6], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        tg.residual_weights(problem, tg.TRANSVERSE_WEIGHT),
+        [1 / tol_i**2, 1 / tol_r**2, 1e6, tg.TRANSVERSE_WEIGHT * 1e6],
+        rtol=1e-12,
     )
     durations = (5.0, 20.0, 60.0)
     weighted = [tg.solve(loi.loi_problem(d)).iterations for d in durations]
@@ -797,13 +821,11 @@ def test_solving_twice_gives_identical_results():
         assert a.history == b.history and a.achieved == b.achieved
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="BUG targeting.py:342/385: FlownBurn.direction and TargetingResult.direction are "
-    "numpy arrays in frozen dataclasses, so == raises 'truth value of an array is ambiguous'; "
-    "store a tuple or declare field(compare=False) plus an array-aware __eq__",
-)
 def test_results_compare_with_equals():
+    # Fixed in the working tree after 41b0ca8 (direction: field(compare=False)); == raised
+    # "truth value of an array is ambiguous" before.
     problem = hohmann_problem()
-    assert tg.solve(problem) == tg.solve(problem)
+    a, b = tg.solve(problem), tg.solve(problem)
+    assert a == b
+    assert a.flown == b.flown
+    assert tg.solve(replace(problem, pitch_guess_rad=0.2)) != a

@@ -32,7 +32,11 @@ def test_every_least_squares_variant_runs_on_the_same_minimum(case_5s):
     assert not case_5s.skipped
     for r in runs:
         assert r.met, r.label
-        assert r.performance_index == pytest.approx(m.performance_index, rel=1e-3), r.label
+        # MINMAX stops on its transverse-weighted first stage here (the weight's share of J is
+        # 2e-4, below TRANSVERSE_SHARE_LIMIT), 0.2 % above the unweighted minimum (e 6.01e-4
+        # vs 6.00e-4); least_squares minimises the unweighted J directly.
+        assert m.performance_index >= r.performance_index * (1 - 1e-9), r.label
+        assert r.performance_index == pytest.approx(m.performance_index, rel=5e-3), r.label
         assert r.t0_shift_s == pytest.approx(m.t0_shift_s, abs=0.05), r.label
         assert r.to_reference is not None and r.to_reference <= r.integrations, r.label
         assert r.iterations_inferred == r.label.startswith("lm"), r.label
