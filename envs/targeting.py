@@ -84,8 +84,11 @@ INTEGRATORS = ("rk4", "dop853")
 #: periapsis radius of a near-circular orbit, ``p / (1 + |e|)``, is strongly curved in ``e_t``
 #: (curvature ~ r / |e_r|), so a Gauss-Newton model of an RCA constraint is only valid once
 #: ``e_t`` is near zero. ``e_t`` (the flight-path angle at burnout) costs almost nothing to
-#: null, so weighting it up leaves the minimiser in place but linearises RCA: on Table I this
-#: cut the iterations from 7-40 to 3-5 (measured, tests/envs/test_targeting.py).
+#: null on short burns, so weighting it up leaves their minimiser in place but linearises RCA:
+#: on Table I this
+#: cut the iterations on the 5/20/60 s rows from 12/21/40 to 5/5/8 (measured,
+#: tests/envs/test_targeting.py). Where it does move the minimiser (long burns), :func:`solve`
+#: finishes with the unweighted index (see TRANSVERSE_SHARE_LIMIT).
 TRANSVERSE_WEIGHT = 100.0
 #: Above this share of the weighted index from the extra transverse weight, the two indices
 #: disagree at the first-stage solution and :func:`solve` continues with the true one. On
