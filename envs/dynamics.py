@@ -407,10 +407,16 @@ def _substep_plan(
 
 
 def _validate_interval(duration_s: float, substeps: int) -> None:
-    if not (duration_s >= 0.0 and math.isfinite(duration_s)):
+    if not 0.0 <= duration_s < math.inf:
         raise ValueError(f"duration_s = {duration_s!r} must be finite and >= 0")
-    if isinstance(substeps, bool) or not isinstance(substeps, numbers.Integral) or substeps < 1:
-        raise ValueError(f"substeps = {substeps!r} must be a positive integer")
+    if type(substeps) is int:  # the common case, checked fast (this runs every env step)
+        if substeps >= 1:
+            return
+    elif (
+        not isinstance(substeps, bool) and isinstance(substeps, numbers.Integral) and substeps >= 1
+    ):
+        return
+    raise ValueError(f"substeps = {substeps!r} must be a positive integer")
 
 
 def propagate_planar(

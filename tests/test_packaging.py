@@ -41,11 +41,46 @@ def test_no_torch_pin_and_required_dependencies():
     assert PYPROJECT["project"]["scripts"]["ascent"] == "ascent_gym.experiments.cli:main"
 
 
+PHYSICS_MODULES = (
+    "bodies",
+    "dynamics",
+    "orbits",
+    "vehicles",
+    "scenarios",
+    "scenario_files",
+    "targeting",
+    "dispersions",
+    "monte_carlo",
+    "ignition",
+    "insertion",
+    "validation",
+)
+
+
 def test_physics_modules_do_not_import_gymnasium():
+    """The simulation stays apart from the Gym shell (the package __init__ registers the env)."""
+    import ast
+
+    for name in PHYSICS_MODULES:
+        tree = ast.parse((ROOT / "envs" / f"{name}.py").read_text())
+        imported = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                imported.add(node.module.split(".")[0])
+                if node.module.startswith("ascent_gym.envs."):
+                    assert node.module.rsplit(".", 1)[1] in PHYSICS_MODULES, (name, node.module)
+        assert "gymnasium" not in imported, name
+
+
+def test_registration_in_a_fresh_interpreter():
     code = (
-        "import sys; import ascent_gym.envs.dynamics, ascent_gym.envs.orbits, "
-        "ascent_gym.envs.scenarios, ascent_gym.envs.scenario_files; "
-        "print('gymnasium' in sys.modules)"
+        "import gymnasium as gym; import ascent_gym.envs; "
+        "e = gym.make('AscentEnv-v0'); o, _ = e.reset(seed=0); print(o.shape, e.spec.max_episode_steps)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert out.stdout.strip() == "(8,) 1500"
+    code = "import gymnasium as gym; e = gym.make('ascent_gym.envs:AscentEnv-v0'); print(e.unwrapped.config.scenario.name)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "falcon9-leo200"

@@ -1,0 +1,254 @@
+"""``AscentEnv``: the Gymnasium shell around the dynamics core for upper-stage powered ascent."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ascent_gym.envs.codec import OBSERVATION_SIZE, ObservationCodec, observation_space
+from ascent_gym.envs.dynamics import PlanarState, propagate_planar
+from ascent_gym.envs.env_config import AscentConfig, make_config
+from ascent_gym.envs.episode import (
+    cos_sin,
+    end_of_episode,
+    initial_command,
+    pitch_command,
+    reset_info,
+    start_episode,
+    step_info,
+    termination_of,
+    thrust_acceleration,
+)
+from ascent_gym.envs.ignition import EpisodeStart, plan_ignition
+from ascent_gym.envs.render import FrameRenderer, speed
+
+
+class AscentEnv(gym.Env):
+    """Upper-stage powered ascent to a target orbit, steered by the thrust pitch.
+
+    ## Description
+
+    A rocket upper stage ignites after a coast from its staging state and must be steered from
+    ignition to engine cutoff so that it is inserted into the target orbit (periapsis and
+    apoapsis heights). The physics is exact point-mass powered flight over a spherical,
+    non-rotating body without atmosphere, in the planar polar form
+    (:mod:`ascent_gym.envs.dynamics`): RK4 with sub-steps inside each control interval, the
+    cutoff instant located inside the step. The scenario (vehicle, staging state, target,
+    dispersions) is a preset such as ``"falcon9-leo200"`` (the default), a
+    :class:`~ascent_gym.envs.scenarios.Scenario` or a scenario file.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the commanded thrust pitch above the local horizontal is
+    ``action * pitch_limit_rad`` (default limit 90 deg, so -1 points straight down and +1
+    straight up). It is held over the control interval. Finite actions outside [-1, 1] are
+    clipped; a NaN or infinite action raises ``ValueError``. The actual thrust direction is the
+    command plus the episode's pitch pointing error.
+
+    ## Observation Space
+
+    ``Box(-1e4, 1e4, (8,), float32)`` (bounds no reachable state exceeds; values are never
+    clipped), dimensionless, encoded by
+    :class:`~ascent_gym.envs.codec.ObservationCodec` (baselines decode through it):
+
+    ===  ====================================================  ======  ===========================
+    idx  quantity                                              unit    scale
+    ===  ====================================================  ======  ===========================
+    0    altitude above the target periapsis, r - r_p          m       / 100 km
+    1    radial speed v_r                                      m/s     / 1 km/s
+    2    horizontal speed relative to the target, v_h - v_p    m/s     / v_p (periapsis speed)
+    3    propellant fraction remaining                         1       (m - m_dry) / m_prop
+    4    sensed thrust acceleration                            m/s^2   / g0 (0 after cutoff)
+    5    sensed / nominal thrust acceleration - 1              1       * 100 (percent)
+    6    last commanded pitch                                  rad     / pitch limit
+    7    time since ignition                                   s       / planned burn time
+    ===  ====================================================  ======  ===========================
+
+    With ``observation_noise = s`` each component gets independent Gaussian noise of standard
+    deviation ``s`` (in these units) from the episode's generator.
+
+    ## Rewards
+
+    Paid once, at the end of the episode (:mod:`ascent_gym.envs.reward`): ``insertion`` at cutoff,
+    ``1 - log10(1 + err / 10 m) / 5`` clipped to [0, 1] for the insertion error ``err`` (RMS of
+    the periapsis and apoapsis height errors); ``failure`` -1 on propellant exhaustion or
+    re-entry; ``propellant``, minus the fraction of the propellant load used. Default weights
+    1, 1, 0.05 (``reward_weights=``); every failure scores below every cutoff. The terms are
+    reported in ``info["reward_terms"]`` at the end. Higher return means lower insertion error.
+
+    ## Starting State
+
+    ``reset(seed=...)`` draws, through the finite-burn targeter's Monte Carlo machinery
+    (:func:`ascent_gym.envs.ignition.episode_start`), a dispersed staging state coasted to the
+    planned ignition time, a thrust magnitude error and pitch/yaw pointing errors; the same seed
+    gives the same episode bit for bit. ``reset(options={"dispersions": False})`` (or
+    ``dispersions=False`` at construction) gives the nominal start. Time 0 is ignition.
+
+    ## Episode End
+
+    Termination (``terminated=True``, ``info["termination"]``): ``"cutoff"`` when the cutoff
+    rule is met (default: horizontal speed reaches the target's periapsis speed, the mass-law
+    seed's terminal rule; also ``"energy"`` and ``"angular_momentum"``), located at the exact
+    instant inside the step; ``"propellant_exhausted"``; ``"reentry"`` when the altitude falls
+    below ``altitude_floor_m``. Truncation only from the registered ``max_episode_steps``
+    (1500 control intervals). Stepping a finished episode raises ``RuntimeError``.
+
+    ``info`` (SI, unit in the key; public API). Every step: ``time_s`` (since ignition),
+    ``altitude_m``, ``downrange_rad``, ``radial_speed_m_s``, ``horizontal_speed_m_s``,
+    ``mass_kg``, ``pitch_rad`` (actual thrust pitch over the last interval). At reset also
+    ``thrust_n`` (in-plane thrust of this episode), ``exhaust_velocity_m_s``,
+    ``pointing_error_rad``, ``ignition_time_s`` (coast from staging). At the end also
+    ``periapsis_altitude_m``, ``apoapsis_altitude_m``, ``eccentricity``, ``periapsis_error_m``,
+    ``apoapsis_error_m``, ``insertion_error_km``, ``propellant_used_kg``, ``burn_time_s``,
+    ``termination`` and ``reward_terms``.
+
+    ## Arguments
+
+    ``gym.make("AscentEnv-v0", scenario="falcon9-leo200", render_mode=None,
+    control_interval_s=None, cutoff=None, dispersions=True, observation_noise=0.0,
+    pitch_limit_rad=pi/2, altitude_floor_m=50e3, reward_weights=None, substeps=2)``; ``None``
+    keeps the scenario's value. Invalid options raise ``ValueError`` naming the option.
+    ``render_mode="rgb_array"`` returns frames (trajectory, pitch and speed panels);
+    ``"human"`` opens a window.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"option render_mode = {render_mode!r} is not one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        self.render_mode = render_mode
+        self.config: AscentConfig = make_config(options)
+        sc = self.config.scenario
+        self.plan = plan_ignition(sc)
+        self.codec = ObservationCodec.for_scenario(
+            sc, self.config.pitch_limit_rad, self.plan.burn_time_s
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space = observation_space()
+        self._cutoff = sc.cutoff_rule
+        self._mu = sc.body.mu_m3_s2
+        self._dry = sc.vehicle.dry_mass_kg
+        self._dt = sc.control_interval_s
+        self._start: EpisodeStart | None = None
+        self._state: PlanarState | None = None
+        self._time = 0.0
+        self._command = 0.0
+        self._done = True
+        self._history: list[tuple[float, float, float, float, float]] = []
+        self._renderer: FrameRenderer | None = None
+
+    # --------------------------------------------------------------------------------------
+    def _observe(self, engine_on: bool) -> np.ndarray:
+        s = self._state
+        assert s is not None and self._start is not None
+        obs = self.codec.encode(
+            s[0],
+            s[2],
+            s[3],
+            s[4],
+            thrust_acceleration(self._start.thrust_n, s[4], engine_on),
+            self._command,
+            self._time,
+        )
+        if self.config.observation_noise > 0.0:
+            noise = self.np_random.normal(0.0, self.config.observation_noise, OBSERVATION_SIZE)
+            obs = (obs + noise).astype(np.float32)
+        return obs
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode at ignition (see the class docstring)."""
+        super().reset(seed=seed)
+        self._start = start_episode(self.config, self.np_random, options)
+        self._state = self._start.state
+        self._time = 0.0
+        self._command = initial_command(self.config, self._start)
+        self._done = False
+        pitch = self._command + self._start.pointing_error_rad
+        info = step_info(self.config, 0.0, self._state, pitch)
+        info.update(reset_info(self._start))
+        self._history = [self._history_row(pitch)] if self.render_mode else []
+        return self._observe(True), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold the commanded pitch for one control interval (see the class docstring)."""
+        if self._done or self._start is None:
+            raise RuntimeError("the episode has ended (or never started): call reset()")
+        if np.shape(action) != (1,):
+            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+        value = float(action[0])
+        if not math.isfinite(value):
+            raise ValueError(f"action must be finite, got {action!r}")
+        self._command = pitch_command(value, self.config.pitch_limit_rad)
+        pitch = self._command + self._start.pointing_error_rad
+        c, s = cos_sin(pitch)
+        res = propagate_planar(
+            self._state,
+            self._dt,
+            thrust_n=self._start.thrust_n,
+            mass_flow_kg_s=self._start.mass_flow_kg_s,
+            dry_mass_kg=self._dry,
+            cos_pitch=c,
+            sin_pitch=s,
+            mu_m3_s2=self._mu,
+            substeps=self.config.substeps,
+            cutoff=self._cutoff,
+        )
+        self._state = res.state
+        self._time += res.elapsed_s
+        termination = termination_of(self.config, res.event, res.state[0])
+        info = step_info(self.config, self._time, self._state, pitch)
+        reward = 0.0
+        if termination is not None:
+            self._done = True
+            reward, end = end_of_episode(self.config, self._state, self._time, termination)
+            info.update(end)
+        if self.render_mode:
+            self._history.append(self._history_row(pitch))
+            if self.render_mode == "human":
+                self.render()
+        return self._observe(termination is None), reward, termination is not None, False, info
+
+    # --------------------------------------------------------------------------------------
+    def _history_row(self, pitch: float) -> tuple[float, float, float, float, float]:
+        s = self._state
+        assert s is not None
+        return (
+            self._time,
+            s[1],
+            s[0] - self.config.scenario.body.radius_m,
+            pitch,
+            speed(s[2], s[3]),
+        )
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (``rgb_array``), a window update (``human``) or None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
+            return None
+        if self._renderer is None:
+            sc = self.config.scenario
+            self._renderer = FrameRenderer(
+                self.render_mode, sc.body.radius_m, sc.target.periapsis_altitude_m
+            )
+        title = f"{self.config.scenario.name}: t = {self._time:.1f} s"
+        return self._renderer.render(self._history or [self._history_row(self._command)], title)
+
+    def close(self) -> None:
+        """Release the render window."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

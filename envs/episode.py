@@ -1,0 +1,123 @@
+"""Episode bookkeeping shared by ``AscentEnv`` and ``AscentVectorEnv``.
+
+One definition of the action mapping, termination, end-of-episode info and reward.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ascent_gym.envs.dynamics import EVENT_CUTOFF, EVENT_PROPELLANT_EXHAUSTED
+from ascent_gym.envs.env_config import AscentConfig
+from ascent_gym.envs.ignition import EpisodeStart, episode_start
+from ascent_gym.envs.insertion import insertion
+from ascent_gym.envs.reward import terminal_terms, weighted_sum
+
+TERMINATIONS = ("cutoff", "propellant_exhausted", "reentry")
+
+
+def check_actions(actions: np.ndarray) -> None:
+    """Raise ``ValueError`` if any action component is NaN or infinite."""
+    if not np.all(np.isfinite(actions)):
+        raise ValueError(f"action must be finite, got {actions!r}")
+
+
+def pitch_command(action: float, limit_rad: float) -> float:
+    """Commanded pitch: the action clipped to [-1, 1] times the pitch limit."""
+    return min(max(action, -1.0), 1.0) * limit_rad
+
+
+def start_episode(
+    config: AscentConfig, rng: np.random.Generator, options: dict | None
+) -> EpisodeStart:
+    """Initial conditions of an episode: dispersed unless disabled by config or options."""
+    dispersed = config.dispersions
+    if options:
+        unknown = sorted(set(options) - {"dispersions", "reset_mask"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; options: ['dispersions']")
+        if "dispersions" in options:
+            if not isinstance(options["dispersions"], bool):
+                raise ValueError("reset option dispersions must be True or False")
+            dispersed = options["dispersions"]
+    return episode_start(config.scenario, rng if dispersed else None)
+
+
+def initial_command(config: AscentConfig, start: EpisodeStart) -> float:
+    """The 'last commanded pitch' before the first action: the plan's initial pitch."""
+    limit = config.pitch_limit_rad
+    return min(max(start.plan.initial_pitch_rad, -limit), limit)
+
+
+def reset_info(start: EpisodeStart) -> dict[str, float]:
+    """Keys reported at reset (besides the per-step ones)."""
+    return {
+        "thrust_n": start.thrust_n,
+        "exhaust_velocity_m_s": start.exhaust_velocity_m_s,
+        "pointing_error_rad": start.pointing_error_rad,
+        "ignition_time_s": start.ignition_time_s,
+    }
+
+
+def step_info(config: AscentConfig, time_s: float, state: Any, pitch_rad: float) -> dict:
+    """Keys reported every step."""
+    r, phi, vr, vh, m = state
+    return {
+        "time_s": time_s,
+        "altitude_m": r - config.scenario.body.radius_m,
+        "downrange_rad": phi,
+        "radial_speed_m_s": vr,
+        "horizontal_speed_m_s": vh,
+        "mass_kg": m,
+        "pitch_rad": pitch_rad,
+    }
+
+
+def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | None:
+    """Why the episode ends after a step, or None if it goes on."""
+    if event == EVENT_CUTOFF:
+        return "cutoff"
+    if event == EVENT_PROPELLANT_EXHAUSTED:
+        return "propellant_exhausted"
+    if radius_m - config.scenario.body.radius_m < config.altitude_floor_m:
+        return "reentry"
+    return None
+
+
+def end_of_episode(
+    config: AscentConfig, state: Any, time_s: float, termination: str
+) -> tuple[float, dict[str, Any]]:
+    """Reward and the end-of-episode info keys."""
+    r, _, vr, vh, m = state
+    sc = config.scenario
+    ins = insertion(sc, r, vr, vh)
+    used = sc.vehicle.gross_mass_kg - m
+    terms = terminal_terms(
+        termination, ins.insertion_error_km, used / sc.vehicle.propellant_mass_kg
+    )
+    info = {
+        "periapsis_altitude_m": ins.periapsis_altitude_m,
+        "apoapsis_altitude_m": ins.apoapsis_altitude_m,
+        "eccentricity": ins.eccentricity,
+        "periapsis_error_m": ins.periapsis_error_m,
+        "apoapsis_error_m": ins.apoapsis_error_m,
+        "insertion_error_km": ins.insertion_error_km,
+        "propellant_used_kg": used,
+        "burn_time_s": time_s,
+        "termination": termination,
+        "reward_terms": terms,
+    }
+    return weighted_sum(terms, config.reward_weights), info
+
+
+def thrust_acceleration(thrust_n: float, mass_kg: float, engine_on: bool) -> float:
+    """Sensed thrust acceleration (zero once the engine is off)."""
+    return thrust_n / mass_kg if engine_on else 0.0
+
+
+def cos_sin(angle: float) -> tuple[float, float]:
+    """``(cos, sin)`` by libm, the function both environments use for bit-equal results."""
+    return math.cos(angle), math.sin(angle)
