@@ -77,10 +77,14 @@ def test_physics_modules_do_not_import_gymnasium():
 def test_registration_in_a_fresh_interpreter():
     code = (
         "import gymnasium as gym; import ascent_gym.envs; "
-        "e = gym.make('AscentEnv-v0'); o, _ = e.reset(seed=0); print(o.shape, e.spec.max_episode_steps)"
+        "e = gym.make('AscentEnv-v0'); o, _ = e.reset(seed=0); "
+        "print(o.shape, e.spec.max_episode_steps)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(8,) 1500"
-    code = "import gymnasium as gym; e = gym.make('ascent_gym.envs:AscentEnv-v0'); print(e.unwrapped.config.scenario.name)"
+    code = (
+        "import gymnasium as gym; e = gym.make('ascent_gym.envs:AscentEnv-v0'); "
+        "print(e.unwrapped.config.scenario.name)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "falcon9-leo200"
