@@ -30,7 +30,7 @@ from ascent_gym.envs.dynamics import PlanarState, propagate_planar_batch
 from ascent_gym.envs.env_config import AscentConfig, make_config
 from ascent_gym.envs.episode import (
     check_actions,
-    cos_sin,
+    cos_sin_batch,
     end_of_episode,
     initial_command,
     reset_info,
@@ -209,15 +209,15 @@ class AscentVectorEnv(VectorEnv):
         self._command[idx] = np.clip(a[idx, 0], -1.0, 1.0) * limit
         pitch = self._command + self._pointing
         if idx.size:
-            cs = [cos_sin(float(p)) for p in pitch[idx]]
+            cos_p, sin_p = cos_sin_batch(pitch[idx])
             res = propagate_planar_batch(
                 self._states[idx],
                 self.config.scenario.control_interval_s,
                 thrust_n=self._thrust[idx],
                 mass_flow_kg_s=self._mdot[idx],
                 dry_mass_kg=self.config.scenario.vehicle.dry_mass_kg,
-                cos_pitch=np.array([c for c, _ in cs]),
-                sin_pitch=np.array([s for _, s in cs]),
+                cos_pitch=cos_p,
+                sin_pitch=sin_p,
                 mu_m3_s2=self.config.scenario.body.mu_m3_s2,
                 substeps=self.config.substeps,
                 cutoff=self._cutoff,

@@ -121,3 +121,17 @@ def thrust_acceleration(thrust_n: float, mass_kg: float, engine_on: bool) -> flo
 def cos_sin(angle: float) -> tuple[float, float]:
     """``(cos, sin)`` by libm, the function both environments use for bit-equal results."""
     return math.cos(angle), math.sin(angle)
+
+
+def cos_sin_batch(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cos_sin` of each angle, by the same libm calls.
+
+    numpy's SIMD versions may differ in the last bit, which would break the vector env's
+    bit-equality with the single env.
+    """
+    values = angles.tolist()
+    n = len(values)
+    return (
+        np.fromiter(map(math.cos, values), dtype=np.float64, count=n),
+        np.fromiter(map(math.sin, values), dtype=np.float64, count=n),
+    )

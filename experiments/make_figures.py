@@ -1,0 +1,74 @@
+"""Regenerate the README's figures: ``python -m ascent_gym.experiments.make_figures``.
+
+* ``experiments/figures/nominal_episode.png``: one nominal ``AscentEnv-v0`` episode on the default
+  scenario, flown by the open-loop targeted burn (the finite-burn targeter's plan).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
+from ascent_gym.baselines.open_loop import OpenLoopBurn
+from ascent_gym.envs.render import draw, speed
+from ascent_gym.experiments.atomic import write_bytes_atomic
+
+FIGURES = Path(__file__).resolve().parent / "figures"
+
+
+def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict[str, float]:
+    """Fly one nominal episode with the open-loop plan, save the figure, return its end info."""
+    env = gym.make("AscentEnv-v0", dispersions=False)
+    sc = env.unwrapped.config.scenario
+    steering = OpenLoopBurn(sc)
+    dt = sc.control_interval_s
+    limit = env.unwrapped.config.pitch_limit_rad
+    _, info = env.reset(seed=0)
+    rows = []
+    while True:
+        r = sc.body.radius_m + info["altitude_m"]
+        pitch = steering.pitch_rad(
+            info["time_s"], info["downrange_rad"], info["horizontal_speed_m_s"] / r, dt
+        )
+        _, _, terminated, truncated, info = env.step(np.array([pitch / limit], np.float32))
+        rows.append(
+            (
+                info["time_s"],
+                info["downrange_rad"],
+                info["altitude_m"],
+                info["pitch_rad"],
+                speed(info["radial_speed_m_s"], info["horizontal_speed_m_s"]),
+            )
+        )
+        if terminated or truncated:
+            break
+    figure = Figure(figsize=(6, 6), dpi=100)
+    FigureCanvasAgg(figure)
+    title = (
+        f"{sc.name}, nominal, open-loop targeted burn: {info['termination']} at "
+        f"{info['burn_time_s']:.1f} s, insertion error {info['insertion_error_km']:.3f} km"
+    )
+    draw(figure, rows, sc.body.radius_m, sc.target.periapsis_altitude_m, title)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    write_bytes_atomic(path, buffer.getvalue())
+    return info
+
+
+def main() -> None:
+    """Write every figure and say where."""
+    info = nominal_episode_figure()
+    print(
+        f"nominal episode: {info['termination']}, insertion error "
+        f"{info['insertion_error_km']:.4f} km -> {FIGURES / 'nominal_episode.png'}"
+    )
+
+
+if __name__ == "__main__":
+    main()
