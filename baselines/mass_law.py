@@ -1,0 +1,315 @@
+"""Mass-law ascent guidance, exactly as the seed (``mass-law-ascent-guidance.md``) gives it.
+
+The guidance steers the thrust pitch ``theta = thbar + theta0 + theta1 m`` (above the local
+horizontal, linear in the current mass ``m``) so that at burn end ``h = h_pe``, ``v_v = 0`` and
+``v_h = sqrt(mu k)``, ``k = 2/(R + h_pe) - 2/(2R + h_pe + h_ap)`` (vis-viva: insertion at
+periapsis). The inner loop (its own 1 Hz clock) recomputes, from the current state as "time 0",
+
+* ``t_b = m0/mdot (1 - exp(-dv_h / (c_e cos thbar)))`` [1] and
+  ``dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int_0^t_b v_h^2/(R+h_pe) dt`` [2], iterated
+  three times from ``thbar = 0`` (each pass: [1] with the previous ``thbar``, then [2] with
+  ``v_h(t) = v_h0 + c_e cos thbar ln(m0/(m0 - mdot t))`` at that same ``thbar``);
+* ``theta1 = -theta0 dv_h / (mdot c_e t_b cos thbar)`` [5] and ``theta0`` from [6]:
+  ``theta0 (t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot) = h_pe - h0 - t_b (v_v0 + c_e sin
+  thbar) + t_b^2 mu / (2 (R+h_pe)^2) - dv_h tan thbar (t_b - m0/mdot) - IInt v_h^2/(R+h_pe)``.
+
+The integrals use 3-point Gauss-Legendre exactly as the seed's Implementation section writes
+them, the double integral through the three sub-integrals with weights 2, 13/9, 5/9; an
+``n``-point rule is offered (``quadrature_points=``) to measure what the 3-point rule costs.
+Between updates the outer loop applies the pitch law with the current mass. When an update
+finds ``t_b < 10 s`` (``terminal_switch_s``), terminal guidance holds ``thbar`` until cutoff
+(the environment's default cutoff rule is the seed's: ``v_h`` reaches ``sqrt(mu k)``).
+
+Approximations of the seed, each named where it is used below:
+
+* **A1 (R + h ~ R + h_pe)**: the centrifugal and gravity terms are evaluated at the target
+  periapsis radius ([2], [4]), "to make the calculations as precise as possible when
+  t_b -> 0".
+* **A2 (angular-momentum term neglected)**: ``-v_h v_v / (R + h)`` is dropped from
+  ``dv_h/dt`` in [1] ("very small compared to thrust acceleration at ascent").
+* **A3 (small delta theta)**: ``sin(thbar + dtheta) ~ sin thbar + cos thbar dtheta`` and the
+  deviation does not change ``v_h`` or ``t_b`` ([3], [4]).
+
+Checked against the seed's algebra: the derivation of [4] to [6] is right (re-derived in
+``tests/baselines/test_mass_law.py``, which compares [6]'s closed forms against quadrature of
+the pitch law). Two slips of the seed, neither in the algorithm: the nomenclature gives mass
+and ``theta1`` the dimension ``M^-1`` (mass is ``M``; ``theta1`` is ``M^-1``), and [2]'s first
+line writes ``R + h`` where the next line already uses A1.
+
+The guidance uses only what the seed lists: ``m, mdot, c_e, v_h, v_v, h`` (the current mass,
+speeds and altitude decoded from the observation; ``mdot`` and ``c_e`` the vehicle's nominal
+values, never the episode's dispersed engine), ``h_pe, h_ap`` and ``R, mu``.
+
+Degenerate inputs have defined results, never NaN and never an exception inside an episode:
+``dv_h <= 0`` (target speed already reached) and ``t_b -> 0`` put the guidance in terminal mode
+with the last ``thbar`` (0 if none); ``cos thbar`` is kept >= 1e-6 in [1] and [5] (``thbar`` is
+an arctangent, so it only approaches +-90 deg); if the propellant cannot reach the target the
+law still steers (``t_b`` may exceed the remaining burn time) and the episode ends in
+exhaustion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from ascent_gym.envs.codec import ObservationCodec
+
+#: The seed's inner-loop rate and terminal switch.
+UPDATE_INTERVAL_S = 1.0
+TERMINAL_SWITCH_S = 10.0
+_COS_FLOOR = 1e-6
+
+_FLOAT = SimpleNamespace(
+    exp=math.exp,
+    log=math.log,
+    atan=math.atan,
+    cos=math.cos,
+    sin=math.sin,
+    tan=math.tan,
+    maximum=max,
+)
+_ARRAY = SimpleNamespace(
+    exp=np.exp, log=np.log, atan=np.arctan, cos=np.cos, sin=np.sin, tan=np.tan, maximum=np.maximum
+)
+
+
+@lru_cache(maxsize=16)
+def gauss_legendre(points: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Nodes and weights on [-1, 1]; the 3-point rule in the seed's exact closed form."""
+    if points == 3:
+        r = math.sqrt(3.0 / 5.0)
+        return (-r, 0.0, r), (5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0)
+    x, w = np.polynomial.legendre.leggauss(points)
+    return tuple(float(v) for v in x), tuple(float(v) for v in w)
+
+
+def _single(f: Any, b: Any, nodes: tuple[float, ...], weights: tuple[float, ...]) -> Any:
+    """``int_0^b f`` by the rule: ``b/2 sum w_i f(b/2 (x_i + 1))``."""
+    half = 0.5 * b
+    total = 0.0
+    for x, w in zip(nodes, weights, strict=True):
+        total = total + w * f(half * (x + 1.0))
+    return half * total
+
+
+def _segment(f: Any, a: Any, b: Any, nodes: tuple[float, ...], weights: tuple[float, ...]) -> Any:
+    """``int_a^b f`` by the rule."""
+    half = 0.5 * (b - a)
+    mid = 0.5 * (a + b)
+    total = 0.0
+    for x, w in zip(nodes, weights, strict=True):
+        total = total + w * f(half * x + mid)
+    return half * total
+
+
+def _double(f: Any, b: Any, nodes: tuple[float, ...], weights: tuple[float, ...]) -> Any:
+    """``int_0^b int_0^s f dt ds``: the outer rule applied to the inner integral at its nodes.
+
+    ``b/2 sum_i w_i F(s_i)`` with ``F(s_i) = F(s_{i-1}) + int_{s_{i-1}}^{s_i} f``, each piece by
+    the same rule; for 3 points this is the seed's ``b/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)``.
+    """
+    half = 0.5 * b
+    stations = [half * (x + 1.0) for x in nodes]
+    total = 0.0
+    inner = 0.0
+    previous: Any = 0.0
+    for s, w in zip(stations, weights, strict=True):
+        inner = inner + _segment(f, previous, s, nodes, weights)
+        total = total + w * inner
+        previous = s
+    return half * total
+
+
+def mass_law_update(
+    mass: Any,
+    mass_flow: float,
+    exhaust_velocity: float,
+    horizontal_speed: Any,
+    radial_speed: Any,
+    altitude: Any,
+    periapsis_altitude: float,
+    apoapsis_altitude: float,
+    radius: float,
+    mu: float,
+    quadrature_points: int = 3,
+    xp: SimpleNamespace = _FLOAT,
+) -> tuple[Any, Any, Any, Any]:
+    """One inner-loop update: ``(t_b, thbar, theta0, theta1)`` from the current state.
+
+    Works on floats (``xp`` the math module namespace, default) or numpy arrays (``xp`` numpy).
+    ``dv_h <= 0`` gives ``t_b = 0`` and zero angles (the caller holds its last ``thbar``).
+    """
+    nodes, weights = gauss_legendre(quadrature_points)
+    m0, mdot, ce = mass, mass_flow, exhaust_velocity
+    rp = radius + periapsis_altitude  # A1: R + h ~ R + h_pe in every centrifugal/gravity term
+    k = 2.0 / rp - 2.0 / (2.0 * radius + periapsis_altitude + apoapsis_altitude)
+    target_speed = math.sqrt(mu * k)
+    dvh = xp.maximum(target_speed - horizontal_speed, 0.0)
+    g_pe = mu / (rp * rp)
+    thbar = 0.0 * dvh
+    t_b = 0.0 * dvh
+    burn_limit = m0 / mdot
+
+    def vh_squared(t: Any, c: Any) -> Any:
+        v = horizontal_speed + ce * c * xp.log(m0 / (m0 - mdot * t))
+        return v * v / rp
+
+    for _ in range(3):
+        c = xp.maximum(xp.cos(thbar), _COS_FLOOR)
+        # [1], A2: the angular-momentum term -v_h v_v/(R+h) is neglected in dv_h/dt.
+        t_b = burn_limit * (1.0 - xp.exp(-dvh / (ce * c)))
+        integral = _single(lambda t, c=c: vh_squared(t, c), t_b, nodes, weights)
+        # [2] (A1): dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int v_h^2/(R+h_pe)
+        thbar = xp.atan((t_b * g_pe - radial_speed - integral) / xp.maximum(dvh, 1e-9))
+    c = xp.maximum(xp.cos(thbar), _COS_FLOOR)
+    s = xp.sin(thbar)
+    tan = s / c
+    double = _double(lambda t: vh_squared(t, c), t_b, nodes, weights)
+    # [6] (A1, A3): the mass-law deviation must bring h(t_b) to h_pe.
+    rhs = (
+        periapsis_altitude
+        - altitude
+        - t_b * (radial_speed + ce * s)
+        + t_b * t_b * g_pe / 2.0
+        - dvh * tan * (t_b - burn_limit)
+        - double
+    )
+    lhs = t_b * dvh / 2.0 + ce * t_b * c - burn_limit * dvh
+    moving = dvh > 0.0  # with dv_h <= 0 there is nothing to steer: zero deviation
+    theta0 = moving * rhs / (lhs - (1.0 - moving))
+    # [5]: theta1 = -theta0 dv_h / (mdot c_e t_b cos thbar); as t_b -> 0 the ratio
+    # dv_h / (c_e cos thbar t_b) -> mdot / m0, which keeps theta1 finite.
+    rate = xp.maximum(t_b, 1e-9)
+    theta1 = -theta0 * dvh / (mdot * ce * rate * c)
+    return t_b, thbar, theta0, theta1
+
+
+@dataclass
+class _Memory:
+    """Guidance state between calls (arrays of one entry per environment)."""
+
+    last_update: np.ndarray
+    last_time: np.ndarray
+    thbar: np.ndarray
+    theta0: np.ndarray
+    theta1: np.ndarray
+    terminal: np.ndarray
+
+
+class MassLawGuidance:
+    """The mass-law guidance as a policy (see the module docstring).
+
+    Parameters
+    ----------
+    env : AscentEnv or AscentVectorEnv
+        The environment it flies (``env.unwrapped`` for a wrapped one): its codec, scenario,
+        control interval and pitch limit. The engine data are the scenario's nominal values.
+    batched : bool
+        Take ``(N, 8)`` observations (vector env) instead of one ``(8,)``.
+    terminal_switch_s : float
+        Switch to terminal guidance when an update finds ``t_b`` below this (seed: 10 s).
+    update_interval_s : float
+        Inner-loop period (seed: 1 s, 1 Hz), independent of the control interval.
+    quadrature_points : int
+        Gauss-Legendre points (seed: 3).
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        *,
+        batched: bool = False,
+        terminal_switch_s: float = TERMINAL_SWITCH_S,
+        update_interval_s: float = UPDATE_INTERVAL_S,
+        quadrature_points: int = 3,
+    ) -> None:
+        if not terminal_switch_s >= 0.0 or not update_interval_s > 0.0:
+            raise ValueError("terminal_switch_s must be >= 0 and update_interval_s > 0")
+        if not isinstance(quadrature_points, int) or quadrature_points < 1:
+            raise ValueError(f"quadrature_points = {quadrature_points!r} must be >= 1")
+        self.batched = batched
+        self.codec: ObservationCodec = env.codec
+        sc = env.config.scenario
+        self.scenario = sc
+        self.control_interval_s = sc.control_interval_s
+        self.pitch_limit_rad = env.config.pitch_limit_rad
+        engine = sc.vehicle.engine
+        self.mass_flow = engine.mass_flow_kg_s
+        self.exhaust_velocity = engine.exhaust_velocity_m_s
+        self.terminal_switch_s = terminal_switch_s
+        self.update_interval_s = update_interval_s
+        self.quadrature_points = quadrature_points
+        self._memory: _Memory | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the previous episode."""
+        self._memory = None
+
+    def _fresh(self, n: int) -> _Memory:
+        return _Memory(
+            last_update=np.full(n, -np.inf),
+            last_time=np.full(n, np.inf),
+            thbar=np.zeros(n),
+            theta0=np.zeros(n),
+            theta1=np.zeros(n),
+            terminal=np.zeros(n, dtype=bool),
+        )
+
+    def pitch(self, observation: np.ndarray) -> np.ndarray:
+        """Pitch commands (rad) for a batch of observations ``(N, 8)``."""
+        obs = np.atleast_2d(observation)
+        n = obs.shape[0]
+        phys = self.codec.decode(obs)
+        t = phys.time_since_ignition_s
+        mem = self._memory
+        if mem is None or mem.thbar.shape[0] != n:
+            mem = self._memory = self._fresh(n)
+        # A sub-environment whose clock went back has started a new episode (vector autoreset).
+        restarted = t < mem.last_time
+        if np.any(restarted):
+            fresh = self._fresh(n)
+            for f in ("last_update", "thbar", "theta0", "theta1", "terminal"):
+                getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
+        mem.last_time = t.copy()
+        due = ~mem.terminal & (t >= mem.last_update + self.update_interval_s - 1e-6)
+        if np.any(due):
+            sc = self.scenario
+            i = np.flatnonzero(due)
+            t_b, thbar, th0, th1 = mass_law_update(
+                phys.mass_kg[i],
+                self.mass_flow,
+                self.exhaust_velocity,
+                phys.horizontal_speed_m_s[i],
+                phys.radial_speed_m_s[i],
+                phys.radius_m[i] - sc.body.radius_m,
+                sc.target.periapsis_altitude_m,
+                sc.target.apoapsis_altitude_m,
+                sc.body.radius_m,
+                sc.body.mu_m3_s2,
+                self.quadrature_points,
+                _ARRAY,
+            )
+            terminal = t_b < self.terminal_switch_s
+            keep = ~terminal | (t_b > 0.0)  # dv_h <= 0 gives t_b = 0: keep the previous thbar
+            mem.thbar[i] = np.where(keep, thbar, mem.thbar[i])
+            mem.theta0[i] = th0
+            mem.theta1[i] = th1
+            mem.terminal[i] = terminal
+            mem.last_update[i] = t[i]
+        # Outer loop: the pitch law at the interval's mid-point mass (the action is held over
+        # the interval); terminal guidance holds thbar.
+        m_mid = phys.mass_kg - 0.5 * self.mass_flow * self.control_interval_s
+        law = mem.thbar + mem.theta0 + mem.theta1 * m_mid
+        return np.where(mem.terminal, mem.thbar, law)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """Action(s) in [-1, 1] for the observation(s)."""
+        pitch = self.pitch(observation)
+        action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
+        return action.reshape(-1, 1) if self.batched else action.reshape(1)

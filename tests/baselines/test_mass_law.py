@@ -1,0 +1,136 @@
+import math
+
+import gymnasium as gym
+import pytest
+from scipy.integrate import solve_ivp
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.baselines import mass_law as ml
+from ascent_gym.envs.scenarios import SCENARIOS
+
+MU, R = 3.986004418e14, 6.371e6
+
+
+@pytest.mark.parametrize("points", [3, 5, 8])
+def test_gauss_legendre_single_and_double_integrals_are_exact_for_polynomials(points):
+    nodes, weights = ml.gauss_legendre(points)
+    degree = 2 * points - 1
+    b = 7.3
+    single = ml._single(lambda t: t**degree, b, nodes, weights)
+    assert single == pytest.approx(b ** (degree + 1) / (degree + 1), rel=1e-12)
+    # the nested (seed) rule for the double integral is exact one degree lower
+    double = ml._double(lambda t: t ** (degree - 1), b, nodes, weights)
+    assert double == pytest.approx(b ** (degree + 1) / (degree * (degree + 1)), rel=1e-12)
+
+
+def test_double_integral_uses_the_seeds_weights():
+    nodes, weights = ml.gauss_legendre(3)
+    f = math.exp
+    b = 2.0
+    s = [0.5 * b * (x + 1.0) for x in nodes]
+    seed = (
+        0.5
+        * b
+        * (
+            2.0 * ml._segment(f, 0.0, s[0], nodes, weights)
+            + 13.0 / 9.0 * ml._segment(f, s[0], s[1], nodes, weights)
+            + 5.0 / 9.0 * ml._segment(f, s[1], s[2], nodes, weights)
+        )
+    )
+    assert ml._double(f, b, nodes, weights) == pytest.approx(seed, rel=1e-15)
+
+
+def test_update_solves_the_seeds_own_model():
+    """[1]-[6] make the seed's simplified model (A1-A3) reach h_pe and v_v = 0 at t_b.
+
+    The model: dh/dt = v_v, dv_v/dt = a (sin thbar + cos thbar dtheta) + v_h(t)^2/(R+h_pe)
+    - mu/(R+h_pe)^2 with v_h(t) from [1]'s formula and dtheta = theta0 + theta1 m(t). This
+    checks the algebra of [4]-[6] (it is right) independently of the exact dynamics.
+    """
+    m0, mdot, ce = 60_000.0, 287.0, 3413.0
+    vh0, vv0, h0, hpe, hap = 5_000.0, 120.0, 190e3, 200e3, 200e3
+    t_b, thbar, th0, th1 = ml.mass_law_update(m0, mdot, ce, vh0, vv0, h0, hpe, hap, R, MU, 16)
+    rp = R + hpe
+
+    def rhs(t, y):
+        m = m0 - mdot * t
+        a = mdot * ce / m
+        vh = vh0 + ce * math.cos(thbar) * math.log(m0 / m)
+        dtheta = th0 + th1 * m
+        return [y[1], a * (math.sin(thbar) + math.cos(thbar) * dtheta) + vh * vh / rp - MU / rp**2]
+
+    sol = solve_ivp(rhs, (0.0, t_b), [h0, vv0], method="DOP853", rtol=1e-12, atol=1e-9)
+    # What is left is the seed's fixed three iterations of [1]/[2] (t_b comes from the second
+    # thbar, [5]/[6] use the third): 4 cm, 0.3 mm/s and 1.1 mm/s here, against metres for a slip in
+    # the algebra (e.g. a sign error in one term of [6] moves h(t_b) by kilometres).
+    assert sol.y[0, -1] == pytest.approx(hpe, abs=0.1)
+    assert sol.y[1, -1] == pytest.approx(0.0, abs=2e-3)
+    # [1]: at t_b the model's v_h reaches the vis-viva target (to the same iteration residual)
+    vh_end = vh0 + ce * math.cos(thbar) * math.log(m0 / (m0 - mdot * t_b))
+    assert vh_end == pytest.approx(math.sqrt(MU * (2 / rp - 2 / (2 * R + hpe + hap))), abs=3e-3)
+
+
+@pytest.mark.parametrize(
+    ("vh", "vv"), [(8_000.0, 0.0), (7_784.0, 5.0), (1.0, -3_000.0), (7_700.0, 2_000.0)]
+)
+def test_degenerate_inputs_give_finite_results(vh, vv):
+    out = ml.mass_law_update(20_000.0, 287.0, 3413.0, vh, vv, 150e3, 200e3, 200e3, R, MU)
+    assert all(math.isfinite(x) for x in out)
+    if vh >= 7_784.3:
+        assert out[0] == 0.0
+
+
+def _fly(name, dt=1.0, **kwargs):
+    env = gym.make(
+        "AscentEnv-v0",
+        scenario=name,
+        control_interval_s=dt,
+        dispersions=False,
+        max_episode_steps=100_000,
+    )
+    policy = ml.MassLawGuidance(env.unwrapped, **kwargs)
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            return info
+
+
+@pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])
+def test_nominal_insertion_within_0_1_km(name):
+    info = _fly(name)
+    assert info["termination"] == "cutoff"
+    assert abs(info["periapsis_error_m"]) < 100.0
+    assert abs(info["apoapsis_error_m"]) < 100.0
+
+
+def test_centaur_terminal_hold_is_the_error_source():
+    """Measured: the low-T/W Centaur case reaches the 10 s switch with v_r = -55 m/s and a 44 deg
+    mean pitch, and the seed's terminal hold at thbar leaves v_r = -0.31 m/s at cutoff
+    (periapsis -0.24 km, apoapsis +0.29 km). A 2 s switch with 8-point quadrature gets 4 m."""
+    seed_default = _fly("centaur-leo185")
+    assert 100.0 < abs(seed_default["periapsis_error_m"]) < 400.0
+    late = _fly("centaur-leo185", terminal_switch_s=2.0, quadrature_points=8)
+    assert abs(late["periapsis_error_m"]) < 20.0 and abs(late["apoapsis_error_m"]) < 20.0
+
+
+def test_batched_guidance_equals_single():
+    env = gym.make("AscentEnv-v0")
+    single = ml.MassLawGuidance(env.unwrapped)
+    batched = ml.MassLawGuidance(env.unwrapped, batched=True)
+    obs, _ = env.reset(seed=3)
+    for _ in range(50):
+        a = single(obs)
+        b = batched(obs[None, :])
+        assert b.shape == (1, 1) and a.shape == (1,)
+        assert a[0] == b[0, 0]
+        obs, *_ = env.step(a)
+
+
+def test_guidance_uses_nominal_engine_data_only():
+    sc = SCENARIOS["falcon9-leo200"]
+    env = gym.make("AscentEnv-v0")
+    policy = ml.MassLawGuidance(env.unwrapped)
+    assert policy.mass_flow == sc.vehicle.engine.mass_flow_kg_s
+    assert policy.exhaust_velocity == sc.vehicle.engine.exhaust_velocity_m_s
