@@ -176,7 +176,8 @@ class AscentVectorEnv(VectorEnv):
                 raise ValueError(f"reset seed list has {len(seeds)} entries for {n} envs")
         mask = np.ones(n, dtype=bool)
         if options and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"], dtype=bool)
+            options = dict(options)
+            mask = np.asarray(options.pop("reset_mask"), dtype=bool)
             if mask.shape != (n,):
                 raise ValueError(f"reset_mask must have shape ({n},), got {mask.shape}")
         info: dict[str, Any] = {}
@@ -194,9 +195,9 @@ class AscentVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-environment one control interval (autoreset on the next step)."""
         n = self.num_envs
-        a = np.asarray(actions, dtype=np.float64).reshape(n, -1)
-        if a.shape != (n, 1):
+        if np.shape(actions) != (n, 1):
             raise ValueError(f"actions must have shape ({n}, 1), got {np.shape(actions)}")
+        a = np.asarray(actions, dtype=np.float64)
         check_actions(a)
         info: dict[str, Any] = {}
         rewards = np.zeros(n)
@@ -225,8 +226,9 @@ class AscentVectorEnv(VectorEnv):
             self._states[idx] = res.states
             self._time[idx] += res.elapsed_s
             self._steps[idx] += 1
-            floor = self.config.scenario.body.radius_m + self.config.altitude_floor_m
-            ended = (res.events != 0) | (res.states[:, 0] < floor)
+            # The same expression as episode.termination_of, so both envs round alike.
+            altitude = res.states[:, 0] - self.config.scenario.body.radius_m
+            ended = (res.events != 0) | (altitude < self.config.altitude_floor_m)
             for j in np.flatnonzero(ended):
                 i = int(idx[j])
                 termination = termination_of(self.config, int(res.events[j]), res.states[j, 0])
@@ -240,7 +242,8 @@ class AscentVectorEnv(VectorEnv):
                 for key, value in end.items():
                     _add(info, key, i, value, n)
             if self.max_episode_steps is not None:
-                truncated[idx] = (self._steps[idx] >= self.max_episode_steps) & ~terminated[idx]
+                # As TimeLimit: a step that ends the episode on the limit step is both.
+                truncated[idx] = self._steps[idx] >= self.max_episode_steps
         for i in np.flatnonzero(resetting):
             self._start(int(i), None, info)  # as SyncVectorEnv: autoreset without options
         pitch = self._command + self._pointing

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +46,7 @@ class AscentConfig:
 
 
 def _number(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise ValueError(f"option {name} = {value!r} must be a finite number")
     value = float(value)
     if value < low or value > high or (low_open and value == low):
@@ -109,8 +110,13 @@ def make_config(options: Mapping[str, Any]) -> AscentConfig:
     if weights is not None and not isinstance(weights, Mapping):
         raise ValueError(f"option reward_weights = {weights!r} must be a mapping of term to weight")
     substeps = options.get("substeps", DEFAULT_SUBSTEPS)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+    if (
+        isinstance(substeps, bool)
+        or not isinstance(substeps, numbers.Integral)
+        or not 1 <= substeps <= 1000
+    ):
         raise ValueError(f"option substeps = {substeps!r} must be an integer in [1, 1000]")
+    substeps = int(substeps)
     return AscentConfig(
         scenario=scenario,
         dispersions=dispersions,

@@ -36,7 +36,7 @@ def start_episode(
     """Initial conditions of an episode: dispersed unless disabled by config or options."""
     dispersed = config.dispersions
     if options:
-        unknown = sorted(set(options) - {"dispersions", "reset_mask"})
+        unknown = sorted(set(options) - {"dispersions"})
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; options: ['dispersions']")
         if "dispersions" in options:

@@ -127,7 +127,7 @@ def _planar(r: np.ndarray, v: np.ndarray, mass: float) -> PlanarState:
 def ascent_problem(scenario: Scenario, pitch_guess: float, rate_guess: float) -> TargetingProblem:
     """The targeting problem behind :func:`plan_ignition`."""
     body, vehicle, target = scenario.body, scenario.vehicle, scenario.target
-    rp, ra = target.periapsis_radius_m(body), target.apoapsis_radius_m(body)
+    rp = target.periapsis_radius_m(body)
     return TargetingProblem(
         mu_m3_s2=body.mu_m3_s2,
         coast_state=scenario.initial_cartesian_state(),
@@ -137,9 +137,13 @@ def ascent_problem(scenario: Scenario, pitch_guess: float, rate_guess: float) ->
             cutoff=scenario.cutoff_rule,
             max_duration_s=vehicle.burn_time_s,
         ),
+        # Burnout at r_p with v_r = 0: with any of the cutoff rules (which fix v_h, the energy
+        # or the angular momentum at the target's) this is insertion into the target orbit,
+        # and unlike (r_p, a) it stays smooth for circular targets, where r_p = a (1 - |e|)
+        # has a kink at e = 0 that stalls the energy and angular-momentum rules.
         constraints=(
-            Constraint("periapsis_radius_m", rp),
-            Constraint("semi_major_axis_m", 0.5 * (rp + ra)),
+            Constraint("radius_m", rp),
+            Constraint("radial_speed_m_s", 0.0),
             Constraint("min_burn_duration"),
         ),
         ignition_guess_s=0.0,

@@ -37,8 +37,10 @@ def insertion(
 ) -> Insertion:
     """Achieved orbit and height errors of a planar state.
 
-    An open (escape) trajectory has an infinite apoapsis, and so an infinite apoapsis and
-    insertion error; the ascent cutoff rules end every burn before that.
+    An open (escape) trajectory has an infinite apoapsis, apoapsis error and insertion error.
+    The presets cannot reach escape speed before their cutoff rule ends the burn, but a user
+    vehicle with enough delta-v that never meets the rule (e.g. pitched straight up until its
+    propellant runs out) can: then these three ``info`` values are ``inf``.
     """
     body, target = scenario.body, scenario.target
     rp, ra, e = planar_orbit(radius_m, radial_speed_m_s, horizontal_speed_m_s, body.mu_m3_s2)

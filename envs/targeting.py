@@ -133,13 +133,22 @@ _CONSTRAINTS: dict[str, tuple[_Value, bool, float]] = {
         1e4,
     ),
     "time_from_periapsis_s": (lambda f, el, r, v, mu: _time_since_periapsis(el, mu), False, 0.1),
+    # Additions to the report's list: the burnout state itself. r = r_p with v_r = 0 puts
+    # the burnout at periapsis and is smooth where r_p = a (1 - |e|) is not (circular targets).
+    "radius_m": (lambda f, el, r, v, mu: float(np.linalg.norm(r)), False, 10.0),
+    "radial_speed_m_s": (
+        lambda f, el, r, v, mu: float(r @ v) / float(np.linalg.norm(r)),
+        False,
+        0.01,
+    ),
     "min_eccentricity": (lambda f, el, r, v, mu: el.eccentricity, False, 1e-3),
     "min_burn_duration": (lambda f, el, r, v, mu: f.burn_duration_s, False, 100.0),
 }
 
-#: Names a constraint may have: the report's list, plus two objectives ("make it as small as the
-#: other constraints allow"): ``min_eccentricity`` (the report's example) and
-#: ``min_burn_duration`` (minimum propellant for a burn that ends by a cutoff rule).
+#: Names a constraint may have: the report's list; the burnout ``radius_m`` and
+#: ``radial_speed_m_s`` (insertion at periapsis, smooth for circular targets); and two
+#: objectives ("make it as small as the other constraints allow"): ``min_eccentricity`` (the
+#: report's example) and ``min_burn_duration`` (least propellant for a cutoff-rule burn).
 CONSTRAINT_NAMES = tuple(_CONSTRAINTS)
 OBJECTIVE_NAMES = ("min_eccentricity", "min_burn_duration")
 

@@ -88,8 +88,9 @@ def plan_text(scenario: Scenario, plan: IgnitionPlan) -> str:
     res = plan.result
     body = scenario.body
     s = plan.ignition_state
-    rp = res.achieved["periapsis_radius_m"]
-    a = res.achieved["semi_major_axis_m"]
+    el = res.flown.elements
+    assert el is not None
+    rp, ra = el.periapsis_radius_m, el.apoapsis_radius_m
     return "\n".join(
         [
             f"Ignition plan of {scenario.name!r} (finite-burn targeter, open-loop attitude turning "
@@ -103,7 +104,7 @@ def plan_text(scenario: Scenario, plan: IgnitionPlan) -> str:
             f"{plan.burn_time_s * scenario.vehicle.engine.mass_flow_kg_s:.0f} of "
             f"{scenario.vehicle.propellant_mass_kg:.0f} kg",
             f"  achieved            periapsis {(rp - body.radius_m) / M_PER_KM:.4f} km, apoapsis "
-            f"{(2 * a - rp - body.radius_m) / M_PER_KM:.4f} km",
+            f"{(ra - body.radius_m) / M_PER_KM:.4f} km",
             f"  iteration           {res.iterations} MINMAX steps, {res.function_evaluations} "
             f"trajectory integrations, {res.reason}",
         ]

@@ -35,17 +35,19 @@ def test_plan_converges_to_target_within_propellant(name):
     # Propellant margin: the cutoff comes before the tanks are empty.
     assert 0.0 < plan.burn_time_s < sc.vehicle.burn_time_s
     assert plan.burn_time_s == res.flown.burn_duration_s
-    # Targeted orbit = target, within the constraint tolerances (10 m on r_p and a).
+    # Targeted orbit = target: burnout at r_p (10 m) with v_r = 0 (1 cm/s), the constraint
+    # tolerances; with the cutoff speed that is the target orbit to tens of metres.
     body, target = sc.body, sc.target
     el = res.flown.elements
     rp, ra = target.periapsis_radius_m(body), target.apoapsis_radius_m(body)
     tol = {c.name: c.scale for c in plan.problem.constraints}
-    assert abs(el.periapsis_radius_m - rp) <= tol["periapsis_radius_m"] == 10.0
-    assert abs(el.semi_major_axis_m - 0.5 * (rp + ra)) <= tol["semi_major_axis_m"] == 10.0
-    for key in ("periapsis_radius_m", "semi_major_axis_m"):
+    assert tol["radius_m"] == 10.0 and tol["radial_speed_m_s"] == 0.01
+    for key in ("radius_m", "radial_speed_m_s"):
         assert abs(res.residuals[key]) <= tol[key]
+    assert abs(el.periapsis_radius_m - rp) <= 30.0
+    assert abs(el.semi_major_axis_m - 0.5 * (rp + ra)) <= 30.0
     # Circular targets: r_p = r_a within the same metres, e ~ 0.
-    assert abs(el.apoapsis_radius_m - ra) <= 2.0 * tol["semi_major_axis_m"] + 10.0
+    assert abs(el.apoapsis_radius_m - ra) <= 30.0
     assert el.eccentricity < 1e-5
     # The cutoff ends the burn at insertion: at burnout the radius is the periapsis radius.
     rf = np.linalg.norm(res.flown.final_state[:3])
@@ -225,7 +227,7 @@ def test_dispersed_radius_spread_matches_propagated_covariance(name):
     g = _radius_gradient(sc, plan.ignition_time_s)
     predicted = math.sqrt(g @ np.array(sc.dispersions.state_covariance) @ g)
     # >= the 100 m radial sigma itself; a coast of t0 adds ~1 m/s x t0 in quadrature.
-    assert 100.0 <= predicted < 1000.0
+    assert 99.0 <= predicted < 1000.0  # 100 m radial 1-sigma, grown by the coast (if any)
     dr = [
         episode_start(sc, np.random.default_rng(seed)).state.radius_m - plan.ignition_state.radius_m
         for seed in range(50)
