@@ -5,11 +5,15 @@ that turns at a constant rate in inertial space (NASA TM-X-66180's options (iii)
 once from the nominal state. Played back, it ignores everything the vehicle senses except where
 it is: measured from the local horizontal, the planned inertial direction gains the downrange
 angle travelled. Under dispersions it shows what closed-loop guidance buys. The environment's
-policy wrapper (observation in, action out) is added with the environment; this module owns the
-steering law in physical units.
+steering law in physical units (:class:`OpenLoopBurn`) and the policy on the environment's
+observations (:class:`OpenLoopPolicy`).
 """
 
 from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
 
 from ascent_gym.envs.ignition import IgnitionPlan, plan_ignition
 from ascent_gym.envs.scenarios import Scenario
@@ -44,3 +48,45 @@ class OpenLoopBurn:
         return self.plan.open_loop_pitch_rad(
             time_since_ignition_s + mid, downrange_since_ignition_rad + angular_rate_rad_s * mid
         )
+
+
+class OpenLoopPolicy:
+    """The open-loop targeted burn as a policy on ``AscentEnv`` observations.
+
+    The planned attitude is fixed in inertial space (turning at the planned rate), so its pitch
+    above the local horizontal needs the downrange angle travelled; the observation does not
+    carry it, so the policy integrates ``v_h / r`` (decoded) over the control intervals
+    (trapezoidal rule), as a strapdown navigator would.
+    """
+
+    def __init__(self, env: Any, *, batched: bool = False) -> None:
+        self.batched = batched
+        self.codec = env.codec
+        self.steering = OpenLoopBurn(env.config.scenario)
+        self.pitch_limit_rad = env.config.pitch_limit_rad
+        self.control_interval_s = env.config.scenario.control_interval_s
+        self._downrange: np.ndarray | None = None
+        self._rate: np.ndarray | None = None
+        self._time: np.ndarray | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode at zero downrange."""
+        self._downrange = self._rate = self._time = None
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The planned pitch for the coming interval, as an action."""
+        phys = self.codec.decode(np.atleast_2d(observation))
+        t = phys.time_since_ignition_s
+        rate = phys.horizontal_speed_m_s / phys.radius_m
+        if self._downrange is None or self._downrange.shape != t.shape:
+            self._downrange, self._rate, self._time = np.zeros_like(t), rate, t.copy()
+        restarted = t < self._time  # a vector sub-environment began a new episode
+        step = np.where(restarted, 0.0, t - self._time)
+        self._downrange = np.where(
+            restarted, 0.0, self._downrange + 0.5 * (rate + self._rate) * step
+        )
+        self._rate, self._time = rate, t.copy()
+        mid = 0.5 * self.control_interval_s
+        pitch = self.steering.plan.open_loop_pitch_rad(t + mid, self._downrange + rate * mid)
+        action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
+        return action.reshape(-1, 1) if self.batched else action.reshape(1)

@@ -1,0 +1,252 @@
+"""The optimal reference: minimum-time (so minimum-propellant) steering of the planar ascent.
+
+For constant thrust the least propellant is the least burn time. From an initial state
+``(r, v_r, v_h, m)`` the problem is: reach ``r = r_p``, ``v_r = 0``, ``v_h = v_p`` (insertion at
+the target's periapsis, downrange free) in minimum time, steering the pitch ``theta`` of
+constant thrust ``F`` in the exact planar equations of :mod:`ascent_gym.envs.dynamics`.
+
+Indirect method (Pontryagin). With ``H = lambda_r v_r + lambda_vr (a sin theta + v_h^2/r -
+mu/r^2) + lambda_vh (a cos theta - v_r v_h / r)`` and ``a = F / (m0 - mdot t)``, the costates
+obey ``lambda_dot = -dH/dx`` (the downrange costate is 0: downrange is free) and the pitch lies
+along the primer vector ``p = -(lambda_vr, lambda_vh)``: ``(sin theta, cos theta) = p / |p|``.
+The costates are scaled so that ``|p(0)| = 1``; the unknowns are the initial pitch (primer
+angle), the radial costate ``lambda_r(0)`` and the burn time, solved by shooting
+(``scipy.optimize.fsolve``) on the three terminal conditions. For a minimum the multiplier of
+the cost, ``lambda_0 = -H(t_f)``, must be positive (a normal extremal along which the
+thrust minimises ``H``); :func:`solve_optimal` checks it.
+
+The bilinear tangent law ``tan theta = (a + b t) / (c + d t)`` is optimal only over a flat
+Earth (constant gravity, no centrifugal term); :func:`fit_bilinear_tangent` fits it to the
+optimum so its distance from the true optimum can be reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve, least_squares
+
+from ascent_gym.envs.dynamics import PlanarState
+from ascent_gym.envs.ignition import plan_ignition
+from ascent_gym.envs.scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class OptimalSolution:
+    """Result of the indirect shooting (SI units, time from the initial state)."""
+
+    initial_pitch_rad: float
+    radial_costate: float
+    burn_time_s: float
+    cost_multiplier: float
+    terminal_residual: tuple[float, float, float]
+    times_s: np.ndarray
+    pitch_rad: np.ndarray
+    final_state: tuple[float, float, float, float]
+
+    def pitch_at(self, time_s: float) -> float:
+        """The optimal pitch at ``time_s`` (interpolated on the dense solution)."""
+        return float(np.interp(time_s, self.times_s, self.pitch_rad))
+
+
+def _rhs(t: float, y: np.ndarray, thrust: float, mdot: float, m0: float, mu: float) -> list:
+    r, vr, vh, lr, lvr, lvh = y
+    a = thrust / (m0 - mdot * t)
+    norm = math.hypot(lvr, lvh)
+    s, c = -lvr / norm, -lvh / norm
+    ir = 1.0 / r
+    return [
+        vr,
+        a * s + vh * vh * ir - mu * ir * ir,
+        a * c - vr * vh * ir,
+        -(lvr * (-vh * vh * ir * ir + 2.0 * mu * ir**3) + lvh * vr * vh * ir * ir),
+        -lr + lvh * vh * ir,
+        -2.0 * lvr * vh * ir + lvh * vr * ir,
+    ]
+
+
+def _integrate(
+    y0: np.ndarray,
+    t_f: float,
+    thrust: float,
+    mdot: float,
+    m0: float,
+    mu: float,
+    dense: bool = False,
+):
+    return solve_ivp(
+        _rhs,
+        (0.0, t_f),
+        y0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-10,
+        args=(thrust, mdot, m0, mu),
+        dense_output=dense,
+    )
+
+
+def solve_optimal(
+    state: PlanarState,
+    thrust_n: float,
+    mass_flow_kg_s: float,
+    mu_m3_s2: float,
+    periapsis_radius_m: float,
+    periapsis_speed_m_s: float,
+    guess: tuple[float, float, float],
+) -> OptimalSolution:
+    """Minimum-time steering from ``state`` by indirect shooting.
+
+    Parameters
+    ----------
+    guess : tuple
+        ``(initial pitch [rad], radial costate [1/s], burn time [s])``, e.g. from the mass-law
+        guidance's first pitch, pitch rate and burn time (see :func:`guess_from_pitch_rate`).
+
+    Raises
+    ------
+    RuntimeError
+        If the shooting does not meet the terminal conditions (1 mm, 1 um/s scale) or the
+        extremal is not a minimum (``lambda_0 <= 0``).
+    """
+    r0, _, vr0, vh0, m0 = state
+    scale = np.array([1.0, 1e-3, 1e-3])
+
+    def final(x: np.ndarray) -> tuple[np.ndarray, object]:
+        theta0, lr0, t_f = x
+        y0 = np.array([r0, vr0, vh0, lr0, -math.sin(theta0), -math.cos(theta0)])
+        return y0, _integrate(y0, t_f, thrust_n, mass_flow_kg_s, m0, mu_m3_s2)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        if x[2] <= 0.0:
+            return np.full(3, 1e6)
+        _, sol = final(x)
+        r, vr, vh = sol.y[:3, -1]
+        return np.array([r - periapsis_radius_m, vr, vh - periapsis_speed_m_s]) * scale
+
+    x, _, ier, msg = fsolve(residual, np.asarray(guess, float), full_output=True, xtol=1e-13)
+    res = residual(x) / scale
+    if ier != 1 and not (abs(res[0]) < 1e-3 and abs(res[1]) < 1e-6 and abs(res[2]) < 1e-6):
+        raise RuntimeError(
+            f"optimal shooting did not converge ({msg.strip()}); residuals "
+            f"r {res[0]:.3g} m, v_r {res[1]:.3g} m/s, v_h {res[2]:.3g} m/s"
+        )
+    y0, sol = final(x)
+    dense = _integrate(y0, x[2], thrust_n, mass_flow_kg_s, m0, mu_m3_s2, dense=True)
+    times = np.linspace(0.0, x[2], 2001)
+    ys = dense.sol(times)
+    pitch = np.arctan2(-ys[4], -ys[5])
+    # lambda_0 = -H(t_f): H with the thrust along the primer (a |p| replaces the angle terms).
+    r, vr, vh, lr, lvr, lvh = sol.y[:, -1]
+    a = thrust_n / (m0 - mass_flow_kg_s * x[2])
+    hamiltonian = (
+        lr * vr
+        + lvr * (vh * vh / r - mu_m3_s2 / r**2)
+        + lvh * (-vr * vh / r)
+        - a * math.hypot(lvr, lvh)
+    )
+    multiplier = -hamiltonian
+    if not multiplier > 0.0:
+        raise RuntimeError(f"the extremal is not a minimum: lambda_0 = {multiplier:.3g} <= 0")
+    return OptimalSolution(
+        initial_pitch_rad=float(x[0]),
+        radial_costate=float(x[1]),
+        burn_time_s=float(x[2]),
+        cost_multiplier=float(multiplier),
+        terminal_residual=tuple(float(v) for v in res),
+        times_s=times,
+        pitch_rad=pitch,
+        final_state=(float(r), float(vr), float(vh), float(m0 - mass_flow_kg_s * x[2])),
+    )
+
+
+def guess_from_pitch_rate(
+    pitch_rad: float, pitch_rate_rad_s: float, burn_time_s: float, state: PlanarState
+) -> tuple[float, float, float]:
+    """Shooting guess from a pitch, its rate and a burn time (e.g. the open-loop plan).
+
+    Near ``t = 0`` the primer turns at ``theta_dot ~ (lambda_r + cos(theta) v_h/r) cos(theta)``
+    for ``|p| = 1``, which gives ``lambda_r``.
+    """
+    r, _, _, vh, _ = state
+    c = math.cos(pitch_rad)
+    return pitch_rad, pitch_rate_rad_s / c - c * vh / r, burn_time_s
+
+
+def fit_bilinear_tangent(solution: OptimalSolution) -> tuple[np.ndarray, float]:
+    """Fit ``tan theta = (a + b t) / (1 + d t)`` (c = 1 fixes the scale) to the optimum.
+
+    Returns
+    -------
+    tuple
+        ``(a, b, d)`` and the largest pitch difference from the optimum, rad.
+    """
+    t, theta = solution.times_s, solution.pitch_rad
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        return np.arctan2(p[0] + p[1] * t, 1.0 + p[2] * t) - theta
+
+    fit = least_squares(resid, np.array([math.tan(theta[0]), 0.0, 0.0]))
+    return fit.x, float(np.max(np.abs(resid(fit.x))))
+
+
+def optimal_from_plan(scenario: Scenario, state: PlanarState | None = None) -> OptimalSolution:
+    """The optimum from ``state`` (default: the nominal ignition state) of an ascent scenario.
+
+    The shooting starts from the ignition plan's pitch, turn rate and burn time, and from a few
+    scaled variants of it if that fails (the long, low-thrust Centaur-like burn needs one).
+
+    Raises
+    ------
+    RuntimeError
+        If no starting guess converges to a minimum.
+    """
+    plan = plan_ignition(scenario)
+    start = plan.ignition_state if state is None else state
+    engine = scenario.vehicle.engine
+    body, target = scenario.body, scenario.target
+    base = guess_from_pitch_rate(
+        plan.initial_pitch_rad, plan.pitch_rate_rad_s, plan.burn_time_s, start
+    )
+    errors = []
+    for f_pitch, f_costate in ((1.0, 1.0), (1.0, 0.5), (0.8, 1.0), (1.2, 1.0), (1.0, 2.0)):
+        guess = (base[0] * f_pitch, base[1] * f_costate, base[2])
+        try:
+            return solve_optimal(
+                start,
+                engine.thrust_n,
+                engine.mass_flow_kg_s,
+                body.mu_m3_s2,
+                target.periapsis_radius_m(body),
+                target.periapsis_speed_m_s(body),
+                guess,
+            )
+        except RuntimeError as err:
+            errors.append(str(err))
+    raise RuntimeError(f"no optimal solution for {scenario.name!r}: {errors[-1]}")
+
+
+class OptimalPlayback:
+    """The nominal optimum's pitch program played back open loop, by time since ignition."""
+
+    def __init__(self, env: Any, *, batched: bool = False) -> None:
+        self.batched = batched
+        self.codec = env.codec
+        self.solution = optimal_from_plan(env.config.scenario)
+        self.pitch_limit_rad = env.config.pitch_limit_rad
+        self.control_interval_s = env.config.scenario.control_interval_s
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to forget: the program depends on time only."""
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The optimal pitch at the interval's mid-point, as an action."""
+        t = self.codec.decode(np.atleast_2d(observation)).time_since_ignition_s
+        mid = t + 0.5 * self.control_interval_s
+        pitch = np.interp(mid, self.solution.times_s, self.solution.pitch_rad)
+        action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
+        return action.reshape(-1, 1) if self.batched else action.reshape(1)

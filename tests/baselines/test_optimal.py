@@ -1,0 +1,76 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.baselines.open_loop import OpenLoopPolicy
+from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, optimal_from_plan
+from ascent_gym.baselines.policy import Policy
+from ascent_gym.envs.ignition import plan_ignition
+from ascent_gym.envs.scenarios import SCENARIOS
+
+
+@pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185", "centaur-leo185"])
+def test_optimum_meets_the_boundary_conditions_and_is_a_minimum(name):
+    sc = SCENARIOS[name]
+    sol = optimal_from_plan(sc)
+    r, vr, vh, _ = sol.final_state
+    assert r == pytest.approx(sc.target.periapsis_radius_m(sc.body), abs=1e-3)
+    assert vr == pytest.approx(0.0, abs=1e-6)
+    assert vh == pytest.approx(sc.target.periapsis_speed_m_s(sc.body), abs=1e-6)
+    assert sol.cost_multiplier > 0.0  # normal extremal, thrust minimising H
+    # no steering that reaches the target burns shorter: the targeted open-loop plan does not
+    assert sol.burn_time_s <= plan_ignition(sc).burn_time_s + 1e-6
+
+
+def test_bilinear_tangent_is_close_to_but_not_the_round_earth_optimum():
+    sol = optimal_from_plan(SCENARIOS["falcon9-leo200"])
+    _, max_dev = fit_bilinear_tangent(sol)
+    # measured 0.27 deg: flat-Earth optimality misses the centrifugal and gravity-gradient terms
+    assert math.radians(0.05) < max_dev < math.radians(1.0)
+
+
+def _fly(name, make):
+    env = gym.make("AscentEnv-v0", scenario=name, dispersions=False)
+    policy = make(env.unwrapped)
+    assert isinstance(policy, Policy)
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            return info
+
+
+@pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])
+def test_mass_law_propellant_within_0_05_percent_of_the_optimum(name):
+    optimal = _fly(name, OptimalPlayback)
+    mass_law = _fly(name, MassLawGuidance)
+    assert optimal["termination"] == mass_law["termination"] == "cutoff"
+    assert abs(optimal["insertion_error_km"]) < 0.01
+    excess = mass_law["propellant_used_kg"] / optimal["propellant_used_kg"] - 1.0
+    # measured +0.0032 % (falcon9), -0.0001 % (sivb: within the playback's own insertion error)
+    assert -1e-5 < excess < 5e-4
+
+
+def test_open_loop_policy_flies_the_plan_from_observations_only():
+    info = _fly("falcon9-leo200", OpenLoopPolicy)
+    assert info["termination"] == "cutoff"
+    assert info["insertion_error_km"] < 0.02
+    assert info["burn_time_s"] == pytest.approx(
+        plan_ignition(SCENARIOS["falcon9-leo200"]).burn_time_s, abs=0.01
+    )
+
+
+def test_batched_open_loop_and_optimal_policies_match_single():
+    env = gym.make("AscentEnv-v0")
+    for make in (OpenLoopPolicy, OptimalPlayback):
+        single, batched = make(env.unwrapped), make(env.unwrapped, batched=True)
+        obs, _ = env.reset(seed=1)
+        for _ in range(30):
+            a = single(obs)
+            assert np.array_equal(batched(obs[None, :]), a.reshape(1, 1))
+            obs, *_ = env.step(a)
