@@ -7,8 +7,11 @@ Sub-commands (more arrive with later work):
 * ``ascent target loi|SCENARIO [--json F] [--monte-carlo N] [--seed K] [--plot F]``: the
   finite-burn targeter: Table I of NASA TM-X-66180 reproduced, or an ascent scenario's ignition
   plan, optionally with a Monte Carlo run of the plan (statistics and a histogram plot).
-* ``ascent demo [--scenario S]``: the quick-start job: the presets, then a nominal burn of the
-  scenario (default: the built-in default) under a targeted linear pitch program, as a table.
+* ``ascent demo [--scenario S] [--episodes N]``: the quick-start job: the presets, a nominal
+  burn under a targeted linear pitch program, then every shipped policy on the seeded suite
+  (200 dispersed episodes), their results files and the leaderboard.
+* ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
+* ``ascent leaderboard [--results DIR] [--update-readme README]``.
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
 """
@@ -19,6 +22,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from ascent_gym.envs.orbits import planar_orbit
 from ascent_gym.envs.scenario_files import FORMATS, dumps_scenario, resolve_scenario
@@ -134,12 +138,76 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _summary_text(results: Any) -> str:
+    s = results.summary
+    ins = s["insertion_error_km"]
+    suite = results.suite
+    kind = "nominal" if suite.nominal else "dispersed"
+    return (
+        f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
+        f"{suite.seed}): insertion error median {ins['median']:.4f} km "
+        f"[{ins['ci95'][0]:.4f}, {ins['ci95'][1]:.4f}], IQM {ins['iqm']:.4f}, p95 "
+        f"{ins['p95']:.4f}, max {ins['max']:.4f}; success {100 * s['success_rate']:.1f} %; "
+        f"propellant median {s['propellant_used_kg']['median']:.0f} kg; "
+        f"terminations {s['terminations']}"
+    )
+
+
+def _results_path(folder: str, spec: str, suite: Any) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
+    kind = "nominal" if suite.nominal else "dispersed"
+    return f"{folder}/{safe}__{suite.scenario}__{kind}{suite.episodes}__seed{suite.seed}.json"
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from ascent_gym.experiments.protocol import Suite, evaluate
+    from ascent_gym.experiments.results_files import write_results
+
+    suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
+    results = evaluate(args.spec, suite)
+    print(_summary_text(results))
+    path = args.json or _results_path(args.results, args.spec, suite)
+    write_results(results, path)
+    print(f"results written to {path}")
+    return 0
+
+
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ascent_gym.experiments import leaderboard
+
+    files = sorted(Path(args.results).glob("*.json"))
+    if not files:
+        raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
+    table = leaderboard.render(leaderboard.load(files))
+    print(table)
+    if args.update_readme:
+        leaderboard.update_readme(args.update_readme, table)
+        print(f"\nleaderboard written into {args.update_readme}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from ascent_gym.experiments import leaderboard
+    from ascent_gym.experiments.protocol import Suite, evaluate
+    from ascent_gym.experiments.results_files import read_results, write_results
+
     scenario = resolve_scenario(args.scenario)
     print("Scenario presets\n")
     print(scenarios_table())
     print()
     print(nominal_burn_report(scenario))
+    print()
+    suite = Suite(args.scenario, args.episodes, 0, False)
+    paths = []
+    for spec in leaderboard.BASELINES:
+        results = evaluate(spec, suite)
+        print(_summary_text(results))
+        paths.append(write_results(results, _results_path(args.results, spec, suite)))
+    print()
+    print(leaderboard.render([read_results(p) for p in paths]))
+    print(f"\nresults files in {args.results}/")
     return 0
 
 
@@ -227,7 +295,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_target)
     p = sub.add_parser("demo", help="the quick-start job on the default scenario")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
+    p.add_argument("--episodes", type=int, default=200, help="dispersed episodes per policy")
+    p.add_argument("--results", default="results", help="folder for the results files")
     p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("evaluate", help="fly a policy on the seeded evaluation suite")
+    p.add_argument("spec", help="mass-law, open-loop, optimal or python:module:attr")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0, help="suite seed")
+    p.add_argument("--nominal", action="store_true", help="fly the undispersed case")
+    p.add_argument("--json", metavar="FILE", help="results file (default: in --results)")
+    p.add_argument("--results", default="results", help="folder for the results files")
+    p.set_defaults(func=_cmd_evaluate)
+    p = sub.add_parser("leaderboard", help="rank the results files as a Markdown table")
+    p.add_argument("--results", default="results", help="folder of results files")
+    p.add_argument(
+        "--update-readme",
+        metavar="README",
+        help="write the table between the leaderboard markers of this file",
+    )
+    p.set_defaults(func=_cmd_leaderboard)
     return parser
 
 

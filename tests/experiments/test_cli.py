@@ -22,18 +22,25 @@ def test_export_round_trips(capsys, fmt):
     assert loads_scenario(capsys.readouterr().out, fmt) == SCENARIOS["centaur-leo185"]
 
 
-def test_demo_reports_a_targeted_insertion(capsys):
-    assert main(["demo"]) == 0
+def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path):
+    assert main(["demo", "--episodes", "10", "--results", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "end of burn: cutoff" in out
     assert "periapsis 200.0000 km, apoapsis 200.0000 km" in out
+    assert "10 dispersed episodes" in out and "| rank |" in out
+    assert len(list(tmp_path.glob("*.json"))) == 3
 
 
 def test_demo_from_an_exported_file(tmp_path, capsys):
     path = tmp_path / "mine.json"
     main(["scenarios", "--export", "sivb-parking185", "--format", "json"])
     path.write_text(capsys.readouterr().out)
-    assert main(["demo", "--scenario", str(path)]) == 0
+    assert (
+        main(
+            ["demo", "--scenario", str(path), "--episodes", "4", "--results", str(tmp_path / "res")]
+        )
+        == 0
+    )
     assert "periapsis 185.0000 km" in capsys.readouterr().out
 
 

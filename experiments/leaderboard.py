@@ -1,0 +1,112 @@
+"""The leaderboard: results files rendered as a ranked Markdown table.
+
+Rows are ranked by the median insertion error; every row of one table comes from the same suite
+(scenario, episodes, seed, nominal) and protocol version, so the policies flew the same
+episodes. Never hand-edited: ``ascent leaderboard [--update-readme]`` regenerates it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from ascent_gym.experiments.atomic import write_bytes_atomic
+from ascent_gym.experiments.metrics import BOOTSTRAP_RESAMPLES, SUCCESS_TOLERANCE_KM
+from ascent_gym.experiments.protocol import PROTOCOL_VERSION
+from ascent_gym.experiments.results_files import read_results
+from ascent_gym.experiments.tables import format_table
+
+BEGIN = "<!-- leaderboard:begin -->"
+END = "<!-- leaderboard:end -->"
+BASELINES = ("mass-law", "open-loop", "optimal")
+
+
+def _kind(policy: str) -> str:
+    if policy in BASELINES:
+        return "baseline"
+    return "agent" if policy.startswith("ppo") else "submitted"
+
+
+def load(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
+    """Read and check results files (each must be of this protocol version)."""
+    return [read_results(p) for p in paths]
+
+
+def render(documents: list[dict[str, Any]]) -> str:
+    """One ranked table per suite, with the method stated."""
+    suites: dict[tuple, list[dict[str, Any]]] = {}
+    for doc in documents:
+        s = doc["suite"]
+        suites.setdefault((s["scenario"], s["episodes"], s["seed"], s["nominal"]), []).append(doc)
+    blocks = []
+    for (scenario, episodes, seed, nominal), docs in sorted(suites.items()):
+        docs.sort(key=lambda d: d["summary"]["insertion_error_km"]["median"])
+        rows = []
+        for rank, d in enumerate(docs, 1):
+            ins = d["summary"]["insertion_error_km"]
+            lo, hi = ins["ci95"]
+            rows.append(
+                [
+                    rank,
+                    d["policy"],
+                    _kind(d["policy"]),
+                    f"{ins['median']:.3f} [{lo:.3f}, {hi:.3f}]",
+                    f"{ins['iqm']:.3f}",
+                    f"{ins['p95']:.3f}",
+                    f"{100 * d['summary']['success_rate']:.1f} %",
+                    f"{d['summary']['propellant_used_kg']['median']:.0f}",
+                    f"{d['summary']['decision_time_us']['median']:.1f}",
+                    len(d["episodes"]),
+                ]
+            )
+        kind = "nominal" if nominal else "dispersed"
+        blocks.append(
+            "\n".join(
+                [
+                    f"**{scenario}**, {episodes} {kind} episodes, suite seed {seed}, protocol "
+                    f"v{PROTOCOL_VERSION}",
+                    "",
+                    format_table(
+                        [
+                            "rank",
+                            "policy",
+                            "kind",
+                            "insertion error median [95% CI] (km)",
+                            "IQM (km)",
+                            "p95 (km)",
+                            "success",
+                            "propellant (kg)",
+                            "decision (us/step)",
+                            "episodes",
+                        ],
+                        rows,
+                    ),
+                ]
+            )
+        )
+    method = (
+        "Method: every policy flies the same seeded episodes (episode i reset with "
+        "SeedSequence(seed, spawn_key=(i,))). Insertion error = RMS of the periapsis and "
+        "apoapsis height errors; success = cutoff with both within "
+        f"{SUCCESS_TOLERANCE_KM:g} km; CIs are percentile bootstraps over episodes "
+        f"({BOOTSTRAP_RESAMPLES} resamples); IQM = mean of the middle 50 %. Ranked by median."
+    )
+    return "\n\n".join([*blocks, method])
+
+
+def update_readme(readme: str | Path, table: str) -> None:
+    """Replace the text between the leaderboard markers of ``readme`` (atomic write).
+
+    Raises
+    ------
+    ValueError
+        If the markers are missing or out of order.
+    """
+    path = Path(readme)
+    text = path.read_text(encoding="utf-8")
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < start:
+        raise ValueError(f"{path}: needs the markers {BEGIN} ... {END}")
+    new = text[: start + len(BEGIN)] + "\n" + table + "\n" + text[end:]
+    write_bytes_atomic(path, new.encode("utf-8"))

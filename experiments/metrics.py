@@ -1,0 +1,69 @@
+"""Metrics of an evaluation: insertion error, success, robust summaries with bootstrap CIs.
+
+* The insertion error of an episode is the RMS of its periapsis and apoapsis height errors, in
+  km (:mod:`ascent_gym.envs.insertion`, the definition the environment reports).
+* Success: the episode ended in cutoff with both height errors within
+  :data:`SUCCESS_TOLERANCE_KM`.
+* Summaries: median, interquartile mean (IQM, the mean of the middle 50 %), 95th percentile,
+  maximum, each with a percentile-bootstrap 95 % confidence interval (resampling episodes, as
+  rliable recommends), and the success rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+SUCCESS_TOLERANCE_KM = 1.0
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 12345
+
+
+def interquartile_mean(values: np.ndarray) -> float:
+    """Mean of the values between the 25th and 75th percentiles (by rank, trimmed 25 % each)."""
+    x = np.sort(np.asarray(values, dtype=float))
+    n = x.size
+    if n == 0:
+        return math.nan
+    lo, hi = math.floor(0.25 * n), math.ceil(0.75 * n)
+    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
+
+
+_STATISTICS: dict[str, Callable[[np.ndarray], float]] = {
+    "median": lambda x: float(np.median(x)),
+    "iqm": interquartile_mean,
+    "p95": lambda x: float(np.percentile(x, 95)),
+    "max": lambda x: float(np.max(x)),
+}
+
+
+def summarize(values: Sequence[float]) -> dict[str, float | list[float]]:
+    """Median, IQM, p95 and max of ``values`` with bootstrap 95 % CIs (``"<stat>_ci95"``).
+
+    ``ci95`` is the median's interval. Non-finite values (e.g. an escape's infinite error) are
+    kept: they rank above every finite one.
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        raise ValueError("cannot summarize an empty set of episodes")
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    idx = rng.integers(0, x.size, size=(BOOTSTRAP_RESAMPLES, x.size))
+    samples = x[idx]
+    out: dict[str, float | list[float]] = {}
+    for name, stat in _STATISTICS.items():
+        out[name] = stat(x)
+        boot = np.array([stat(row) for row in samples])
+        out[f"{name}_ci95"] = [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))]
+    out["ci95"] = out["median_ci95"]
+    return out
+
+
+def success(termination: str, periapsis_error_km: float, apoapsis_error_km: float) -> bool:
+    """Cutoff with both height errors within :data:`SUCCESS_TOLERANCE_KM`."""
+    return (
+        termination == "cutoff"
+        and abs(periapsis_error_km) <= SUCCESS_TOLERANCE_KM
+        and abs(apoapsis_error_km) <= SUCCESS_TOLERANCE_KM
+    )
