@@ -12,6 +12,7 @@ Sub-commands (more arrive with later work):
   (200 dispersed episodes), their results files and the leaderboard.
 * ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
 * ``ascent leaderboard [--results DIR] [--update-readme README]``.
+* ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
 """
@@ -205,9 +206,28 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         results = evaluate(spec, suite)
         print(_summary_text(results))
         paths.append(write_results(results, _results_path(args.results, spec, suite)))
+    documents = [read_results(p) for p in paths]
     print()
-    print(leaderboard.render([read_results(p) for p in paths]))
-    print(f"\nresults files in {args.results}/")
+    print(leaderboard.render(documents))
+    from ascent_gym.experiments.plot_results import write_plots
+
+    plots = write_plots(documents, args.results)
+    print(f"\nresults files and plots in {args.results}/: " + ", ".join(p.name for p in plots))
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ascent_gym.experiments import leaderboard
+    from ascent_gym.experiments.plot_results import write_plots
+
+    files = sorted(Path(args.results).glob("*.json"))
+    if not files:
+        raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
+    documents = leaderboard.load(files)
+    for p in write_plots(documents, args.out or args.results):
+        print(f"plot written to {p}")
     return 0
 
 
@@ -315,6 +335,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="write the table between the leaderboard markers of this file",
     )
     p.set_defaults(func=_cmd_leaderboard)
+    p = sub.add_parser("plot", help="plots of the results files of one suite")
+    p.add_argument("--results", default="results", help="folder of results files")
+    p.add_argument("--out", help="folder for the PNG files (default: --results)")
+    p.set_defaults(func=_cmd_plot)
     return parser
 
 

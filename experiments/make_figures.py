@@ -2,6 +2,8 @@
 
 * ``experiments/figures/nominal_episode.png``: one nominal ``AscentEnv-v0`` episode on the default
   scenario, flown by the open-loop targeted burn (the finite-burn targeter's plan).
+* ``experiments/figures/falcon9-leo200__dispersed200__{errors,cdf,median_episodes}.png``: the
+  leaderboard suite's plots for the shipped policies (the same as ``ascent demo`` writes).
 """
 
 from __future__ import annotations
@@ -61,8 +63,21 @@ def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict
     return info
 
 
+def leaderboard_figures() -> list[Path]:
+    """Evaluate the shipped baselines on the default suite and plot them into FIGURES."""
+    from ascent_gym.experiments.leaderboard import BASELINES
+    from ascent_gym.experiments.plot_results import write_plots
+    from ascent_gym.experiments.protocol import Suite, evaluate
+
+    suite = Suite()
+    documents = [{**evaluate(spec, suite).to_json()} for spec in BASELINES]
+    return write_plots(documents, FIGURES)
+
+
 def main() -> None:
     """Write every figure and say where."""
+    for path in leaderboard_figures():
+        print(f"wrote {path}")
     info = nominal_episode_figure()
     print(
         f"nominal episode: {info['termination']}, insertion error "

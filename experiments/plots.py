@@ -44,3 +44,81 @@ def plot_monte_carlo(
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     return write_bytes_atomic(path, buffer.getvalue())
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    return write_bytes_atomic(path, buffer.getvalue())
+
+
+def plot_error_scatter(documents: list[dict], path: str | Path) -> Path:
+    """Periapsis vs apoapsis height error per policy (km, symmetric-log axes)."""
+    fig = Figure(figsize=(6.5, 5.5))
+    ax = fig.subplots()
+    for doc in documents:
+        pe = [e["periapsis_error_km"] for e in doc["episodes"]]
+        ap = [e["apoapsis_error_km"] for e in doc["episodes"]]
+        ax.scatter(pe, ap, s=8, alpha=0.6, label=doc["policy"])
+    ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.axvline(0, color="k", lw=0.5)
+    ax.set_xlabel("periapsis height error [km]")
+    ax.set_ylabel("apoapsis height error [km]")
+    ax.legend(fontsize=8)
+    ax.set_title(_suite_title(documents[0]), fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_error_cdf(documents: list[dict], path: str | Path) -> Path:
+    """Empirical CDF of the insertion error per policy (km, log axis)."""
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
+    for doc in documents:
+        x = sorted(
+            max(e["insertion_error_km"], 1e-4)
+            for e in doc["episodes"]
+            if isinstance(e["insertion_error_km"], float)
+        )
+        ax.step(x, [(k + 1) / len(x) for k in range(len(x))], where="post", label=doc["policy"])
+    ax.set_xscale("log")
+    ax.set_xlabel("insertion error [km]")
+    ax.set_ylabel("fraction of episodes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(_suite_title(documents[0]), fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_median_episodes(
+    traces: dict[str, list[dict]], body_radius_m: float, path: str | Path, title: str
+) -> Path:
+    """Altitude vs downrange and pitch vs time of each policy's median episode."""
+    fig = Figure(figsize=(7, 6.5))
+    ax1, ax2 = fig.subplots(2, 1)
+    for policy, steps in traces.items():
+        downrange = [s["downrange_rad"] * body_radius_m / M_PER_KM for s in steps]
+        altitude = [s["altitude_m"] / M_PER_KM for s in steps]
+        ax1.plot(downrange, altitude, label=policy)
+        ax2.plot(
+            [s["time_s"] for s in steps[1:]],
+            [math.degrees(s["pitch_rad"]) for s in steps[1:]],
+            label=policy,
+        )
+    ax1.set_xlabel("downrange [km]")
+    ax1.set_ylabel("altitude [km]")
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel("time since ignition [s]")
+    ax2.set_ylabel("thrust pitch [deg]")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _suite_title(doc: dict) -> str:
+    s = doc["suite"]
+    kind = "nominal" if s["nominal"] else "dispersed"
+    return f"{s['scenario']}: {s['episodes']} {kind} episodes, seed {s['seed']}"

@@ -142,14 +142,21 @@ def _env_options(suite: Suite) -> dict[str, Any]:
     return {"scenario": suite.scenario, "dispersions": not suite.nominal}
 
 
-def _fly_single(spec: str, suite: Suite) -> list[dict[str, Any]]:
+def _fly_single(
+    spec: str,
+    suite: Suite,
+    indices: range | list[int] | None = None,
+    trace: list[list[dict[str, Any]]] | None = None,
+) -> list[dict[str, Any]]:
+    """Fly episodes one at a time; with ``trace``, also keep every step's info."""
     env = gym.make("AscentEnv-v0", **_env_options(suite))
     policy = resolve_policy(spec, env.unwrapped, batched=False)
     records = []
-    for i in range(suite.episodes):
+    for i in range(suite.episodes) if indices is None else indices:
         seed = suite.episode_seed(i)
-        obs, _ = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
         policy.reset(seed=seed)
+        steps_info = [info]
         spent, steps = 0.0, 0
         while True:
             t0 = time.perf_counter()
@@ -157,12 +164,23 @@ def _fly_single(spec: str, suite: Suite) -> list[dict[str, Any]]:
             spent += time.perf_counter() - t0
             steps += 1
             obs, _, terminated, truncated, info = env.step(action)
+            if trace is not None:
+                steps_info.append(info)
             if terminated or truncated:
                 break
         if truncated and not terminated:
             info = {**info, **_truncated_end(env.unwrapped, info)}
+        if trace is not None:
+            trace.append(steps_info)
         records.append(_record(i, seed, info, spent / steps))
     return records
+
+
+def fly_episode(spec: str, suite: Suite, index: int) -> list[dict[str, Any]]:
+    """Every step's ``info`` of episode ``index`` of ``suite`` (for trajectory plots)."""
+    trace: list[list[dict[str, Any]]] = []
+    _fly_single(spec, suite, [index], trace)
+    return trace[0]
 
 
 def _truncated_end(env: Any, info: dict[str, Any]) -> dict[str, Any]:
