@@ -160,12 +160,26 @@ def _results_path(folder: str, spec: str, suite: Any) -> str:
     return f"{folder}/{safe}__{suite.scenario}__{kind}{suite.episodes}__seed{suite.seed}.json"
 
 
+def _progress(done: int, total: int) -> None:
+    """A one-line progress bar on stderr (only on a terminal)."""
+    if sys.stderr.isatty():
+        width = 30
+        filled = width * done // total
+        end = "\n" if done == total else ""
+        print(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} episodes",
+            end=end,
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.protocol import Suite, evaluate
     from ascent_gym.experiments.results_files import write_results
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
-    results = evaluate(args.spec, suite)
+    results = evaluate(args.spec, suite, progress=_progress)
     print(_summary_text(results))
     path = args.json or _results_path(args.results, args.spec, suite)
     write_results(results, path)

@@ -147,6 +147,7 @@ def _fly_single(
     suite: Suite,
     indices: range | list[int] | None = None,
     trace: list[list[dict[str, Any]]] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Fly episodes one at a time; with ``trace``, also keep every step's info."""
     env = gym.make("AscentEnv-v0", **_env_options(suite))
@@ -173,6 +174,8 @@ def _fly_single(
         if trace is not None:
             trace.append(steps_info)
         records.append(_record(i, seed, info, spent / steps))
+        if progress is not None:
+            progress(len(records), suite.episodes)
     return records
 
 
@@ -198,7 +201,9 @@ def _truncated_end(env: Any, info: dict[str, Any]) -> dict[str, Any]:
     return end
 
 
-def _fly_batched(spec: str, suite: Suite) -> list[dict[str, Any]]:
+def _fly_batched(
+    spec: str, suite: Suite, progress: Callable[[int, int], None] | None = None
+) -> list[dict[str, Any]]:
     n = min(MAX_BATCH, suite.episodes)
     env = gym.make_vec(
         "AscentEnv-v0", num_envs=n, vectorization_mode="vector_entry_point", **_env_options(suite)
@@ -225,6 +230,8 @@ def _fly_batched(spec: str, suite: Suite) -> list[dict[str, Any]]:
                 ended[int(k)] = _unbatch(info, int(k), bool(terminated[k]), env)
         per_episode = spent / steps / n
         records += [_record(start + k, seeds[k], ended[k], per_episode) for k in range(count)]
+        if progress is not None:
+            progress(len(records), suite.episodes)
     return records
 
 
@@ -239,15 +246,26 @@ def _unbatch(info: dict[str, Any], k: int, terminated: bool, env: Any) -> dict[s
     return single
 
 
-def evaluate(spec: str, suite: Suite, *, batched: bool | None = None) -> Results:
+def evaluate(
+    spec: str,
+    suite: Suite,
+    *,
+    batched: bool | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Results:
     """Fly ``spec`` on every episode of ``suite``; per-episode records and summaries.
 
     ``batched=None`` uses the vector env for the built-in baselines (all batched) and the
-    single env for ``python:`` policies unless they say ``batched = True``.
+    single env for ``python:`` policies. ``progress(done, total)`` is called as episodes finish
+    (per episode, or per wave of the vector env).
     """
     if batched is None:
         batched = not spec.startswith("python:")
-    records = _fly_batched(spec, suite) if batched else _fly_single(spec, suite)
+    records = (
+        _fly_batched(spec, suite, progress)
+        if batched
+        else _fly_single(spec, suite, progress=progress)
+    )
     return Results(spec, suite, records, summarize_records(records))
 
 

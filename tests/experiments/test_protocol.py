@@ -136,3 +136,22 @@ def test_cli_evaluate_and_leaderboard(tmp_path, capsys):
     assert "5 dispersed episodes" in text and "5 nominal episodes" in text
     assert main(["evaluate", "nope", "--episodes", "2"]) == 1
     assert main(["leaderboard", "--results", str(tmp_path / "empty")]) == 1
+
+
+def test_progress_and_plots(tmp_path):
+    from ascent_gym.experiments.plot_results import median_index, write_plots
+
+    seen = []
+    res = evaluate(
+        "mass-law",
+        Suite(episodes=5, seed=1),
+        batched=False,
+        progress=lambda d, t: seen.append((d, t)),
+    )
+    assert seen == [(k, 5) for k in range(1, 6)]
+    doc = res.to_json()
+    errors = sorted(e["insertion_error_km"] for e in doc["episodes"])
+    idx = median_index(doc)
+    assert doc["episodes"][idx]["insertion_error_km"] == errors[2]
+    paths = write_plots([doc], tmp_path)
+    assert [p.read_bytes()[:4] for p in paths] == [b"\x89PNG"] * 3
