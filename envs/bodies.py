@@ -36,10 +36,6 @@ class Body:
         """Gravitational acceleration at the mean radius, m/s^2."""
         return self.mu_m3_s2 / self.radius_m**2
 
-    def circular_speed_m_s(self, altitude_m: float) -> float:
-        """Speed of a circular orbit at ``altitude_m`` above the mean radius, m/s."""
-        return (self.mu_m3_s2 / (self.radius_m + altitude_m)) ** 0.5
-
 
 # GM: IERS Conventions (2010), Table 1.1, GM_earth = 3.986004418e14 m^3/s^2 (also WGS 84).
 # Radius: IUGG mean radius R1 = 6371.0088 km, rounded to 6371 km as the mass-law seed uses.

@@ -31,12 +31,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import brentq
 
-from ascent_gym.envs.dynamics import CartesianState
 from ascent_gym.envs.orbits import kepler_propagate
 from ascent_gym.envs.scenarios import SCENARIOS, Scenario
 from ascent_gym.envs.targeting import (
@@ -223,8 +222,3 @@ def nominal_solution(burn_duration_s: float = 60.0) -> tuple[TargetingProblem, T
     """Problem and converged solution of one row (default: the preset's 60 s burn)."""
     problem = loi_problem(burn_duration_s)
     return problem, solve(problem, require_converged=True)
-
-
-def with_coast_state(problem: TargetingProblem, state: CartesianState) -> TargetingProblem:
-    """The same problem from another coast state (a Monte Carlo sample)."""
-    return replace(problem, coast_state=state)
