@@ -13,6 +13,8 @@ Prints, measured in this run:
    (3 vs 8 points), nominal and dispersed, on the default scenario.
 4. Guidance cost: microseconds per inner-loop update and per outer-loop call on one state, and
    a batch of 4096 updates.
+5. The optimum: indirect burn time against the direct method (30-segment piecewise-linear
+   pitch, SLSQP) and the bilinear tangent law's largest pitch distance from the optimum.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.guidance [--episodes N]``.
 """
@@ -20,6 +22,7 @@ Run: ``python -m ascent_gym.experiments.benchmarks.guidance [--episodes N]``.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,7 +33,12 @@ import numpy as np
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.baselines.mass_law import _ARRAY, MassLawGuidance, mass_law_update
 from ascent_gym.baselines.open_loop import OpenLoopPolicy
-from ascent_gym.baselines.optimal import OptimalPlayback
+from ascent_gym.baselines.optimal import (
+    OptimalPlayback,
+    fit_bilinear_tangent,
+    optimal_from_plan,
+    solve_direct,
+)
 from ascent_gym.envs.scenarios import SCENARIOS
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
@@ -186,6 +194,17 @@ def main() -> None:
         )
     print("\n4. Guidance cost")
     cost()
+    print("\n5. Optimum: indirect vs direct burn time, bilinear tangent fit")
+    for name in ("falcon9-leo200", "sivb-parking185"):
+        sc = SCENARIOS[name]
+        indirect = optimal_from_plan(sc)
+        direct, _, _ = solve_direct(sc)
+        _, deviation = fit_bilinear_tangent(indirect)
+        print(
+            f"{name:<16} indirect {indirect.burn_time_s:.6f} s, direct {direct:.6f} s "
+            f"(diff {direct - indirect.burn_time_s:+.2e} s, target < 1e-3); bilinear tangent "
+            f"max pitch error {math.degrees(deviation):.3f} deg"
+        )
 
 
 if __name__ == "__main__":

@@ -74,3 +74,19 @@ def test_batched_open_loop_and_optimal_policies_match_single():
             a = single(obs)
             assert np.array_equal(batched(obs[None, :]), a.reshape(1, 1))
             obs, *_ = env.step(a)
+
+
+def test_direct_method_agrees_with_the_indirect_to_1e_3_s():
+    from ascent_gym.baselines.optimal import solve_direct
+
+    sc = SCENARIOS["sivb-parking185"]
+    t_direct, _, pitch = solve_direct(sc, max_iterations=40)
+    indirect = optimal_from_plan(sc)
+    # measured 3e-8 s; piecewise-linear pitch on 30 segments costs no measurable burn time
+    assert t_direct == pytest.approx(indirect.burn_time_s, abs=1e-3)
+    assert t_direct >= indirect.burn_time_s - 1e-6  # the indirect optimum is not beaten
+    assert np.max(
+        np.abs(
+            pitch - np.interp(np.linspace(0, t_direct, 31), indirect.times_s, indirect.pitch_rad)
+        )
+    ) < math.radians(0.5)
