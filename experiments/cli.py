@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -179,7 +180,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.results_files import write_results
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
-    results = evaluate(args.spec, suite, progress=_progress)
+    results = evaluate(args.spec, suite, workers=args.workers, progress=_progress)
     print(_summary_text(results))
     path = args.json or _results_path(args.results, args.spec, suite)
     write_results(results, path)
@@ -339,6 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="suite seed")
     p.add_argument("--nominal", action="store_true", help="fly the undispersed case")
     p.add_argument("--json", metavar="FILE", help="results file (default: in --results)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="processes for non-batched (python:) policies (default: all cores)",
+    )
     p.add_argument("--results", default="results", help="folder for the results files")
     p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("leaderboard", help="rank the results files as a Markdown table")

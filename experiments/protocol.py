@@ -109,8 +109,10 @@ def resolve_policy(spec: str, env: Any, batched: bool) -> Any:
             target = getattr(importlib.import_module(module), attr)
         except (ValueError, ImportError, AttributeError) as err:
             raise ValueError(f"cannot resolve policy spec {spec!r}: {err}") from None
-        # A policy object (it has reset) is used as it is; anything else is a factory.
-        return target if hasattr(target, "reset") else target(env, batched=batched)
+        # A policy object (it has reset) is used as it is; a class or function is a factory.
+        if isinstance(target, type) or not hasattr(target, "reset"):
+            return target(env, batched=batched)
+        return target
     raise ValueError(
         f"unknown policy spec {spec!r}; use mass-law, open-loop, optimal or python:module:attr"
     )
@@ -246,26 +248,51 @@ def _unbatch(info: dict[str, Any], k: int, terminated: bool, env: Any) -> dict[s
     return single
 
 
+def _fly_chunk(spec: str, suite: Suite, indices: list[int]) -> list[dict[str, Any]]:
+    """Worker entry point: one chunk of episodes in a fresh process."""
+    return _fly_single(spec, suite, indices)
+
+
 def evaluate(
     spec: str,
     suite: Suite,
     *,
     batched: bool | None = None,
+    workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
 ) -> Results:
     """Fly ``spec`` on every episode of ``suite``; per-episode records and summaries.
 
     ``batched=None`` uses the vector env for the built-in baselines (all batched) and the
-    single env for ``python:`` policies. ``progress(done, total)`` is called as episodes finish
-    (per episode, or per wave of the vector env).
+    single env for ``python:`` policies. A non-batched policy can fly on ``workers`` processes
+    (chunks of episode indices, results re-ordered by index, so the records do not depend on
+    the worker count); the vector env already runs a batch on one core faster than processes
+    would (200 mass-law episodes in about 1 s). ``progress(done, total)`` is called as episodes
+    finish (per episode or chunk, or per wave of the vector env).
     """
     if batched is None:
         batched = not spec.startswith("python:")
-    records = (
-        _fly_batched(spec, suite, progress)
-        if batched
-        else _fly_single(spec, suite, progress=progress)
-    )
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers = {workers!r} must be a positive integer")
+    if batched:
+        records = _fly_batched(spec, suite, progress)
+    elif workers == 1:
+        records = _fly_single(spec, suite, progress=progress)
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        size = max(1, -(-suite.episodes // (4 * workers)))
+        chunks = [
+            list(range(i, min(i + size, suite.episodes))) for i in range(0, suite.episodes, size)
+        ]
+        records = []
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_fly_chunk, spec, suite, c) for c in chunks]
+            for future in as_completed(futures):
+                records += future.result()
+                if progress is not None:
+                    progress(len(records), suite.episodes)
+        records.sort(key=lambda r: r["index"])
     return Results(spec, suite, records, summarize_records(records))
 
 

@@ -155,3 +155,15 @@ def test_progress_and_plots(tmp_path):
     assert doc["episodes"][idx]["insertion_error_km"] == errors[2]
     paths = write_plots([doc], tmp_path)
     assert [p.read_bytes()[:4] for p in paths] == [b"\x89PNG"] * 3
+
+
+def test_worker_processes_give_the_same_records():
+    suite = Suite(episodes=6, seed=2)
+    spec = "python:ascent_gym.baselines.mass_law:MassLawGuidance"
+    serial = evaluate(spec, suite)
+    pooled = evaluate(spec, suite, workers=2)
+    strip = lambda rs: [{k: v for k, v in r.items() if k != "decision_time_us"} for r in rs]  # noqa: E731
+    assert strip(pooled.episodes) == strip(serial.episodes)
+    assert [r["index"] for r in pooled.episodes] == list(range(6))
+    with pytest.raises(ValueError, match="workers"):
+        evaluate("mass-law", suite, workers=0)
