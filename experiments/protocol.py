@@ -84,8 +84,9 @@ class Results:
 def resolve_policy(spec: str, env: Any, batched: bool) -> Any:
     """Build the policy named by ``spec`` for ``env`` (unwrapped single or vector env).
 
-    Specs: ``mass-law``, ``open-loop``, ``optimal``, ``python:module:attr`` (a factory called
-    as ``attr(env, batched=...)`` or a policy object). ``ppo:PATH`` arrives with the agents.
+    Specs: ``mass-law``, ``open-loop``, ``optimal``, ``ppo:PATH`` (an agent folder written by
+    :func:`ascent_gym.agents.ppo.export_agent`, loaded without unpickling code) and
+    ``python:module:attr`` (a factory called as ``attr(env, batched=...)`` or a policy object).
 
     Raises
     ------
@@ -103,6 +104,13 @@ def resolve_policy(spec: str, env: Any, batched: bool) -> Any:
     }
     if spec in builtin:
         return builtin[spec](env, batched=batched)
+    if spec.startswith("ppo:"):
+        from ascent_gym.agents.ppo import PPOAgent
+
+        path = spec[len("ppo:") :]
+        if not path:
+            raise ValueError(f"policy spec {spec!r} needs a path: ppo:PATH")
+        return PPOAgent(path, env, batched=batched)
     if spec.startswith("python:"):
         try:
             _, module, attr = spec.split(":", 2)
@@ -114,7 +122,8 @@ def resolve_policy(spec: str, env: Any, batched: bool) -> Any:
             return target(env, batched=batched)
         return target
     raise ValueError(
-        f"unknown policy spec {spec!r}; use mass-law, open-loop, optimal or python:module:attr"
+        f"unknown policy spec {spec!r}; use mass-law, open-loop, optimal, ppo:PATH or "
+        "python:module:attr"
     )
 
 

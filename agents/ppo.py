@@ -1,0 +1,146 @@
+"""PPO agents as policies: export a trained SB3 model safely, load it without running its code.
+
+An agent directory holds ``policy.pt`` (the actor-critic ``state_dict``, tensors only) and
+``metadata.json`` (the architecture, the observation-normalisation statistics, the residual
+base policy if any, and the training record). Loading reads the JSON, builds the architecture
+it names and loads the weights with ``torch.load(weights_only=True)``: nothing from the files is
+unpickled as code (SB3's own ``PPO.load`` unpickles objects, which executes code from an
+untrusted file). Weights that do not fit the architecture are rejected with a clear message.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
+
+FORMAT = "ascent-gym-ppo-1"
+ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+
+
+def export_agent(
+    model: Any,
+    folder: str | Path,
+    *,
+    obs_mean: np.ndarray,
+    obs_var: np.ndarray,
+    clip_obs: float,
+    residual_scale: float | None,
+    record: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically)."""
+    policy = model.policy
+    activation = next(k for k, v in ACTIVATIONS.items() if policy.activation_fn is v)
+    metadata = {
+        "format": FORMAT,
+        "architecture": {
+            "net_arch": policy.net_arch,
+            "activation": activation,
+            "observation_size": int(policy.observation_space.shape[0]),
+            "action_size": int(policy.action_space.shape[0]),
+        },
+        "normalization": {
+            "mean": [float(x) for x in obs_mean],
+            "var": [float(x) for x in obs_var],
+            "clip": float(clip_obs),
+        },
+        "residual_scale": residual_scale,
+        "record": record or {},
+    }
+    folder = Path(folder)
+    buffer = io.BytesIO()
+    torch.save(policy.state_dict(), buffer)
+    write_bytes_atomic(folder / "policy.pt", buffer.getvalue())
+    write_json_atomic(folder / "metadata.json", metadata)
+    return folder
+
+
+class PPOAgent:
+    """A loaded agent as a policy (``batched`` like every policy; deterministic actions)."""
+
+    def __init__(self, folder: str | Path, env: Any, *, batched: bool = False) -> None:
+        folder = Path(folder)
+        try:
+            metadata = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as err:
+            raise ValueError(f"{folder}: no readable metadata.json ({err})") from None
+        if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+            raise ValueError(f"{folder}: metadata.json is not an {FORMAT} agent description")
+        arch = metadata["architecture"]
+        if arch.get("activation") not in ACTIVATIONS:
+            raise ValueError(f"{folder}: unknown activation {arch.get('activation')!r}")
+        obs_space = (
+            env.single_observation_space
+            if hasattr(env, "single_observation_space")
+            else env.observation_space
+        )
+        act_space = (
+            env.single_action_space if hasattr(env, "single_action_space") else env.action_space
+        )
+        if arch.get("observation_size") != obs_space.shape[0]:
+            raise ValueError(
+                f"{folder}: agent expects {arch.get('observation_size')} "
+                f"observations, the environment gives {obs_space.shape[0]}"
+            )
+        self.policy = ActorCriticPolicy(
+            obs_space,
+            act_space,
+            lambda _: 0.0,
+            net_arch=arch["net_arch"],
+            activation_fn=ACTIVATIONS[arch["activation"]],
+        )
+        try:
+            state = torch.load(folder / "policy.pt", weights_only=True, map_location="cpu")
+        except Exception as err:  # any failure: a corrupt or untrusted (pickled-code) file
+            raise ValueError(
+                f"{folder}/policy.pt: not a weights-only tensor file ({err})"
+            ) from None
+        try:
+            self.policy.load_state_dict(state)
+        except (RuntimeError, TypeError, AttributeError) as err:
+            raise ValueError(
+                f"{folder}/policy.pt: weights do not fit the architecture "
+                f"{arch}: {str(err).splitlines()[0]}"
+            ) from None
+        self.policy.eval()
+        norm = metadata["normalization"]
+        self.mean = np.asarray(norm["mean"], dtype=np.float32)
+        self.std = np.sqrt(np.asarray(norm["var"], dtype=np.float32) + 1e-8)
+        self.clip = float(norm["clip"])
+        self.residual_scale = metadata.get("residual_scale")
+        self.batched = batched
+        self.base = None
+        if self.residual_scale is not None:
+            from ascent_gym.baselines.mass_law import MassLawGuidance
+
+            if not (
+                isinstance(self.residual_scale, int | float) and math.isfinite(self.residual_scale)
+            ):
+                raise ValueError(f"{folder}: residual_scale must be a number")
+            self.base = MassLawGuidance(env, batched=True)
+        self.metadata = metadata
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the residual's base guidance, if any."""
+        if self.base is not None:
+            self.base.reset()
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """Deterministic action(s) for the observation(s)."""
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        normed = np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
+        with torch.no_grad():
+            action = self.policy._predict(torch.as_tensor(normed), deterministic=True).numpy()
+        action = np.clip(action, -1.0, 1.0)
+        if self.base is not None:
+            action = np.clip(self.base(obs) + self.residual_scale * action, -1.0, 1.0)
+        action = action.astype(np.float32)
+        return action.reshape(-1, 1) if self.batched else action.reshape(1)

@@ -1,0 +1,141 @@
+import json
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.agents.ppo import PPOAgent, export_agent
+from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
+from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.experiments.protocol import Suite, evaluate
+
+torch.set_num_threads(1)
+
+
+def _vec(n=8, **kw):
+    return gym.make_vec(
+        "AscentEnv-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        control_interval_s=5.0,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    sb = AscentSB3VecEnv(_vec())
+    norm = VecNormalize(sb, clip_obs=10.0)
+    model = PPO(
+        "MlpPolicy",
+        norm,
+        n_steps=16,
+        batch_size=32,
+        n_epochs=1,
+        seed=0,
+        policy_kwargs={"net_arch": [16, 16]},
+    )
+    model.learn(256)
+    folder = tmp_path_factory.mktemp("agent")
+    export_agent(
+        model,
+        folder,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        residual_scale=None,
+        record={"timesteps": 256},
+    )
+    return model, norm, folder
+
+
+def test_adapter_resets_finished_envs_in_the_same_step():
+    sb = AscentSB3VecEnv(_vec(n=4, max_episode_steps=3))
+    sb.seed(5)
+    obs = sb.reset()
+    for _ in range(3):
+        sb.step_async(np.zeros((4, 1), np.float32))
+        obs, _, dones, infos = sb.step_wait()
+    assert dones.all()
+    for i in range(4):
+        assert infos[i]["TimeLimit.truncated"] is True
+        assert infos[i]["terminal_observation"][7] > 0.0  # time since ignition at the end
+        assert obs[i][7] == 0.0  # the returned observation starts the next episode
+
+
+def test_exported_agent_acts_like_the_sb3_model(trained):
+    model, norm, folder = trained
+    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
+    agent = PPOAgent(folder, env.unwrapped)
+    obs, _ = env.reset(seed=3)
+    for _ in range(5):
+        normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
+        expected, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
+        got = agent(obs)
+        assert got == pytest.approx(np.clip(expected[0], -1, 1), abs=1e-6)
+        obs, *_ = env.step(got)
+    assert json.loads((folder / "metadata.json").read_text())["record"]["timesteps"] == 256
+
+
+def test_residual_agent_adds_its_scaled_action_to_the_mass_law(trained, tmp_path):
+    model, norm, _ = trained
+    export_agent(
+        model,
+        tmp_path,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        residual_scale=0.02,
+    )
+    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
+    agent, plain = PPOAgent(tmp_path, env.unwrapped), MassLawGuidance(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    agent.reset()
+    normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
+    a, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
+    assert agent(obs)[0] == pytest.approx(plain(obs)[0] + 0.02 * np.clip(a[0, 0], -1, 1), abs=1e-6)
+
+
+class _Exploit:
+    def __reduce__(self):
+        return (open, ("/tmp/ascent_gym_pwned", "w"))
+
+
+def test_untrusted_weights_are_never_executed(trained, tmp_path):
+    _, _, folder = trained
+    (tmp_path / "metadata.json").write_text((folder / "metadata.json").read_text())
+    with open(tmp_path / "policy.pt", "wb") as f:
+        pickle.dump({"x": _Exploit()}, f)
+    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
+    with pytest.raises(ValueError, match="not a weights-only tensor file"):
+        PPOAgent(tmp_path, env.unwrapped)
+    import os
+
+    assert not os.path.exists("/tmp/ascent_gym_pwned")
+
+
+def test_weights_that_do_not_fit_and_bad_metadata_are_rejected(trained, tmp_path):
+    _, _, folder = trained
+    meta = json.loads((folder / "metadata.json").read_text())
+    meta["architecture"]["net_arch"] = [64, 64]
+    (tmp_path / "metadata.json").write_text(json.dumps(meta))
+    (tmp_path / "policy.pt").write_bytes((folder / "policy.pt").read_bytes())
+    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
+    with pytest.raises(ValueError, match="do not fit the architecture"):
+        PPOAgent(tmp_path, env.unwrapped)
+    (tmp_path / "metadata.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"metadata\.json"):
+        PPOAgent(tmp_path, env.unwrapped)
+
+
+def test_ppo_spec_in_the_protocol(trained):
+    _, _, folder = trained
+    res = evaluate(f"ppo:{folder}", Suite(episodes=3, seed=1), batched=True)
+    assert len(res.episodes) == 3
+    with pytest.raises(ValueError, match=r"metadata\.json"):
+        evaluate("ppo:/nonexistent/agent", Suite(episodes=1))
