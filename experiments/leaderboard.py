@@ -38,9 +38,12 @@ def render(documents: list[dict[str, Any]]) -> str:
     suites: dict[tuple, list[dict[str, Any]]] = {}
     for doc in documents:
         s = doc["suite"]
-        suites.setdefault((s["scenario"], s["episodes"], s["seed"], s["nominal"]), []).append(doc)
+        key = (s["scenario"], s["episodes"], s["seed"], s["nominal"], s.get("control_interval_s"))
+        suites.setdefault(key, []).append(doc)
     blocks = []
-    for (scenario, episodes, seed, nominal), docs in sorted(suites.items()):
+    for (scenario, episodes, seed, nominal, interval), docs in sorted(
+        suites.items(), key=lambda kv: str(kv[0])
+    ):
         docs.sort(key=lambda d: d["summary"]["insertion_error_km"]["median"])
         rows = []
         for rank, d in enumerate(docs, 1):
@@ -64,8 +67,9 @@ def render(documents: list[dict[str, Any]]) -> str:
         blocks.append(
             "\n".join(
                 [
-                    f"**{scenario}**, {episodes} {kind} episodes, suite seed {seed}, protocol "
-                    f"v{PROTOCOL_VERSION}",
+                    f"**{scenario}**, {episodes} {kind} episodes"
+                    + ("" if interval is None else f", {interval:g} s control interval")
+                    + f", suite seed {seed}, protocol v{PROTOCOL_VERSION}",
                     "",
                     format_table(
                         [

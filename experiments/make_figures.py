@@ -11,13 +11,9 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-from ascent_gym.baselines.open_loop import OpenLoopBurn
 from ascent_gym.envs.render import draw, speed
 from ascent_gym.experiments.atomic import write_bytes_atomic
 
@@ -26,30 +22,22 @@ FIGURES = Path(__file__).resolve().parent / "figures"
 
 def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict[str, float]:
     """Fly one nominal episode with the open-loop plan, save the figure, return its end info."""
-    env = gym.make("AscentEnv-v0", dispersions=False)
-    sc = env.unwrapped.config.scenario
-    steering = OpenLoopBurn(sc)
-    dt = sc.control_interval_s
-    limit = env.unwrapped.config.pitch_limit_rad
-    _, info = env.reset(seed=0)
-    rows = []
-    while True:
-        r = sc.body.radius_m + info["altitude_m"]
-        pitch = steering.pitch_rad(
-            info["time_s"], info["downrange_rad"], info["horizontal_speed_m_s"] / r, dt
+    from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, scenario_from_name
+    from ascent_gym.experiments.protocol import Suite, fly_episode
+
+    sc = scenario_from_name(DEFAULT_SCENARIO)
+    steps = fly_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, nominal=True), 0)
+    rows = [
+        (
+            s["time_s"],
+            s["downrange_rad"],
+            s["altitude_m"],
+            s["pitch_rad"],
+            speed(s["radial_speed_m_s"], s["horizontal_speed_m_s"]),
         )
-        _, _, terminated, truncated, info = env.step(np.array([pitch / limit], np.float32))
-        rows.append(
-            (
-                info["time_s"],
-                info["downrange_rad"],
-                info["altitude_m"],
-                info["pitch_rad"],
-                speed(info["radial_speed_m_s"], info["horizontal_speed_m_s"]),
-            )
-        )
-        if terminated or truncated:
-            break
+        for s in steps[1:]
+    ]
+    info = steps[-1]
     figure = Figure(figsize=(6, 6), dpi=100)
     FigureCanvasAgg(figure)
     title = (

@@ -29,7 +29,9 @@ def write_plots(documents: list[dict[str, Any]], folder: str | Path) -> list[Pat
     s = documents[0]["suite"]
     if any(d["suite"] != s for d in documents):
         raise ValueError("plots compare results of one suite; these files mix suites")
-    suite = Suite(s["scenario"], s["episodes"], s["seed"], s["nominal"])
+    suite = Suite(
+        s["scenario"], s["episodes"], s["seed"], s["nominal"], s.get("control_interval_s")
+    )
     stem = f"{s['scenario']}__{'nominal' if s['nominal'] else 'dispersed'}{s['episodes']}"
     traces = {d["policy"]: fly_episode(d["policy"], suite, median_index(d)) for d in documents}
     radius = resolve_scenario(s["scenario"]).body.radius_m

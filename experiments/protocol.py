@@ -4,8 +4,10 @@ A :class:`Suite` is (scenario, dispersions on/off, episode count, base seed). Ep
 reset with the seed ``SeedSequence(seed, spawn_key=(i,)).generate_state(1)[0]``: it depends only
 on the suite seed and the index, so every policy flies the same dispersed episodes and a suite
 that grows keeps its old ones. :func:`evaluate` is the only episode loop of the project
-(besides training): batched policies fly in the native vector env (which reproduces the single
-env bit for bit), the others in ``gym.make("AscentEnv-v0")``.
+(besides training; episodes run to cutoff, exhaustion or re-entry, with the step limit raised
+to 100 000 so fine control intervals are not truncated): batched policies fly in the native
+vector env (which reproduces the single env bit for bit), the others in
+``gym.make("AscentEnv-v0")``.
 
 :data:`PROTOCOL_VERSION` changes whenever anything that affects results changes (environment,
 seeding, metrics); results of different versions are never compared.
@@ -35,12 +37,17 @@ _M_PER_KM = 1000.0
 
 @dataclass(frozen=True)
 class Suite:
-    """What every policy is flown on."""
+    """What every policy is flown on.
+
+    ``control_interval_s`` overrides the scenario's control interval (``None`` keeps it); it
+    changes results, so it is part of the suite and of its results files.
+    """
 
     scenario: str = DEFAULT_SCENARIO
     episodes: int = 200
     seed: int = 0
     nominal: bool = False
+    control_interval_s: float | None = None
 
     def __post_init__(self) -> None:
         if (
@@ -81,18 +88,26 @@ class Results:
         }
 
 
-def resolve_policy(spec: str, env: Any, batched: bool) -> Any:
+PolicySpec = str | Callable[..., Any]
+
+
+def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
     """Build the policy named by ``spec`` for ``env`` (unwrapped single or vector env).
 
     Specs: ``mass-law``, ``open-loop``, ``optimal``, ``ppo:PATH`` (an agent folder written by
     :func:`ascent_gym.agents.ppo.export_agent`, loaded without unpickling code) and
     ``python:module:attr`` (a factory called as ``attr(env, batched=...)`` or a policy object).
 
+    A callable spec is a factory ``spec(env, batched=...)`` (how benchmarks fly a policy with
+    non-default parameters).
+
     Raises
     ------
     ValueError
         If the spec cannot be resolved; the message names it.
     """
+    if callable(spec):
+        return spec(env, batched=batched)
     from ascent_gym.baselines.mass_law import MassLawGuidance
     from ascent_gym.baselines.open_loop import OpenLoopPolicy
     from ascent_gym.baselines.optimal import OptimalPlayback
@@ -143,6 +158,7 @@ def _record(index: int, seed: int, info: dict[str, Any], decision_s: float) -> d
         "eccentricity": float(info["eccentricity"]),
         "propellant_used_kg": float(info["propellant_used_kg"]),
         "burn_time_s": float(info["burn_time_s"]),
+        "final_radial_speed_m_s": float(info["radial_speed_m_s"]),
         "termination": termination,
         "success": bool(success(termination, pe_km, ap_km)),
         "decision_time_us": decision_s * 1e6,
@@ -150,11 +166,16 @@ def _record(index: int, seed: int, info: dict[str, Any], decision_s: float) -> d
 
 
 def _env_options(suite: Suite) -> dict[str, Any]:
-    return {"scenario": suite.scenario, "dispersions": not suite.nominal}
+    return {
+        "scenario": suite.scenario,
+        "dispersions": not suite.nominal,
+        "control_interval_s": suite.control_interval_s,
+        "max_episode_steps": 100_000,
+    }
 
 
 def _fly_single(
-    spec: str,
+    spec: PolicySpec,
     suite: Suite,
     indices: range | list[int] | None = None,
     trace: list[list[dict[str, Any]]] | None = None,
@@ -190,7 +211,7 @@ def _fly_single(
     return records
 
 
-def fly_episode(spec: str, suite: Suite, index: int) -> list[dict[str, Any]]:
+def fly_episode(spec: PolicySpec, suite: Suite, index: int) -> list[dict[str, Any]]:
     """Every step's ``info`` of episode ``index`` of ``suite`` (for trajectory plots)."""
     trace: list[list[dict[str, Any]]] = []
     _fly_single(spec, suite, [index], trace)
@@ -213,7 +234,7 @@ def _truncated_end(env: Any, info: dict[str, Any]) -> dict[str, Any]:
 
 
 def _fly_batched(
-    spec: str, suite: Suite, progress: Callable[[int, int], None] | None = None
+    spec: PolicySpec, suite: Suite, progress: Callable[[int, int], None] | None = None
 ) -> list[dict[str, Any]]:
     n = min(MAX_BATCH, suite.episodes)
     env = gym.make_vec(
@@ -257,13 +278,13 @@ def _unbatch(info: dict[str, Any], k: int, terminated: bool, env: Any) -> dict[s
     return single
 
 
-def _fly_chunk(spec: str, suite: Suite, indices: list[int]) -> list[dict[str, Any]]:
+def _fly_chunk(spec: PolicySpec, suite: Suite, indices: list[int]) -> list[dict[str, Any]]:
     """Worker entry point: one chunk of episodes in a fresh process."""
     return _fly_single(spec, suite, indices)
 
 
 def evaluate(
-    spec: str,
+    spec: PolicySpec,
     suite: Suite,
     *,
     batched: bool | None = None,
@@ -280,9 +301,11 @@ def evaluate(
     finish (per episode or chunk, or per wave of the vector env).
     """
     if batched is None:
-        batched = not spec.startswith("python:")
+        batched = isinstance(spec, str) and not spec.startswith("python:")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers = {workers!r} must be a positive integer")
+    if workers > 1 and not isinstance(spec, str):
+        raise ValueError("worker processes need a policy spec string (a factory does not travel)")
     if batched:
         records = _fly_batched(spec, suite, progress)
     elif workers == 1:
@@ -302,7 +325,8 @@ def evaluate(
                 if progress is not None:
                     progress(len(records), suite.episodes)
         records.sort(key=lambda r: r["index"])
-    return Results(spec, suite, records, summarize_records(records))
+    label = spec if isinstance(spec, str) else getattr(spec, "__name__", repr(spec))
+    return Results(label, suite, records, summarize_records(records))
 
 
 def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:

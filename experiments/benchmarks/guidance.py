@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -32,67 +31,46 @@ import numpy as np
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.baselines.mass_law import _ARRAY, MassLawGuidance, mass_law_update
-from ascent_gym.baselines.open_loop import OpenLoopPolicy
 from ascent_gym.baselines.optimal import (
-    OptimalPlayback,
     fit_bilinear_tangent,
     optimal_from_plan,
     solve_direct,
 )
 from ascent_gym.envs.scenarios import SCENARIOS
+from ascent_gym.experiments.protocol import PolicySpec, Suite, evaluate
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
-POLICIES: dict[str, Callable[..., Any]] = {
-    "mass-law": MassLawGuidance,
-    "open-loop": OpenLoopPolicy,
-    "optimal": OptimalPlayback,
-}
+POLICIES = ("mass-law", "open-loop", "optimal")
 
 
-def nominal(name: str, make: Callable[..., Any], **options: Any) -> dict[str, Any]:
-    """One undispersed episode; the end-of-episode info."""
-    env = gym.make(
-        "AscentEnv-v0", scenario=name, dispersions=False, max_episode_steps=100_000, **options
-    )
-    policy = make(env.unwrapped)
-    obs, _ = env.reset(seed=0)
-    policy.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        if terminated or truncated:
-            return info
+def nominal(name: str, spec: PolicySpec, control_interval_s: float | None = None) -> dict[str, Any]:
+    """One undispersed episode through the protocol; its record (km, as the protocol's)."""
+    suite = Suite(name, episodes=1, nominal=True, control_interval_s=control_interval_s)
+    return evaluate(spec, suite, batched=False).episodes[0]
 
 
 def dispersed(
-    name: str, episodes: int, control_interval_s: float = 1.0, **guidance: Any
+    name: str, episodes: int, control_interval_s: float | None = None, **guidance: Any
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Periapsis and apoapsis errors (m) of ``episodes`` dispersed mass-law episodes."""
-    env = gym.make_vec(
-        "AscentEnv-v0",
-        num_envs=episodes,
-        vectorization_mode="vector_entry_point",
-        scenario=name,
-        control_interval_s=control_interval_s,
-        max_episode_steps=100_000,
+    """Periapsis and apoapsis errors (km) of ``episodes`` dispersed mass-law episodes."""
+
+    def factory(env: Any, batched: bool) -> MassLawGuidance:
+        return MassLawGuidance(env, batched=batched, **guidance)
+
+    suite = Suite(name, episodes=episodes, control_interval_s=control_interval_s)
+    records = evaluate(factory, suite, batched=True).episodes
+    return (
+        np.array([r["periapsis_error_km"] for r in records]),
+        np.array([r["apoapsis_error_km"] for r in records]),
     )
-    policy = MassLawGuidance(env, batched=True, **guidance)
-    obs, _ = env.reset(seed=0)
-    done = np.zeros(episodes, dtype=bool)
-    pe, ap = np.zeros(episodes), np.zeros(episodes)
-    while not done.all():
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        for i in np.flatnonzero((terminated | truncated) & ~done):
-            done[i] = True
-            pe[i], ap[i] = info["periapsis_error_m"][i], info["apoapsis_error_m"][i]
-    return pe, ap
 
 
 def _km(x: float) -> str:
-    return f"{x / 1e3:+.4f}"
+    return f"{x:+.4f}"
 
 
 def _stats(pe: np.ndarray, ap: np.ndarray) -> str:
-    a, b = np.abs(pe) / 1e3, np.abs(ap) / 1e3
+    a, b = np.abs(pe), np.abs(ap)
     return (
         f"|pe| median {np.median(a):.3f} p95 {np.percentile(a, 95):.3f} km, "
         f"|ap| median {np.median(b):.3f} p95 {np.percentile(b, 95):.3f} km"
@@ -158,13 +136,13 @@ def main() -> None:
         f"{'propellant kg':>13} {'excess':>9}"
     )
     for name in ASCENT:
-        infos = {label: nominal(name, make) for label, make in POLICIES.items()}
+        infos = {label: nominal(name, label) for label in POLICIES}
         best = infos["optimal"]["propellant_used_kg"]
         for label, info in infos.items():
             excess = 100 * (info["propellant_used_kg"] / best - 1)
             print(
-                f"{name:<16} {label:<10} {_km(info['periapsis_error_m']):>8} "
-                f"{_km(info['apoapsis_error_m']):>8} {info['radial_speed_m_s']:>8.4f} "
+                f"{name:<16} {label:<10} {_km(info['periapsis_error_km']):>8} "
+                f"{_km(info['apoapsis_error_km']):>8} {info['final_radial_speed_m_s']:>8.4f} "
                 f"{info['burn_time_s']:>9.3f} {info['propellant_used_kg']:>13.1f} "
                 f"{excess:>+8.4f}%"
             )
@@ -184,12 +162,14 @@ def main() -> None:
         ("8-point quadrature", {"quadrature_points": 8}, 1.0),
     ]
     for label, kwargs, dt in studies:
-        info = nominal(
-            name, lambda env, kw=kwargs: MassLawGuidance(env, **kw), control_interval_s=dt
-        )
+
+        def factory(env: Any, batched: bool, kw: dict[str, Any] = kwargs) -> MassLawGuidance:
+            return MassLawGuidance(env, batched=batched, **kw)
+
+        info = nominal(name, factory, control_interval_s=dt)
         print(
-            f"{label:<56} pe {_km(info['periapsis_error_m'])} ap "
-            f"{_km(info['apoapsis_error_m'])} | "
+            f"{label:<56} pe {_km(info['periapsis_error_km'])} ap "
+            f"{_km(info['apoapsis_error_km'])} | "
             f"{_stats(*dispersed(name, args.episodes // 2, dt, **kwargs))}"
         )
     print("\n4. Guidance cost")
