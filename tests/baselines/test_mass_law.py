@@ -134,3 +134,16 @@ def test_guidance_uses_nominal_engine_data_only():
     policy = ml.MassLawGuidance(env.unwrapped)
     assert policy.mass_flow == sc.vehicle.engine.mass_flow_kg_s
     assert policy.exhaust_velocity == sc.vehicle.engine.exhaust_velocity_m_s
+
+
+def test_what_the_3_point_rule_costs():
+    """Measured: the seed's 3-point rule and an 8-point rule give the same insertion to 0.1 m
+    on the default scenario (the integrands are smooth over each inner-loop horizon)."""
+    three = _fly("falcon9-leo200")
+    eight = _fly("falcon9-leo200", quadrature_points=8)
+    assert abs(three["periapsis_error_m"] - eight["periapsis_error_m"]) < 1.0
+    assert abs(three["apoapsis_error_m"] - eight["apoapsis_error_m"]) < 1.0
+    # a single update on a long horizon does see the rule: t_b and the angles differ slightly
+    args = (120_000.0, 287.0, 3413.0, 2_100.0, 900.0, 80e3, 200e3, 200e3, R, MU)
+    a, b = ml.mass_law_update(*args, 3), ml.mass_law_update(*args, 8)
+    assert a[0] == pytest.approx(b[0], rel=1e-3) and a != b
