@@ -13,6 +13,8 @@ Sub-commands (more arrive with later work):
 * ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
 * ``ascent leaderboard [--results DIR] [--update-readme README]``.
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
+* ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
+  [--out DIR]``: PPO training (see :mod:`ascent_gym.experiments.train`).
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
 """
@@ -246,6 +248,28 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from ascent_gym.experiments.train import TrainConfig, train
+
+    config = TrainConfig(
+        agent=args.agent,
+        scenario=args.scenario,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        out=args.out or f"runs/{args.agent}",
+    )
+    record = train(config)
+    print(
+        f"trained {config.agent}: {record['timesteps']} steps in {record['wall_s']:.0f} s; "
+        f"best selection-suite median insertion error "
+        f"{record['best_insertion_error_median_km']:.4f} km; agent in {config.out}/best"
+    )
+    return 0
+
+
 def _cmd_target(args: argparse.Namespace) -> int:
     from ascent_gym.envs.ignition import plan_ignition
     from ascent_gym.envs.monte_carlo import run_monte_carlo
@@ -356,6 +380,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="write the table between the leaderboard markers of this file",
     )
     p.set_defaults(func=_cmd_leaderboard)
+    p = sub.add_parser("train", help="train a PPO agent (stable-baselines3)")
+    p.add_argument("agent", choices=("ppo", "ppo-residual"))
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    p.add_argument("--timesteps", type=int, default=100_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=None, help="default: the hyperparameter file's")
+    p.add_argument("--eval-every", type=int, default=50_000)
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--out", help="run directory (default: runs/AGENT)")
+    p.set_defaults(func=_cmd_train)
     p = sub.add_parser("plot", help="plots of the results files of one suite")
     p.add_argument("--results", default="results", help="folder of results files")
     p.add_argument("--out", help="folder for the PNG files (default: --results)")

@@ -1,0 +1,39 @@
+# PPO hyperparameters in RL Zoo format, keyed by env id (rl_zoo3.train --algo ppo
+# --env AscentEnv-v0 --gym-packages ascent_gym.envs reads the AscentEnv-v0 block).
+# Loaded with yaml.safe_load only; values are plain data (no Python expressions).
+AscentEnv-v0:
+  n_envs: 16
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  normalize: true
+  policy_kwargs:
+    log_std_init: -2.0
+    net_arch: [64, 64]
+
+# ascent-gym's residual agent: PPO corrects the mass-law guidance by residual_scale * a
+# (action units: 1 = the pitch limit); not an RL Zoo key.
+ascent-gym-residual:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: lin_1e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  normalize: true
+  residual_scale: 0.02
+  policy_kwargs:
+    log_std_init: -1.0
+    net_arch: [64, 64]
