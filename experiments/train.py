@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams" / "ppo.yml"
@@ -67,6 +68,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     from ascent_gym.agents.ppo import export_agent
     from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
     from ascent_gym.baselines.mass_law import MassLawGuidance
+    from ascent_gym.envs.codec import OBSERVATION_BOUND
     from ascent_gym.experiments.atomic import write_json_atomic
     from ascent_gym.experiments.protocol import Suite, evaluate
     from ascent_gym.experiments.results_files import provenance
@@ -104,15 +106,22 @@ def train(config: TrainConfig) -> dict[str, Any]:
     best = {"median_km": float("inf")}
     started = time.perf_counter()
 
-    def checkpoint(step: int) -> None:
+    def export(folder: Path, record: dict[str, Any] | None = None) -> None:
+        # Without observation normalisation the agent saw raw observations: identity stats.
+        mean = env.obs_rms.mean if normalize else np.zeros_like(env.obs_rms.mean)
+        var = env.obs_rms.var if normalize else np.ones_like(env.obs_rms.var) - 1e-8
         export_agent(
             model,
-            out / "last",
-            obs_mean=env.obs_rms.mean,
-            obs_var=env.obs_rms.var,
-            clip_obs=10.0,
+            folder,
+            obs_mean=mean,
+            obs_var=var,
+            clip_obs=10.0 if normalize else OBSERVATION_BOUND,  # VecNormalize clips only then
             residual_scale=residual,
+            record=record,
         )
+
+    def checkpoint(step: int) -> None:
+        export(out / "last")
         suite = Suite(config.scenario, config.eval_episodes, SELECTION_SEED)
         summary = evaluate(f"ppo:{out / 'last'}", suite, batched=True).summary
         median = summary["insertion_error_km"]["median"]
@@ -126,15 +135,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         )
         if median < best["median_km"]:
             best["median_km"] = median
-            export_agent(
-                model,
-                out / "best",
-                obs_mean=env.obs_rms.mean,
-                obs_var=env.obs_rms.var,
-                clip_obs=10.0,
-                residual_scale=residual,
-                record={"timesteps": step, "config": asdict(config)},
-            )
+            export(out / "best", {"timesteps": step, "config": asdict(config)})
         write_json_atomic(out / "curve.json", curve)
 
     class Periodic(BaseCallback):
