@@ -46,6 +46,7 @@ def export_agent(
             "activation": activation,
             "observation_size": int(policy.observation_space.shape[0]),
             "action_size": int(policy.action_space.shape[0]),
+            "use_sde": bool(policy.use_sde),
         },
         "normalization": {
             "mean": [float(x) for x in obs_mean],
@@ -96,6 +97,8 @@ class PPOAgent:
             lambda _: 0.0,
             net_arch=arch["net_arch"],
             activation_fn=ACTIVATIONS[arch["activation"]],
+            # gSDE only changes the exploration noise (log_std's shape); actions are the mean
+            use_sde=bool(arch.get("use_sde", False)),
         )
         try:
             state = torch.load(folder / "policy.pt", weights_only=True, map_location="cpu")

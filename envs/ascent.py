@@ -117,7 +117,8 @@ class AscentEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; reward revision 2 (failures graded by the orbital energy they
+      reached, :mod:`ascent_gym.envs.reward`) made before any release.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}

@@ -14,7 +14,7 @@ from ascent_gym.envs.dynamics import EVENT_CUTOFF, EVENT_PROPELLANT_EXHAUSTED
 from ascent_gym.envs.env_config import AscentConfig
 from ascent_gym.envs.ignition import EpisodeStart, episode_start
 from ascent_gym.envs.insertion import insertion
-from ascent_gym.envs.reward import terminal_terms, weighted_sum
+from ascent_gym.envs.reward import energy_progress, terminal_terms, weighted_sum
 
 TERMINATIONS = ("cutoff", "propellant_exhausted", "reentry")
 
@@ -95,8 +95,11 @@ def end_of_episode(
     sc = config.scenario
     ins = insertion(sc, r, vr, vh)
     used = sc.vehicle.gross_mass_kg - m
+    energy = 0.5 * (vr * vr + vh * vh) - sc.body.mu_m3_s2 / r
+    sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
+    progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
     terms = terminal_terms(
-        termination, ins.insertion_error_km, used / sc.vehicle.propellant_mass_kg
+        termination, ins.insertion_error_km, used / sc.vehicle.propellant_mass_kg, progress
     )
     info = {
         "periapsis_altitude_m": ins.periapsis_altitude_m,

@@ -6,11 +6,24 @@ Terms (unweighted values):
   insertion error (RMS of the periapsis and apoapsis height errors). 1 for a perfect insertion,
   0.79 at 0.1 km, 0.58 at 1 km, 0 from 1000 km. Logarithmic so that 0.1 km and 0.01 km still
   differ by far more than learning noise (a linear term does not).
-* ``failure``: -1 when the episode ends in propellant exhaustion or re-entry.
+* ``failure``: when the episode ends in propellant exhaustion or re-entry,
+  ``-(1 - FAILURE_CREDIT * progress)`` with ``progress = 1 - |E - E_t| / (E_t - E_s)``
+  clipped to [0, 1]: the specific orbital energy ``E`` reached, 1 on the target orbit's
+  (``E_t = -mu/(r_p + r_a)``), 0 at rest on the surface (``E_s = -mu/R``) or as far above the
+  target (an escape scores near 0, not as a success). So -1 to -0.5; 0 at cutoff.
 * ``propellant``: minus the fraction of the propellant load used.
 
 The return is the weighted sum. Weights are validated so that every failure scores below every
-cutoff (``failure > propellant``): no policy can prefer crashing to a poor insertion.
+cutoff (``(1 - FAILURE_CREDIT) * failure > propellant``): no policy can prefer crashing to a
+poor insertion.
+
+Revision history (``REWARD_REVISION``, also in each shipped agent's metadata):
+
+* 1: a flat -1 for every failure. Measured: plain PPO from a fresh policy never reaches a
+  cutoff, and among failures the propellant term made the earliest crash the best, so the
+  policy learned to re-enter sooner (burn time 251 s to 221 s over 1.5 M steps).
+* 2: failures graded by the energy they reached, which points the gradient at the thrust
+  direction that adds energy (along the velocity) and so towards a cutoff.
 """
 
 from __future__ import annotations
@@ -22,6 +35,8 @@ REWARD_TERMS = ("insertion", "failure", "propellant")
 DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = {"insertion": 1.0, "failure": 1.0, "propellant": 0.05}
 INSERTION_ERROR_SCALE_KM = 0.01
 INSERTION_DECADES = 5.0
+FAILURE_CREDIT = 0.5
+REWARD_REVISION = 2
 
 
 def validate_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
@@ -47,10 +62,11 @@ def validate_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
         merged[key] = float(value)
     if merged["insertion"] <= 0:
         raise ValueError("reward_weights['insertion'] must be > 0")
-    if merged["failure"] <= merged["propellant"]:
+    if (1.0 - FAILURE_CREDIT) * merged["failure"] <= merged["propellant"]:
         raise ValueError(
-            "reward_weights: 'failure' must exceed 'propellant' so every failure scores below "
-            f"every cutoff, got failure={merged['failure']}, propellant={merged['propellant']}"
+            f"reward_weights: {1.0 - FAILURE_CREDIT:g} x 'failure' must exceed 'propellant' so "
+            "every failure scores below every cutoff, got "
+            f"failure={merged['failure']}, propellant={merged['propellant']}"
         )
     return merged
 
@@ -63,14 +79,32 @@ def insertion_score(insertion_error_km: float) -> float:
     return max(0.0, 1.0 - decades / INSERTION_DECADES)
 
 
+def energy_progress(
+    specific_energy_j_kg: float, body_radius_m: float, mu_m3_s2: float, target_sma_m: float
+) -> float:
+    """``1 - |E - E_t| / (E_t - E_s)`` clipped to [0, 1] (see the module docstring)."""
+    surface = -mu_m3_s2 / body_radius_m
+    target = -mu_m3_s2 / (2.0 * target_sma_m)
+    progress = 1.0 - abs(specific_energy_j_kg - target) / (target - surface)
+    if not math.isfinite(progress):
+        return 0.0
+    return min(max(progress, 0.0), 1.0)
+
+
 def terminal_terms(
-    termination: str, insertion_error_km: float, propellant_fraction_used: float
+    termination: str,
+    insertion_error_km: float,
+    propellant_fraction_used: float,
+    progress: float = 0.0,
 ) -> dict[str, float]:
-    """Unweighted reward terms of an episode that ended with ``termination``."""
+    """Unweighted reward terms of an episode that ended with ``termination``.
+
+    ``progress`` (:func:`energy_progress`) grades a failure; it is unused at cutoff.
+    """
     cutoff = termination == "cutoff"
     return {
         "insertion": insertion_score(insertion_error_km) if cutoff else 0.0,
-        "failure": 0.0 if cutoff else -1.0,
+        "failure": 0.0 if cutoff else -(1.0 - FAILURE_CREDIT * progress),
         "propellant": -propellant_fraction_used,
     }
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -178,16 +177,47 @@ def _progress(done: int, total: int) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.protocol import Suite, evaluate
+    from ascent_gym.experiments.protocol import EvaluationError, Suite, evaluate
     from ascent_gym.experiments.results_files import write_results
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
-    results = evaluate(args.spec, suite, workers=args.workers, progress=_progress)
-    print(_summary_text(results))
     path = args.json or _results_path(args.results, args.spec, suite)
+    try:
+        results = evaluate(args.spec, suite, progress=_progress, **_executor_options(args))
+    except EvaluationError as err:
+        partial = str(path).removesuffix(".json") + ".partial.json"
+        write_results(err.results, partial)
+        for e in err.results.errors:
+            print(f"episode {e['index']} (seed {e['seed']}): {e['error']}", file=sys.stderr)
+        print(f"error: {err}; kept results in {partial}", file=sys.stderr)
+        return 1
+    print(_summary_text(results))
+    t = results.timing
+    print(
+        f"{t['executor']} executor, {t['workers']} workers, {t['chunks']} chunks: "
+        f"{t['wall_s']:.2f} s, {t['episodes_per_s']:.1f} episodes/s"
+    )
     write_results(results, path)
     print(f"results written to {path}")
     return 0
+
+
+def _executor_options(args: argparse.Namespace) -> dict[str, object]:
+    return {"executor": args.executor, "address": args.address, "workers": args.workers}
+
+
+def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--executor",
+        choices=("serial", "local", "ray"),
+        default="local",
+        help="where episodes run: this process, local processes (default) or Ray",
+    )
+    p.add_argument(
+        "--address",
+        help="Ray cluster to join ('auto', 'ray://host:10001'); default: a local instance",
+    )
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores here)")
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -364,12 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="suite seed")
     p.add_argument("--nominal", action="store_true", help="fly the undispersed case")
     p.add_argument("--json", metavar="FILE", help="results file (default: in --results)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=os.cpu_count() or 1,
-        help="processes for non-batched (python:) policies (default: all cores)",
-    )
+    _add_executor_arguments(p)
     p.add_argument("--results", default="results", help="folder for the results files")
     p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("leaderboard", help="rank the results files as a Markdown table")

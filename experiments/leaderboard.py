@@ -59,7 +59,7 @@ def render(documents: list[dict[str, Any]]) -> str:
                     f"{ins['p95']:.3f}",
                     f"{100 * d['summary']['success_rate']:.1f} %",
                     f"{d['summary']['propellant_used_kg']['median']:.0f}",
-                    f"{d['summary']['decision_time_us']['median']:.1f}",
+                    f"{d['timing']['decision_time_us_median']:.1f}",
                     len(d["episodes"]),
                 ]
             )

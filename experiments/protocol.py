@@ -16,9 +16,12 @@ seeding, metrics); results of different versions are never compared.
 from __future__ import annotations
 
 import importlib
+import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -27,9 +30,10 @@ import numpy as np
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.envs.scenario_files import resolve_scenario
 from ascent_gym.envs.scenarios import DEFAULT_SCENARIO
+from ascent_gym.experiments.executors import ChunkFailure, check_executor, map_chunks
 from ascent_gym.experiments.metrics import success, summarize
 
-PROTOCOL_VERSION = "1"
+PROTOCOL_VERSION = "2"
 #: Largest batch the vector env flies at once.
 MAX_BATCH = 512
 _M_PER_KM = 1000.0
@@ -77,24 +81,43 @@ class Results:
     suite: Suite
     episodes: list[dict[str, Any]]
     summary: dict[str, Any] = field(default_factory=dict)
+    timing: dict[str, Any] = field(default_factory=dict)
+    errors: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The public results document (see the README's 'Results files')."""
-        return {
+        doc = {
             "policy": self.policy,
             "suite": self.suite.to_json(),
             "summary": self.summary,
             "episodes": self.episodes,
+            "timing": self.timing,
         }
+        if self.errors:
+            doc["errors"] = self.errors
+        return doc
 
 
 PolicySpec = str | Callable[..., Any]
+#: Agents shipped in ``agents/pretrained/`` (``ascent train`` output), by spec name.
+SHIPPED_AGENTS = ("ppo", "ppo-residual")
+
+
+def shipped_agent(name: str) -> Path:
+    """The folder of shipped agent ``name``; ``ValueError`` if it is not in this checkout."""
+    import ascent_gym.agents
+
+    folder = Path(ascent_gym.agents.__file__).resolve().parent / "pretrained" / name
+    if name not in SHIPPED_AGENTS or not (folder / "metadata.json").is_file():
+        raise ValueError(f"no shipped agent {name!r} (looked in {folder})")
+    return folder
 
 
 def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
     """Build the policy named by ``spec`` for ``env`` (unwrapped single or vector env).
 
-    Specs: ``mass-law``, ``open-loop``, ``optimal``, ``ppo:PATH`` (an agent folder written by
+    Specs: ``mass-law``, ``open-loop``, ``optimal``, the shipped agents ``ppo`` and
+    ``ppo-residual``, ``ppo:PATH`` (an agent folder written by
     :func:`ascent_gym.agents.ppo.export_agent`, loaded without unpickling code) and
     ``python:module:attr`` (a factory called as ``attr(env, batched=...)`` or a policy object).
 
@@ -119,6 +142,8 @@ def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
     }
     if spec in builtin:
         return builtin[spec](env, batched=batched)
+    if spec in SHIPPED_AGENTS:
+        return resolve_policy(f"ppo:{shipped_agent(spec)}", env, batched)
     if spec.startswith("ppo:"):
         from ascent_gym.agents.ppo import PPOAgent
 
@@ -142,8 +167,12 @@ def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
     )
 
 
-def _record(index: int, seed: int, info: dict[str, Any], decision_s: float) -> dict[str, Any]:
-    """One episode's record: plain Python numbers (km at this edge, as the keys say)."""
+def _record(index: int, seed: int, info: dict[str, Any]) -> dict[str, Any]:
+    """One episode's record: plain Python numbers (km at this edge, as the keys say).
+
+    Records hold only what the episode determines (no timings), so every executor and worker
+    count gives the same records bit for bit; decision timings are in ``Results.timing``.
+    """
     pe_km = float(info["periapsis_error_m"]) / _M_PER_KM
     ap_km = float(info["apoapsis_error_m"]) / _M_PER_KM
     termination = str(info["termination"])
@@ -161,7 +190,6 @@ def _record(index: int, seed: int, info: dict[str, Any], decision_s: float) -> d
         "final_radial_speed_m_s": float(info["radial_speed_m_s"]),
         "termination": termination,
         "success": bool(success(termination, pe_km, ap_km)),
-        "decision_time_us": decision_s * 1e6,
     }
 
 
@@ -174,41 +202,59 @@ def _env_options(suite: Suite) -> dict[str, Any]:
     }
 
 
+@dataclass
+class _Flown:
+    """What flying some episodes gave: records, per-episode decision times, failures."""
+
+    records: list[dict[str, Any]] = field(default_factory=list)
+    decision_us: list[float] = field(default_factory=list)
+    errors: list[dict[str, Any]] = field(default_factory=list)
+
+
 def _fly_single(
     spec: PolicySpec,
     suite: Suite,
-    indices: range | list[int] | None = None,
+    indices: list[int],
     trace: list[list[dict[str, Any]]] | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Fly episodes one at a time; with ``trace``, also keep every step's info."""
+    catch: bool = False,
+) -> _Flown:
+    """Fly episodes one at a time; with ``trace``, also keep every step's info.
+
+    With ``catch``, an episode that raises is recorded in ``errors`` (index, seed, error) and
+    the next one is flown.
+    """
     env = gym.make("AscentEnv-v0", **_env_options(suite))
     policy = resolve_policy(spec, env.unwrapped, batched=False)
-    records = []
-    for i in range(suite.episodes) if indices is None else indices:
+    flown = _Flown()
+    for i in indices:
         seed = suite.episode_seed(i)
-        obs, info = env.reset(seed=seed)
-        policy.reset(seed=seed)
-        steps_info = [info]
-        spent, steps = 0.0, 0
-        while True:
-            t0 = time.perf_counter()
-            action = policy(obs)
-            spent += time.perf_counter() - t0
-            steps += 1
-            obs, _, terminated, truncated, info = env.step(action)
-            if trace is not None:
-                steps_info.append(info)
-            if terminated or truncated:
-                break
+        try:
+            obs, info = env.reset(seed=seed)
+            policy.reset(seed=seed)
+            steps_info = [info]
+            spent, steps = 0.0, 0
+            while True:
+                t0 = time.perf_counter()
+                action = policy(obs)
+                spent += time.perf_counter() - t0
+                steps += 1
+                obs, _, terminated, truncated, info = env.step(action)
+                if trace is not None:
+                    steps_info.append(info)
+                if terminated or truncated:
+                    break
+        except Exception as err:
+            if not catch:
+                raise
+            flown.errors.append({"index": i, "seed": seed, "error": f"{type(err).__name__}: {err}"})
+            continue
         if truncated and not terminated:
             info = {**info, **_truncated_end(env.unwrapped, info)}
         if trace is not None:
             trace.append(steps_info)
-        records.append(_record(i, seed, info, spent / steps))
-        if progress is not None:
-            progress(len(records), suite.episodes)
-    return records
+        flown.records.append(_record(i, seed, info))
+        flown.decision_us.append(1e6 * spent / steps)
+    return flown
 
 
 def fly_episode(spec: PolicySpec, suite: Suite, index: int) -> list[dict[str, Any]]:
@@ -233,18 +279,18 @@ def _truncated_end(env: Any, info: dict[str, Any]) -> dict[str, Any]:
     return end
 
 
-def _fly_batched(
-    spec: PolicySpec, suite: Suite, progress: Callable[[int, int], None] | None = None
-) -> list[dict[str, Any]]:
-    n = min(MAX_BATCH, suite.episodes)
+def _fly_batched(spec: PolicySpec, suite: Suite, indices: list[int]) -> _Flown:
+    """Fly ``indices`` in waves of the vector env (bit-identical to the single env)."""
+    n = min(MAX_BATCH, len(indices))
     env = gym.make_vec(
         "AscentEnv-v0", num_envs=n, vectorization_mode="vector_entry_point", **_env_options(suite)
     )
     policy = resolve_policy(spec, env, batched=True)
-    records: list[dict[str, Any]] = []
-    for start in range(0, suite.episodes, n):
-        count = min(n, suite.episodes - start)
-        seeds = [suite.episode_seed(start + k) for k in range(count)] + [0] * (n - count)
+    flown = _Flown()
+    for start in range(0, len(indices), n):
+        wave = indices[start : start + n]
+        count = len(wave)
+        seeds = [suite.episode_seed(i) for i in wave] + [0] * (n - count)
         obs, _ = env.reset(seed=seeds)
         policy.reset()
         done = np.zeros(n, dtype=bool)
@@ -260,11 +306,9 @@ def _fly_batched(
             for k in np.flatnonzero((terminated | truncated) & ~done):
                 done[k] = True
                 ended[int(k)] = _unbatch(info, int(k), bool(terminated[k]), env)
-        per_episode = spent / steps / n
-        records += [_record(start + k, seeds[k], ended[k], per_episode) for k in range(count)]
-        if progress is not None:
-            progress(len(records), suite.episodes)
-    return records
+        flown.records += [_record(wave[k], seeds[k], ended[k]) for k in range(count)]
+        flown.decision_us += [1e6 * spent / steps / n] * count
+    return flown
 
 
 def _unbatch(info: dict[str, Any], k: int, terminated: bool, env: Any) -> dict[str, Any]:
@@ -278,9 +322,81 @@ def _unbatch(info: dict[str, Any], k: int, terminated: bool, env: Any) -> dict[s
     return single
 
 
-def _fly_chunk(spec: PolicySpec, suite: Suite, indices: list[int]) -> list[dict[str, Any]]:
-    """Worker entry point: one chunk of episodes in a fresh process."""
-    return _fly_single(spec, suite, indices)
+def fly_chunk(spec: PolicySpec, suite: Suite, batched: bool, indices: list[int]) -> _Flown:
+    """The executors' unit of work: episodes ``indices`` of ``suite``, failures isolated.
+
+    A batched flight that raises is flown again one episode at a time (bit-identical), so a
+    failure is reported with the index of the episode that raised and the chunk's other
+    episodes are kept.
+    """
+    spec = materialize(spec)
+    if batched:
+        try:
+            return _fly_batched(spec, suite, indices)
+        except Exception:
+            pass
+    return _fly_single(spec, suite, indices, catch=True)
+
+
+@dataclass(frozen=True)
+class AgentFiles:
+    """A ``ppo:PATH`` agent as data (its two files' contents), so it travels to any worker."""
+
+    label: str
+    metadata_json: str
+    weights: bytes
+
+
+def portable(spec: PolicySpec) -> PolicySpec | AgentFiles:
+    """``ppo:PATH`` and shipped agents as :class:`AgentFiles` (workers need not see the path)."""
+    if isinstance(spec, str) and (spec in SHIPPED_AGENTS or spec.startswith("ppo:")):
+        if spec == "ppo:":
+            raise ValueError(f"policy spec {spec!r} needs a path: ppo:PATH")
+        folder = shipped_agent(spec) if spec in SHIPPED_AGENTS else Path(spec[4:])
+        try:
+            return AgentFiles(
+                spec,
+                (folder / "metadata.json").read_text(encoding="utf-8"),
+                (folder / "policy.pt").read_bytes(),
+            )
+        except OSError as err:
+            raise ValueError(f"policy spec {spec!r}: cannot read the agent ({err})") from None
+    return spec
+
+
+def materialize(spec: PolicySpec | AgentFiles) -> PolicySpec:
+    """Worker side of :func:`portable`: the agent's files in a private folder, as a spec."""
+    if not isinstance(spec, AgentFiles):
+        return spec
+    import hashlib
+    import tempfile
+
+    digest = hashlib.sha256(spec.weights + spec.metadata_json.encode()).hexdigest()[:16]
+    folder = Path(tempfile.gettempdir()) / f"ascent-gym-agent-{os.getpid()}-{digest}"
+    if not (folder / "policy.pt").exists():
+        from ascent_gym.experiments.atomic import write_bytes_atomic
+
+        write_bytes_atomic(folder / "metadata.json", spec.metadata_json.encode("utf-8"))
+        write_bytes_atomic(folder / "policy.pt", spec.weights)
+    return f"ppo:{folder}"
+
+
+class EvaluationError(RuntimeError):
+    """Some episodes raised; ``results`` keeps every other episode, ``errors`` names them."""
+
+    def __init__(self, results: Results) -> None:
+        self.results = results
+        first = results.errors[0]
+        super().__init__(
+            f"{len(results.errors)} of {results.suite.episodes} episodes raised (episode "
+            f"{first['index']}: {first['error']}); the other episodes' results are kept"
+        )
+
+
+def _chunk_size(episodes: int, batched: bool, workers: int) -> int:
+    if batched:  # the vector env is fast on one core: split only campaigns of many waves
+        return min(MAX_BATCH, max(256, -(-episodes // workers)))
+    return max(1, -(-episodes // (4 * workers)))
 
 
 def evaluate(
@@ -288,45 +404,93 @@ def evaluate(
     suite: Suite,
     *,
     batched: bool | None = None,
-    workers: int = 1,
+    executor: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    chunk_size: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Results:
     """Fly ``spec`` on every episode of ``suite``; per-episode records and summaries.
 
-    ``batched=None`` uses the vector env for the built-in baselines (all batched) and the
-    single env for ``python:`` policies. A non-batched policy can fly on ``workers`` processes
-    (chunks of episode indices, results re-ordered by index, so the records do not depend on
-    the worker count); the vector env already runs a batch on one core faster than processes
-    would (200 mass-law episodes in about 1 s). ``progress(done, total)`` is called as episodes
-    finish (per episode or chunk, or per wave of the vector env).
+    ``batched=None`` uses the vector env for the built-in baselines and agents (all batched)
+    and the single env for ``python:`` policies. The executor (``"serial"``, ``"local"``
+    processes, ``"ray"``; :mod:`ascent_gym.experiments.executors`) maps chunks of episode
+    indices to :func:`fly_chunk`; records are re-ordered by index, so every executor, worker
+    count and chunk size gives the same records. ``workers`` defaults to the cores here (the
+    cluster's for Ray). A batched chunk is at least 256 episodes: the vector env flies 200
+    mass-law episodes in about 1 s on one core, less than starting worker processes costs.
+    A callable spec (a factory) does not travel to other processes and always runs here.
+    ``progress(done, total)`` is called as chunks finish.
+
+    Raises
+    ------
+    EvaluationError
+        If any episode raised; its ``results`` hold the other episodes and the errors.
     """
+    check_executor(executor, workers)
     if batched is None:
         batched = isinstance(spec, str) and not spec.startswith("python:")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers = {workers!r} must be a positive integer")
-    if workers > 1 and not isinstance(spec, str):
-        raise ValueError("worker processes need a policy spec string (a factory does not travel)")
-    if batched:
-        records = _fly_batched(spec, suite, progress)
-    elif workers == 1:
-        records = _fly_single(spec, suite, progress=progress)
-    else:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+    if callable(spec):
+        if executor == "ray":
+            raise ValueError(
+                "the ray executor needs a policy spec string (a factory does not travel)"
+            )
+        executor = "serial"
+    n_workers = workers or os.cpu_count() or 1
+    size = chunk_size or _chunk_size(suite.episodes, batched, n_workers)
+    chunks = [list(range(i, min(i + size, suite.episodes))) for i in range(0, suite.episodes, size)]
+    done = [0]
 
-        size = max(1, -(-suite.episodes // (4 * workers)))
-        chunks = [
-            list(range(i, min(i + size, suite.episodes))) for i in range(0, suite.episodes, size)
-        ]
-        records = []
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_fly_chunk, spec, suite, c) for c in chunks]
-            for future in as_completed(futures):
-                records += future.result()
-                if progress is not None:
-                    progress(len(records), suite.episodes)
-        records.sort(key=lambda r: r["index"])
+    def tick(outcome: _Flown | ChunkFailure) -> None:
+        if isinstance(outcome, ChunkFailure):
+            done[0] += len(outcome.items)
+        else:
+            done[0] += len(outcome.records) + len(outcome.errors)
+        if progress is not None:
+            progress(done[0], suite.episodes)
+
+    started = time.perf_counter()
+    outcomes = map_chunks(
+        fly_chunk,
+        (portable(spec), suite, batched),
+        chunks,
+        executor=executor,
+        address=address,
+        workers=workers,
+        progress=tick,
+    )
+    wall = time.perf_counter() - started
+    flown = _Flown()
+    for chunk, outcome in zip(chunks, outcomes, strict=True):
+        if isinstance(outcome, _Flown):
+            flown.records += outcome.records
+            flown.decision_us += outcome.decision_us
+            flown.errors += outcome.errors
+        else:  # the chunk failed before flying (e.g. the policy could not be built)
+            flown.errors += [
+                {"index": i, "seed": suite.episode_seed(i), "error": outcome.error} for i in chunk
+            ]
+    order = np.argsort([r["index"] for r in flown.records], kind="stable")
+    records = [flown.records[k] for k in order]
+    errors = sorted(flown.errors, key=lambda e: e["index"])
     label = spec if isinstance(spec, str) else getattr(spec, "__name__", repr(spec))
-    return Results(label, suite, records, summarize_records(records))
+    timing = {
+        "executor": executor,
+        "workers": n_workers if executor != "serial" else 1,
+        "chunks": len(chunks),
+        "wall_s": wall,
+        "episodes_per_s": suite.episodes / wall if wall > 0 else math.inf,
+        "decision_time_us_median": float(np.median(flown.decision_us))
+        if flown.decision_us
+        else math.nan,
+    }
+    if all(isinstance(o, ChunkFailure) for o in outcomes):  # nothing flew: a bad spec
+        raise ValueError(f"policy {label!r}: {outcomes[0].error}")
+    summary = summarize_records(records) if records else {}
+    results = Results(label, suite, records, summary, timing, errors)
+    if errors:
+        raise EvaluationError(results)
+    return results
 
 
 def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -341,7 +505,6 @@ def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:
         "apoapsis_error_km": summarize(np.abs(column("apoapsis_error_km"))),
         "success_rate": float(np.mean([r["success"] for r in records])),
         "propellant_used_kg": {"median": float(np.median(column("propellant_used_kg")))},
-        "decision_time_us": {"median": float(np.median(column("decision_time_us")))},
         "terminations": {
             t: sum(r["termination"] == t for r in records)
             for t in sorted({r["termination"] for r in records})

@@ -4,10 +4,15 @@ Fields (public API): ``policy``, ``suite`` (``scenario``, ``episodes``, ``seed``
 ``protocol_version``), ``summary`` (``insertion_error_km``, ``periapsis_error_km`` and
 ``apoapsis_error_km`` each with ``median``, ``iqm``, ``p95``, ``max``, ``ci95`` and the
 per-statistic ``*_ci95``; ``success_rate``; ``propellant_used_kg`` with ``median``;
-``decision_time_us`` with ``median``; ``terminations``), ``episodes`` (per episode: ``index``,
-``seed``, ``periapsis_error_km``, ``apoapsis_error_km``, ``insertion_error_km``,
-``propellant_used_kg``, ``burn_time_s``, ``termination``, ...) and ``provenance``
-(``package_version``, ``git_commit``, ``date``, ``hardware``).
+``terminations``), ``episodes`` (per episode: ``index``, ``seed``, ``periapsis_error_km``,
+``apoapsis_error_km``, ``insertion_error_km``, ``propellant_used_kg``, ``burn_time_s``,
+``termination``, ...), ``timing`` (``executor``, ``workers``, ``chunks``, ``wall_s``,
+``episodes_per_s``, ``decision_time_us_median``: how the run went, not what it found) and
+``provenance`` (``package_version``, ``git_commit``, ``date``, ``hardware``). Everything but
+``timing`` and ``provenance`` is the same whatever executor or worker count produced it.
+
+A campaign in which some episodes raised is written only as a ``*.partial.json`` file with an
+``errors`` list; :func:`read_results` refuses it, so it never reaches a leaderboard.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from typing import Any
 from ascent_gym.experiments.atomic import write_json_atomic
 from ascent_gym.experiments.protocol import PROTOCOL_VERSION, Results
 
-REQUIRED = ("policy", "suite", "summary", "episodes", "provenance")
+REQUIRED = ("policy", "suite", "summary", "episodes", "timing", "provenance")
 
 
 def provenance() -> dict[str, str]:
@@ -76,8 +81,8 @@ def read_results(path: str | Path) -> dict[str, Any]:
     Raises
     ------
     ValueError
-        If the file is not valid JSON, lacks a field, or comes from another protocol version
-        (results of different versions are never mixed).
+        If the file is not valid JSON, lacks a field, comes from another protocol version
+        (results of different versions are never mixed) or is a partial campaign.
     """
     path = Path(path)
     try:
@@ -94,5 +99,10 @@ def read_results(path: str | Path) -> dict[str, Any]:
         raise ValueError(
             f"{path}: protocol version {version!r}, this package evaluates with "
             f"{PROTOCOL_VERSION!r}; re-run it rather than mix versions"
+        )
+    if doc.get("errors"):
+        raise ValueError(
+            f"{path}: a partial campaign ({len(doc['errors'])} episodes raised); "
+            "fix them and re-run rather than rank it"
         )
     return doc

@@ -1,20 +1,35 @@
 """Training PPO agents (``ascent train ppo``), readable top to bottom.
 
-1. Hyperparameters from ``agents/hyperparams/ppo.yml`` (RL Zoo format, ``yaml.safe_load``).
+1. Hyperparameters from ``agents/hyperparams/ppo.yml`` (RL Zoo format, ``yaml.safe_load``),
+   optionally overridden per run (``TrainConfig.overrides``, e.g. by a sweep).
 2. The native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`, with
    ``VecNormalize`` (observations and returns), optionally as a residual on the mass-law.
 3. stable-baselines3 PPO, seeded; torch on one thread, so the same seed and hardware give the
-   same training curve.
-4. Periodic evaluation through the evaluation protocol (insertion error, on a suite seeded apart
-   from the leaderboard's), the best agent exported safely (``agents/ppo.py``) and the curve
-   written to ``curve.json``; a run directory holds the resolved config, seed, package version
-   and git commit.
+   same training curve. The YAML's ``callback:`` entries (RL Zoo format) are instantiated, but
+   only from :mod:`ascent_gym.agents.callbacks`: a hyperparameter file names no other code.
+4. Every ``eval_every`` steps: evaluation through the evaluation protocol (insertion error, on a
+   suite seeded apart from the leaderboard's), the best agent exported safely
+   (``agents/ppo.py``), the curve written to ``curve.json``, and a checkpoint (SB3 model,
+   ``VecNormalize`` statistics, curve and best-so-far) written so that an interrupted run
+   resumes from it (``resume=True``). The run directory holds the resolved config, seed,
+   package version and git commit.
+
+A resumed run continues the model, optimizer, normalisation statistics and schedules from the
+checkpoint, but not the environments' random streams nor the episodes in flight, so its curve
+is not bit-identical to an uninterrupted run's. Checkpoints are the user's own files and are
+loaded with SB3's ``load`` (which unpickles); agents for evaluation are never loaded that way.
 """
 
 from __future__ import annotations
 
+import importlib
+import io
+import json
+import math
+import pickle
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +39,18 @@ import yaml
 HYPERPARAMS = Path(__file__).resolve().parents[1] / "agents" / "hyperparams" / "ppo.yml"
 #: Evaluation suite seed for checkpoint selection, apart from the leaderboard's seed 0.
 SELECTION_SEED = 1_000_003
+CALLBACK_MODULE = "ascent_gym.agents.callbacks"
+AGENT_KEYS = {"ppo": "AscentEnv-v0", "ppo-residual": "ascent-gym-residual"}
+CHECKPOINT = "checkpoint"
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """One training run."""
+    """One training run.
+
+    ``overrides`` replaces top-level hyperparameters of the YAML block (``policy_kwargs`` is
+    merged key by key).
+    """
 
     agent: str = "ppo"
     scenario: str = "falcon9-leo200"
@@ -38,15 +60,33 @@ class TrainConfig:
     eval_every: int = 50_000
     eval_episodes: int = 50
     out: str = "runs/ppo"
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    tensorboard: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.agent not in AGENT_KEYS:
+            raise ValueError(f"unknown agent {self.agent!r}; agents: {sorted(AGENT_KEYS)}")
+        for name in ("timesteps", "eval_every", "eval_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.n_envs is not None and (not isinstance(self.n_envs, int) or self.n_envs < 1):
+            raise ValueError(f"n_envs must be an integer >= 1, got {self.n_envs!r}")
 
 
-def hyperparameters(agent: str) -> dict[str, Any]:
-    """The YAML block of ``agent`` (``ppo``: the env-id block; ``ppo-residual``)."""
-    key = {"ppo": "AscentEnv-v0", "ppo-residual": "ascent-gym-residual"}.get(agent)
+def hyperparameters(agent: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The YAML block of ``agent`` (``ppo``: the env-id block; ``ppo-residual``), overridden."""
+    key = AGENT_KEYS.get(agent)
     if key is None:
-        raise ValueError(f"unknown agent {agent!r}; agents: ['ppo', 'ppo-residual']")
+        raise ValueError(f"unknown agent {agent!r}; agents: {sorted(AGENT_KEYS)}")
     with open(HYPERPARAMS, encoding="utf-8") as handle:
-        return dict(yaml.safe_load(handle)[key])
+        hp = dict(yaml.safe_load(handle)[key])
+    for name, value in (overrides or {}).items():
+        if name == "policy_kwargs":
+            hp["policy_kwargs"] = {**hp.get("policy_kwargs", {}), **value}
+        else:
+            hp[name] = value
+    return hp
 
 
 def _schedule(value: Any) -> Any:
@@ -56,8 +96,68 @@ def _schedule(value: Any) -> Any:
     return float(value)
 
 
-def train(config: TrainConfig) -> dict[str, Any]:
-    """Run PPO training; return the run record (also written to the run directory)."""
+def build_callbacks(entries: Any) -> list[Any]:
+    """Instantiate RL-Zoo-format ``callback:`` entries, from :data:`CALLBACK_MODULE` only.
+
+    Raises
+    ------
+    ValueError
+        For an entry naming a class outside that module, or a malformed entry.
+    """
+    if entries is None:
+        return []
+    if isinstance(entries, str | dict):
+        entries = [entries]
+    module = importlib.import_module(CALLBACK_MODULE)
+    built = []
+    for entry in entries:
+        if isinstance(entry, str):
+            path, kwargs = entry, {}
+        elif isinstance(entry, dict) and len(entry) == 1:
+            path, kwargs = next(iter(entry.items()))
+        else:
+            raise ValueError(f"callback entry {entry!r}: expected 'path' or {{path: kwargs}}")
+        prefix, _, name = str(path).rpartition(".")
+        if prefix != CALLBACK_MODULE or not hasattr(module, name) or name.startswith("_"):
+            raise ValueError(f"callback {path!r}: only classes of {CALLBACK_MODULE} may be named")
+        built.append(getattr(module, name)(**(kwargs or {})))
+    return built
+
+
+def _check_resumable(out: Path, config: TrainConfig) -> dict[str, Any]:
+    state_path = out / CHECKPOINT / "state.json"
+    try:
+        state = json.loads(state_path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot resume: no readable checkpoint in {out} ({err})") from None
+    saved = dict(state["config"])
+    now = asdict(config)
+    for key in ("agent", "scenario", "seed", "n_envs", "overrides"):
+        if saved.get(key) != json.loads(json.dumps(now[key])):
+            raise ValueError(f"cannot resume {out}: {key} was {saved.get(key)!r}, now {now[key]!r}")
+    if state["timesteps"] >= config.timesteps:
+        raise ValueError(
+            f"cannot resume {out}: it already has {state['timesteps']} steps; "
+            f"ask for more than that with --timesteps"
+        )
+    return state
+
+
+def train(
+    config: TrainConfig,
+    *,
+    resume: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run PPO training; return the run record (also written to ``run.json``).
+
+    Parameters
+    ----------
+    resume : bool
+        Continue the run in ``config.out`` from its last checkpoint, up to ``config.timesteps``.
+    progress : callable, optional
+        Called as ``progress(steps_done, steps_total)`` after each rollout.
+    """
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -69,17 +169,27 @@ def train(config: TrainConfig) -> dict[str, Any]:
     from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
     from ascent_gym.baselines.mass_law import MassLawGuidance
     from ascent_gym.envs.codec import OBSERVATION_BOUND
-    from ascent_gym.experiments.atomic import write_json_atomic
+    from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
     from ascent_gym.experiments.protocol import Suite, evaluate
     from ascent_gym.experiments.results_files import provenance
 
+    if config.tensorboard is not None:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                "--tensorboard needs the tensorboard package (pip install tensorboard)"
+            ) from None
+    out = Path(config.out)
+    state = _check_resumable(out, config) if resume else None
     torch.set_num_threads(1)
-    hp = hyperparameters(config.agent)
-    n_envs = config.n_envs or int(hp.pop("n_envs"))
-    hp.pop("n_envs", None)
-    hp.pop("n_timesteps", None)
+    hp = hyperparameters(config.agent, config.overrides)
+    n_envs = config.n_envs or int(hp["n_envs"])
+    for key in ("n_envs", "n_timesteps"):
+        hp.pop(key, None)
     residual = hp.pop("residual_scale", None)
-    normalize = hp.pop("normalize", True)
+    normalize = bool(hp.pop("normalize", True))
+    callbacks = build_callbacks(hp.pop("callback", None))
     venv = gym.make_vec(
         "AscentEnv-v0",
         num_envs=n_envs,
@@ -89,22 +199,51 @@ def train(config: TrainConfig) -> dict[str, Any]:
     base = MassLawGuidance(venv, batched=True) if residual is not None else None
     sb3_env = AscentSB3VecEnv(venv, base_policy=base, residual_scale=residual or 1.0)
     sb3_env.seed(config.seed)
-    env = VecNormalize(
-        sb3_env, norm_obs=normalize, norm_reward=normalize, clip_obs=10.0, gamma=float(hp["gamma"])
+    checkpoint_dir = out / CHECKPOINT
+    if state is not None:
+        env = VecNormalize.load(str(checkpoint_dir / state["vecnormalize"]), sb3_env)
+        model = PPO.load(
+            checkpoint_dir / state["model"],
+            env=env,
+            tensorboard_log=config.tensorboard,
+            custom_objects={
+                "learning_rate": _schedule(hp["learning_rate"]),
+                "lr_schedule": _schedule(hp["learning_rate"]),
+                "clip_range": _schedule(hp["clip_range"]),
+            },
+        )
+        curve: list[dict[str, float]] = list(state["curve"])
+        best = {"median_km": float(state["best_median_km"])}
+        elapsed = float(state["wall_s"])
+    else:
+        env = VecNormalize(
+            sb3_env,
+            norm_obs=normalize,
+            norm_reward=normalize,
+            clip_obs=10.0,
+            gamma=float(hp["gamma"]),
+        )
+        model = PPO(
+            hp.pop("policy"),
+            env,
+            seed=config.seed,
+            verbose=0,
+            learning_rate=_schedule(hp.pop("learning_rate")),
+            clip_range=_schedule(hp.pop("clip_range")),
+            tensorboard_log=config.tensorboard,
+            **hp,
+        )
+        curve = []
+        best = {"median_km": math.inf}
+        elapsed = 0.0
+    write_json_atomic(
+        out / "config.json",
+        {
+            "config": asdict(config),
+            "hyperparameters": hyperparameters(config.agent, config.overrides),
+        },
     )
-    model = PPO(
-        hp.pop("policy"),
-        env,
-        seed=config.seed,
-        verbose=0,
-        learning_rate=_schedule(hp.pop("learning_rate")),
-        clip_range=_schedule(hp.pop("clip_range")),
-        **hp,
-    )
-    out = Path(config.out)
-    curve: list[dict[str, float]] = []
-    best = {"median_km": float("inf")}
-    started = time.perf_counter()
+    started = time.perf_counter() - elapsed
 
     def export(folder: Path, record: dict[str, Any] | None = None) -> None:
         # Without observation normalisation the agent saw raw observations: identity stats.
@@ -120,39 +259,90 @@ def train(config: TrainConfig) -> dict[str, Any]:
             record=record,
         )
 
+    def save_checkpoint(step: int) -> None:
+        # Files named by step, then state.json (the commit point) names them: an interruption
+        # anywhere leaves the previous checkpoint whole.
+        model_name, norm_name = f"model-{step}.zip", f"vecnormalize-{step}.pkl"
+        buffer = io.BytesIO()
+        model.save(buffer)
+        write_bytes_atomic(checkpoint_dir / model_name, buffer.getvalue())
+        # VecNormalize.save is pickle.dump(self) (its __getstate__ drops the wrapped env).
+        write_bytes_atomic(checkpoint_dir / norm_name, pickle.dumps(env))
+        write_json_atomic(
+            checkpoint_dir / "state.json",
+            {
+                "config": asdict(config),
+                "timesteps": step,
+                "model": model_name,
+                "vecnormalize": norm_name,
+                "curve": curve,
+                "best_median_km": best["median_km"] if math.isfinite(best["median_km"]) else 1e300,
+                "wall_s": time.perf_counter() - started,
+            },
+        )
+        for old in checkpoint_dir.glob("*-*.*"):
+            if old.name not in (model_name, norm_name):
+                old.unlink()
+
     def checkpoint(step: int) -> None:
         export(out / "last")
         suite = Suite(config.scenario, config.eval_episodes, SELECTION_SEED)
-        summary = evaluate(f"ppo:{out / 'last'}", suite, batched=True).summary
+        summary = evaluate(f"ppo:{out / 'last'}", suite, executor="serial").summary
         median = summary["insertion_error_km"]["median"]
         curve.append(
             {
                 "timesteps": step,
+                # the exploring policy's episodes since the previous evaluation
+                "training_insertion_error_median_km": float(np.median(rollout_errors))
+                if rollout_errors
+                else None,
                 "insertion_error_median_km": median,
+                "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
                 "success_rate": summary["success_rate"],
                 "wall_s": time.perf_counter() - started,
             }
         )
+        rollout_errors.clear()
+        model.logger.record("eval/insertion_error_median_km", median)
+        model.logger.record("eval/success_rate", summary["success_rate"])
         if median < best["median_km"]:
             best["median_km"] = median
             export(out / "best", {"timesteps": step, "config": asdict(config)})
         write_json_atomic(out / "curve.json", curve)
+        save_checkpoint(step)
+
+    rollout_errors: list[float] = []
 
     class Periodic(BaseCallback):
         def _on_step(self) -> bool:
+            for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+                if done and "insertion_error_km" in info:
+                    rollout_errors.append(float(info["insertion_error_km"]))
             if self.num_timesteps // config.eval_every > (self.num_timesteps - n_envs) // (
                 config.eval_every
             ):
                 checkpoint(self.num_timesteps)
             return True
 
-    model.learn(config.timesteps, callback=Periodic())
-    checkpoint(model.num_timesteps)
+        def _on_rollout_end(self) -> None:
+            if progress is not None:
+                progress(min(self.num_timesteps, config.timesteps), config.timesteps)
+
+    remaining = config.timesteps - (state["timesteps"] if state else 0)
+    model.learn(
+        remaining,
+        callback=[*callbacks, Periodic()],
+        reset_num_timesteps=state is None,
+        tb_log_name=config.agent,
+    )
+    if not curve or curve[-1]["timesteps"] != model.num_timesteps:
+        checkpoint(model.num_timesteps)
     record = {
         "config": asdict(config),
-        "hyperparameters": hyperparameters(config.agent),
+        "hyperparameters": hyperparameters(config.agent, config.overrides),
         "timesteps": model.num_timesteps,
         "wall_s": time.perf_counter() - started,
+        "env_steps_per_s": model.num_timesteps / (time.perf_counter() - started),
         "best_insertion_error_median_km": best["median_km"],
         "curve": curve,
         "provenance": provenance(),

@@ -1,20 +1,22 @@
 import json
 
 import pytest
+import torch
 
 from ascent_gym.experiments.protocol import Suite, evaluate
-from ascent_gym.experiments.train import TrainConfig, hyperparameters, train
+from ascent_gym.experiments.train import TrainConfig, build_callbacks, hyperparameters, train
 
 
-def _run(tmp_path, name, agent="ppo"):
+def _run(tmp_path, name, agent="ppo", **kwargs):
     config = TrainConfig(
         agent=agent,
-        timesteps=256,
+        timesteps=kwargs.pop("timesteps", 256),
         seed=3,
         n_envs=4,
-        eval_every=128,
+        eval_every=kwargs.pop("eval_every", 128),
         eval_episodes=3,
         out=str(tmp_path / name),
+        **kwargs,
     )
     return train(config)
 
@@ -24,8 +26,9 @@ def test_same_seed_same_training_curve(tmp_path):
     b = _run(tmp_path, "b")
     strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
     assert strip(a["curve"]) == strip(b["curve"])
-    # one PPO rollout is n_steps (256) x 4 envs = 1024 steps: evaluated every 128, then at the end
-    assert [p["timesteps"] for p in a["curve"]] == [*range(128, 1025, 128), 1024]
+    # one PPO rollout is n_steps (256) x 4 envs = 1024 steps: evaluated every 128 (the last
+    # evaluation is at the end, not repeated)
+    assert [p["timesteps"] for p in a["curve"]] == [*range(128, 1025, 128)]
     assert a["timesteps"] == 1024
     assert json.loads((tmp_path / "a" / "curve.json").read_text())[0]["timesteps"] == 128
     run = json.loads((tmp_path / "a" / "run.json").read_text())
@@ -47,3 +50,69 @@ def test_hyperparameters_are_plain_rl_zoo_data():
     assert hp["policy_kwargs"]["net_arch"] == [64, 64]
     with pytest.raises(ValueError, match="unknown agent"):
         hyperparameters("dqn")
+
+
+SMALL = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
+
+
+def test_an_interrupted_run_resumes_from_its_checkpoint(tmp_path):
+    first = _run(tmp_path, "run", timesteps=128, eval_every=128, overrides=SMALL)
+    assert first["timesteps"] == 128
+    state = json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())
+    assert state["timesteps"] == 128
+    assert sorted(p.name for p in (tmp_path / "run" / "checkpoint").iterdir()) == [
+        "model-128.zip",
+        "state.json",
+        "vecnormalize-128.pkl",
+    ]
+    config = TrainConfig(
+        agent="ppo",
+        timesteps=384,
+        seed=3,
+        n_envs=4,
+        eval_every=128,
+        eval_episodes=3,
+        out=str(tmp_path / "run"),
+        overrides=SMALL,
+    )
+    resumed = train(config, resume=True)
+    assert resumed["timesteps"] == 384
+    # the curve goes on from the checkpoint's, and only the newest checkpoint is kept
+    assert [p["timesteps"] for p in resumed["curve"]] == [128, 256, 384]
+    assert resumed["curve"][0] == first["curve"][0]
+    names = sorted(p.name for p in (tmp_path / "run" / "checkpoint").iterdir())
+    assert names == ["model-384.zip", "state.json", "vecnormalize-384.pkl"]
+    # nothing more to do, a changed run, or no checkpoint at all: a clear error
+    with pytest.raises(ValueError, match="already has 384 steps"):
+        train(config, resume=True)
+    with pytest.raises(ValueError, match="seed was 3"):
+        train(TrainConfig(**{**config.__dict__, "seed": 4, "timesteps": 999}), resume=True)
+    with pytest.raises(ValueError, match="no readable checkpoint"):
+        train(TrainConfig(out=str(tmp_path / "nothing")), resume=True)
+
+
+def test_exploration_is_annealed_to_its_final_value(tmp_path):
+    schedule = [{"ascent_gym.agents.callbacks.ExplorationSchedule": {"final_log_std": -4.0}}]
+    overrides = {**SMALL, "callback": schedule, "policy_kwargs": {"log_std_init": -1.0}}
+    _run(tmp_path, "anneal", timesteps=512, eval_every=512, overrides=overrides)
+    state = torch.load(tmp_path / "anneal" / "last" / "policy.pt", weights_only=True)
+    # the last rollout starts 3/4 of the way: log_std = -1 + (-4 + 1) * 0.75, not learned
+    assert torch.allclose(state["log_std"], torch.tensor([-3.25]), atol=1e-6)
+
+
+def test_hyperparameter_files_name_no_code_outside_the_callbacks_module():
+    for bad in ("os.system", "ascent_gym.agents.ppo.PPOAgent", {"builtins.eval": {}}):
+        with pytest.raises(ValueError, match=r"only classes of ascent_gym\.agents\.callbacks"):
+            build_callbacks([bad])
+    with pytest.raises(ValueError, match="expected"):
+        build_callbacks([{"a": 1, "b": 2}])
+    assert build_callbacks(None) == []
+
+
+def test_overrides_replace_keys_and_merge_policy_kwargs():
+    hp = hyperparameters("ppo", {"n_steps": 8, "policy_kwargs": {"log_std_init": -3.0}})
+    assert hp["n_steps"] == 8
+    assert hp["policy_kwargs"]["log_std_init"] == -3.0
+    assert hp["policy_kwargs"]["net_arch"] == [64, 64]
+    with pytest.raises(ValueError, match="timesteps must be an integer"):
+        TrainConfig(timesteps=0)

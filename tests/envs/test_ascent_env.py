@@ -346,8 +346,8 @@ def test_reward_weights_that_let_failure_beat_a_cutoff_are_rejected():
         with pytest.raises(ValueError, match="failure"):
             AscentEnv(reward_weights=weights)
     # The boundary just inside is accepted.
-    env = AscentEnv(reward_weights={"failure": 0.051})
-    assert env.config.reward_weights == {"insertion": 1.0, "failure": 0.051, "propellant": 0.05}
+    env = AscentEnv(reward_weights={"failure": 0.101})
+    assert env.config.reward_weights == {"insertion": 1.0, "failure": 0.101, "propellant": 0.05}
 
 
 # --------------------------------------------------------------------------------------------
@@ -380,6 +380,30 @@ def test_open_loop_nominal_reaches_cutoff_at_the_target():
     assert abs(obs[2]) < 1e-7  # v_h - v_p relative
 
 
+def _energy_progress(info):
+    """Reward revision 2's failure grade, from the end state in info (independent arithmetic)."""
+    r = R_EARTH + info["altitude_m"]
+    v2 = info["radial_speed_m_s"] ** 2 + info["horizontal_speed_m_s"] ** 2
+    energy = 0.5 * v2 - MU_EARTH / r
+    surface, target = -MU_EARTH / R_EARTH, -MU_EARTH / (2.0 * (R_EARTH + 200e3))
+    return min(max(1.0 - abs(energy - target) / (target - surface), 0.0), 1.0)
+
+
+def test_failures_are_graded_by_the_energy_they_reached():
+    """Reward revision 2: more orbital energy at a failure scores higher (still below cutoff).
+
+    Revision 1 paid a flat -1, so the propellant term made crashing early the best failure and
+    plain PPO learned to re-enter sooner and sooner.
+    """
+    env = AscentEnv(dispersions=False, control_interval_s=5.0)
+    ends = {a: _fly(env, _constant(a))[2][-1] for a in (-1.0, -0.3, 1.0)}
+    terms = {a: end[4]["reward_terms"]["failure"] for a, end in ends.items()}
+    assert all(end[4]["termination"] != "cutoff" for end in ends.values())
+    energies = {a: _energy_progress(end[4]) for a, end in ends.items()}
+    assert sorted(terms, key=terms.get) == sorted(energies, key=energies.get)
+    assert all(-1.0 <= t <= -0.5 for t in terms.values())
+
+
 def test_straight_up_exhausts_the_propellant_exactly():
     env = AscentEnv(dispersions=False, control_interval_s=5.0)
     obs0, _, steps = _fly(env, _constant(1.0))
@@ -395,8 +419,12 @@ def test_straight_up_exhausts_the_propellant_exactly():
     assert len(steps) == math.ceil(t_exhaust / 5.0)
     assert info["pitch_rad"] == pytest.approx(math.pi / 2)
     assert info["propellant_used_kg"] == pytest.approx(v.propellant_mass_kg, rel=1e-12)
-    assert info["reward_terms"] == {"insertion": 0.0, "failure": -1.0, "propellant": -1.0}
-    assert reward == pytest.approx(-1.05, abs=1e-12)
+    progress = _energy_progress(info)
+    assert 0.0 < progress < 1.0
+    assert info["reward_terms"] == pytest.approx(
+        {"insertion": 0.0, "failure": -(1.0 - 0.5 * progress), "propellant": -1.0}, abs=1e-15
+    )
+    assert reward == pytest.approx(-(1.0 - 0.5 * progress) - 0.05, abs=1e-12)
     # Straight up from 80 km: high, slow horizontally, far from the target.
     assert info["altitude_m"] > 500e3 and info["insertion_error_km"] > 1000.0
 
@@ -411,10 +439,11 @@ def test_straight_down_reenters_below_the_floor():
         assert info["radial_speed_m_s"] < -1000.0
         assert all(not s[2] for s in steps[:-1])
         frac = (F9.vehicle.gross_mass_kg - info["mass_kg"]) / F9.vehicle.propellant_mass_kg
+        fail = -(1.0 - 0.5 * _energy_progress(info))
         assert info["reward_terms"] == pytest.approx(
-            {"insertion": 0.0, "failure": -1.0, "propellant": -frac}, abs=1e-15
+            {"insertion": 0.0, "failure": fail, "propellant": -frac}, abs=1e-15
         )
-        assert reward == pytest.approx(-1.0 - 0.05 * frac, abs=1e-15)
+        assert reward == pytest.approx(fail - 0.05 * frac, abs=1e-15)
         if floor == 50e3:
             steps_50 = len(steps)
     assert len(steps) < steps_50  # a higher floor ends the descent earlier
@@ -692,14 +721,14 @@ def test_every_failure_scores_below_every_cutoff_and_reward_is_the_weighted_sum(
                 sum(w[k] * terms[k] for k in REWARD_TERMS), abs=1e-15
             )
             if info["termination"] != "cutoff":
-                assert terms["insertion"] == 0.0 and terms["failure"] == -1.0
+                assert terms["insertion"] == 0.0 and -1.0 <= terms["failure"] <= -0.5
             returns[info["termination"]].append(steps[-1][1])
         _, _, ol = _fly(env, _open_loop_policy(env))
         returns["cutoff"].append(ol[-1][1])
         assert all(returns.values()), {k: len(v) for k, v in returns.items()}
         failures = returns["reentry"] + returns["propellant_exhausted"]
         assert max(failures) < min(returns["cutoff"])
-        assert max(failures) <= -w["failure"] < -w["propellant"] <= min(returns["cutoff"])
+        assert max(failures) <= -0.5 * w["failure"] < -w["propellant"] <= min(returns["cutoff"])
 
 
 def test_escape_trajectory_keeps_reward_and_observation_finite():
@@ -718,7 +747,10 @@ def test_escape_trajectory_keeps_reward_and_observation_finite():
     assert v2 > 2.0 * MU_EARTH / (info["altitude_m"] + R_EARTH)
     # Documented in ascent_gym.envs.insertion: open orbits have an infinite apoapsis.
     assert info["apoapsis_altitude_m"] == math.inf == info["insertion_error_km"]
-    assert reward == pytest.approx(-1.05, abs=1e-12)
+    # An escape is as far from the target energy as a crash: graded near the bottom.
+    progress = _energy_progress(info)
+    assert 0.0 <= progress < 0.2
+    assert reward == pytest.approx(-(1.0 - 0.5 * progress) - 0.05, abs=1e-12)
     assert np.all(np.isfinite(obs)) and np.all(np.abs(obs) < OBSERVATION_BOUND)
 
 

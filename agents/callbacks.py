@@ -1,0 +1,73 @@
+"""Training callbacks named in ``agents/hyperparams/ppo.yml`` (RL Zoo ``callback:`` format).
+
+RL Zoo instantiates ``callback: [{ascent_gym.agents.callbacks.ExplorationSchedule: {...}}]``
+itself; ``experiments/train.py`` does the same, but only for classes of this module.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+
+class ExplorationSchedule(BaseCallback):
+    """Anneal PPO's exploration noise: ``log_std`` linear from its initial to ``final_log_std``.
+
+    The policy's ``log_std`` stops being a learned parameter (PPO's own gradient on it is what
+    left the prototype's noise at ~9 deg after 2.4 M steps); it is set at the start of each
+    rollout from the fraction of the budget done, so a resumed run continues the same schedule.
+
+    Parameters
+    ----------
+    final_log_std : float
+        ``log`` of the action standard deviation at the end of training (action units).
+    """
+
+    def __init__(self, final_log_std: float, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.final_log_std = float(final_log_std)
+        self.initial_log_std: float | None = None
+
+    def _on_training_start(self) -> None:
+        policy = self.model.policy
+        policy.log_std.requires_grad_(False)
+        if self.initial_log_std is None:
+            self.initial_log_std = float(self.model.policy_kwargs.get("log_std_init", 0.0))
+        self._apply()
+
+    def _on_rollout_start(self) -> None:
+        self._apply()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _apply(self) -> None:
+        assert self.initial_log_std is not None
+        done = 1.0 - float(self.model._current_progress_remaining)
+        value = self.initial_log_std + (self.final_log_std - self.initial_log_std) * done
+        with torch.no_grad():
+            self.model.policy.log_std.fill_(value)
+
+    def state(self) -> dict[str, Any]:
+        """What a resumed run needs to continue the schedule."""
+        return {"initial_log_std": self.initial_log_std, "final_log_std": self.final_log_std}
+
+
+class ZeroInitialAction(BaseCallback):
+    """Zero the action head at the start of training, so the initial mean action is exactly 0.
+
+    For a residual agent this starts training from the base guidance itself (SB3's orthogonal
+    initialisation leaves the mean at ~0.01 |features|, a bias the residual would first have to
+    unlearn). Resumed runs keep their weights.
+    """
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps == 0:
+            with torch.no_grad():
+                self.model.policy.action_net.weight.zero_()
+                self.model.policy.action_net.bias.zero_()
+
+    def _on_step(self) -> bool:
+        return True
