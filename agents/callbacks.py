@@ -22,12 +22,18 @@ class ExplorationSchedule(BaseCallback):
     Parameters
     ----------
     final_log_std : float
-        ``log`` of the action standard deviation at the end of training (action units).
+        ``log`` of the action standard deviation at the end of the schedule (action units;
+        with gSDE, of the noise weights).
+    end_fraction : float
+        Fraction of the training budget over which it anneals; held at the final value after.
     """
 
-    def __init__(self, final_log_std: float, verbose: int = 0) -> None:
+    def __init__(self, final_log_std: float, end_fraction: float = 1.0, verbose: int = 0) -> None:
         super().__init__(verbose)
+        if not 0.0 < end_fraction <= 1.0:
+            raise ValueError(f"end_fraction = {end_fraction!r} must be in (0, 1]")
         self.final_log_std = float(final_log_std)
+        self.end_fraction = float(end_fraction)
         self.initial_log_std: float | None = None
 
     def _on_training_start(self) -> None:
@@ -45,7 +51,7 @@ class ExplorationSchedule(BaseCallback):
 
     def _apply(self) -> None:
         assert self.initial_log_std is not None
-        done = 1.0 - float(self.model._current_progress_remaining)
+        done = min(1.0, (1.0 - float(self.model._current_progress_remaining)) / self.end_fraction)
         value = self.initial_log_std + (self.final_log_std - self.initial_log_std) * done
         with torch.no_grad():
             self.model.policy.log_std.fill_(value)

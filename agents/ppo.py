@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from ascent_gym.agents.residual import residual_action
 from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
 
 FORMAT = "ascent-gym-ppo-1"
@@ -34,6 +35,7 @@ def export_agent(
     obs_var: np.ndarray,
     clip_obs: float,
     residual_scale: float | None,
+    residual_window_s: float | None = None,
     record: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically)."""
@@ -54,6 +56,7 @@ def export_agent(
             "clip": float(clip_obs),
         },
         "residual_scale": residual_scale,
+        "residual_window_s": residual_window_s,
         "record": record or {},
     }
     folder = Path(folder)
@@ -124,10 +127,13 @@ class PPOAgent:
         if self.residual_scale is not None:
             from ascent_gym.baselines.mass_law import MassLawGuidance
 
-            if not (
-                isinstance(self.residual_scale, int | float) and math.isfinite(self.residual_scale)
-            ):
-                raise ValueError(f"{folder}: residual_scale must be a number")
+            window = metadata.get("residual_window_s")
+            for name, value in (("residual_scale", self.residual_scale), ("window", window)):
+                if value is not None and not (
+                    isinstance(value, int | float) and math.isfinite(value) and value > 0
+                ):
+                    raise ValueError(f"{folder}: {name} must be a positive number")
+            self.window_s = math.inf if window is None else float(window)
             self.base = MassLawGuidance(env, batched=True)
         self.metadata = metadata
 
@@ -144,6 +150,9 @@ class PPOAgent:
             action = self.policy._predict(torch.as_tensor(normed), deterministic=True).numpy()
         action = np.clip(action, -1.0, 1.0)
         if self.base is not None:
-            action = np.clip(self.base(obs) + self.residual_scale * action, -1.0, 1.0)
+            # The residual acts only in its window (agents/residual.py), as in training.
+            base = self.base(obs)
+            active = (self.base.time_to_go_s < self.window_s)[:, None]
+            action = residual_action(base, np.where(active, action, 0.0), self.residual_scale)
         action = action.astype(np.float32)
         return action.reshape(-1, 1) if self.batched else action.reshape(1)

@@ -4,8 +4,8 @@ SB3 expects same-step autoreset (the observation returned for a finished sub-env
 first of its next episode, the last one is in ``info["terminal_observation"]``); the native env
 uses Gymnasium 1.x next-step autoreset. The adapter resets finished sub-environments at once
 (``reset_mask``), continuing each sub-environment's generator, and reports
-``TimeLimit.truncated`` as SB3 does. Optionally it turns the agent into a residual on a base
-policy: the environment receives ``base(obs) + residual_scale * a`` (clipped to [-1, 1]).
+``TimeLimit.truncated`` as SB3 does. (The residual agent trains on
+:class:`ascent_gym.agents.residual.ResidualWindowEnv` instead.)
 """
 
 from __future__ import annotations
@@ -24,18 +24,10 @@ class AscentSB3VecEnv(VecEnv):
     ----------
     env : AscentVectorEnv
         The native batch.
-    base_policy : callable, optional
-        A batched policy (e.g. the mass-law guidance) the agent corrects.
-    residual_scale : float
-        Action units of the agent's full-scale correction (action 1 = pitch limit).
     """
 
-    def __init__(
-        self, env: Any, base_policy: Any | None = None, residual_scale: float = 1.0
-    ) -> None:
+    def __init__(self, env: Any) -> None:
         self.env = env
-        self.base_policy = base_policy
-        self.residual_scale = residual_scale
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
         self._actions: np.ndarray | None = None
         self._obs: np.ndarray | None = None
@@ -45,8 +37,6 @@ class AscentSB3VecEnv(VecEnv):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         obs, _ = self.env.reset(seed=seeds)
         self._reset_seeds()
-        if self.base_policy is not None:
-            self.base_policy.reset()
         self._obs = obs
         return obs
 
@@ -57,12 +47,7 @@ class AscentSB3VecEnv(VecEnv):
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Step the batch; reset finished sub-environments in the same call."""
         assert self._actions is not None and self._obs is not None
-        actions = self._actions
-        if self.base_policy is not None:
-            actions = np.clip(
-                self.base_policy(self._obs) + self.residual_scale * actions, -1.0, 1.0
-            ).astype(np.float32)
-        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        obs, rewards, terminated, truncated, info = self.env.step(self._actions)
         done = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(done):

@@ -200,6 +200,7 @@ class _Memory:
     theta0: np.ndarray
     theta1: np.ndarray
     terminal: np.ndarray
+    t_b: np.ndarray
 
 
 class MassLawGuidance:
@@ -259,6 +260,7 @@ class MassLawGuidance:
             theta0=np.zeros(n),
             theta1=np.zeros(n),
             terminal=np.zeros(n, dtype=bool),
+            t_b=np.full(n, np.inf),
         )
 
     def pitch(self, observation: np.ndarray) -> np.ndarray:
@@ -274,26 +276,30 @@ class MassLawGuidance:
         restarted = t < mem.last_time
         if np.any(restarted):
             fresh = self._fresh(n)
-            for f in ("last_update", "thbar", "theta0", "theta1", "terminal"):
+            for f in ("last_update", "thbar", "theta0", "theta1", "terminal", "t_b"):
                 getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
         mem.last_time = t.copy()
         due = ~mem.terminal & (t >= mem.last_update + self.update_interval_s - 1e-6)
         if np.any(due):
             sc = self.scenario
             i = np.flatnonzero(due)
+            # One row: the float path (math module), ~30x cheaper than numpy on 1-element
+            # arrays and the same arithmetic (same result to the last bits).
+            one = i.size == 1
+            pick = (lambda x: float(x[i[0]])) if one else (lambda x: x[i])
             t_b, thbar, th0, th1 = mass_law_update(
-                phys.mass_kg[i],
+                pick(phys.mass_kg),
                 self.mass_flow,
                 self.exhaust_velocity,
-                phys.horizontal_speed_m_s[i],
-                phys.radial_speed_m_s[i],
-                phys.radius_m[i] - sc.body.radius_m,
+                pick(phys.horizontal_speed_m_s),
+                pick(phys.radial_speed_m_s),
+                pick(phys.radius_m) - sc.body.radius_m,
                 sc.target.periapsis_altitude_m,
                 sc.target.apoapsis_altitude_m,
                 sc.body.radius_m,
                 sc.body.mu_m3_s2,
                 self.quadrature_points,
-                _ARRAY,
+                _FLOAT if one else _ARRAY,
             )
             terminal = t_b < self.terminal_switch_s
             keep = ~terminal | (t_b > 0.0)  # dv_h <= 0 gives t_b = 0: keep the previous thbar
@@ -301,12 +307,23 @@ class MassLawGuidance:
             mem.theta0[i] = th0
             mem.theta1[i] = th1
             mem.terminal[i] = terminal
+            mem.t_b[i] = t_b
             mem.last_update[i] = t[i]
         # Outer loop: the pitch law at the interval's mid-point mass (the action is held over
         # the interval); terminal guidance holds thbar.
         m_mid = phys.mass_kg - 0.5 * self.mass_flow * self.control_interval_s
         law = mem.thbar + mem.theta0 + mem.theta1 * m_mid
         return np.where(mem.terminal, mem.thbar, law)
+
+    @property
+    def time_to_go_s(self) -> np.ndarray:
+        """Burn time left (``t_b``) per row, as the last inner-loop update found it.
+
+        ``inf`` before the first update; frozen once terminal guidance holds.
+        """
+        if self._memory is None:
+            return np.full(1, np.inf)
+        return self._memory.t_b.copy()
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """Action(s) in [-1, 1] for the observation(s)."""

@@ -14,7 +14,12 @@ Sub-commands (more arrive with later work):
 * ``ascent leaderboard [--results DIR] [--update-readme README]``.
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
 * ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
-  [--out DIR]``: PPO training (see :mod:`ascent_gym.experiments.train`).
+  [--out DIR] [--resume] [--tensorboard DIR]``: PPO training
+  (see :mod:`ascent_gym.experiments.train`).
+* ``ascent sweep ppo|ppo-residual --seeds 0-7 [--space FILE] [--storage DIR] [--address A]``:
+  a Ray Tune sweep (:mod:`ascent_gym.experiments.sweep`; the ``ray`` extra).
+* ``evaluate``, ``leaderboard --run`` and ``target --monte-carlo`` take ``--executor
+  serial|local|ray [--address A] [--workers N]`` (:mod:`ascent_gym.experiments.executors`).
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
 """
@@ -157,9 +162,9 @@ def _summary_text(results: Any) -> str:
 
 
 def _results_path(folder: str, spec: str, suite: Any) -> str:
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
-    kind = "nominal" if suite.nominal else "dispersed"
-    return f"{folder}/{safe}__{suite.scenario}__{kind}{suite.episodes}__seed{suite.seed}.json"
+    from ascent_gym.experiments.results_files import results_path
+
+    return str(results_path(folder, spec, suite))
 
 
 def _progress(done: int, total: int) -> None:
@@ -225,7 +230,16 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
     from ascent_gym.experiments import leaderboard
 
-    files = sorted(Path(args.results).glob("*.json"))
+    if args.run:
+        written = leaderboard.run(
+            args.scenario or [DEFAULT_SCENARIO],
+            args.episodes,
+            args.seed,
+            args.results,
+            **_executor_options(args),
+        )
+        print(f"{len(written)} results files written to {args.results}/")
+    files = sorted(p for p in Path(args.results).glob("*.json") if ".partial." not in p.name)
     if not files:
         raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
     table = leaderboard.render(leaderboard.load(files))
@@ -290,8 +304,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         eval_every=args.eval_every,
         eval_episodes=args.eval_episodes,
         out=args.out or f"runs/{args.agent}",
+        tensorboard=args.tensorboard,
     )
-    record = train(config)
+    record = train(config, resume=args.resume, progress=_train_progress)
     print(
         f"trained {config.agent}: {record['timesteps']} steps in {record['wall_s']:.0f} s; "
         f"best selection-suite median insertion error "
@@ -300,12 +315,46 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_progress(done: int, total: int) -> None:
+    """A one-line progress bar of training steps on stderr (only on a terminal)."""
+    if sys.stderr.isatty():
+        width = 30
+        filled = width * done // total
+        print(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} steps",
+            end="\n" if done >= total else "",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ascent_gym.experiments.sweep import load_space, parse_seeds, sweep
+
+    summary = sweep(
+        args.agent,
+        parse_seeds(args.seeds),
+        space=load_space(args.space),
+        storage=args.storage,
+        name=args.name,
+        scenario=args.scenario,
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        cpus_per_trial=args.cpus_per_trial,
+        address=args.address,
+    )
+    print(summary.table())
+    return 0
+
+
 def _cmd_target(args: argparse.Namespace) -> int:
     from ascent_gym.envs.ignition import plan_ignition
-    from ascent_gym.envs.monte_carlo import run_monte_carlo
     from ascent_gym.experiments import loi, target_report
     from ascent_gym.experiments.atomic import write_json_atomic
     from ascent_gym.experiments.plots import plot_monte_carlo
+    from ascent_gym.experiments.target_campaign import monte_carlo
 
     if args.monte_carlo is not None and args.monte_carlo < 1:
         raise ValueError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
@@ -339,7 +388,14 @@ def _cmd_target(args: argparse.Namespace) -> int:
         }
         title = f"{scenario.name}, open-loop plan"
     if args.monte_carlo:
-        mc = run_monte_carlo(problem, solution, scenario.dispersions, args.monte_carlo, args.seed)
+        mc = monte_carlo(
+            problem,
+            solution,
+            scenario.dispersions,
+            args.monte_carlo,
+            args.seed,
+            **_executor_options(args),
+        )
         print()
         print(target_report.monte_carlo_text(mc, scenario.body.radius_m))
         data["monte_carlo"] = target_report.monte_carlo_json(mc)
@@ -381,6 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="rk4",
         help="integrator through the burn (loi)",
     )
+    _add_executor_arguments(p)
     p.set_defaults(func=_cmd_target)
     p = sub.add_parser("demo", help="the quick-start job on the default scenario")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
@@ -404,6 +461,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="README",
         help="write the table between the leaderboard markers of this file",
     )
+    p.add_argument(
+        "--run",
+        action="store_true",
+        help="first evaluate every shipped policy (baselines, and agents on their scenario)",
+    )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        help="with --run: a scenario to run (repeatable; default: the default scenario)",
+    )
+    p.add_argument("--episodes", type=int, default=200, help="with --run: episodes per suite")
+    p.add_argument("--seed", type=int, default=0, help="with --run: suite seed")
+    _add_executor_arguments(p)
     p.set_defaults(func=_cmd_leaderboard)
     p = sub.add_parser("train", help="train a PPO agent (stable-baselines3)")
     p.add_argument("agent", choices=("ppo", "ppo-residual"))
@@ -414,7 +484,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=int, default=50_000)
     p.add_argument("--eval-episodes", type=int, default=50)
     p.add_argument("--out", help="run directory (default: runs/AGENT)")
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its checkpoint"
+    )
+    p.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs here")
     p.set_defaults(func=_cmd_train)
+    p = sub.add_parser("sweep", help="PPO seeds x hyperparameters on Ray Tune (ray extra)")
+    p.add_argument("agent", choices=("ppo", "ppo-residual"))
+    p.add_argument("--seeds", default="0-7", help="e.g. 0-7, 3 or 0,2,5 (default 0-7)")
+    p.add_argument("--space", metavar="FILE", help="search space (YAML; see experiments.sweep)")
+    p.add_argument("--storage", default="runs/sweeps", help="where results and checkpoints go")
+    p.add_argument("--name", help="experiment name (default: AGENT-sweep)")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    p.add_argument("--timesteps", type=int, default=100_000, help="per trial")
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--eval-every", type=int, default=50_000)
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--cpus-per-trial", type=int, default=1)
+    p.add_argument("--address", help="Ray cluster to join; default: a local instance")
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("plot", help="plots of the results files of one suite")
     p.add_argument("--results", default="results", help="folder of results files")
     p.add_argument("--out", help="folder for the PNG files (default: --results)")

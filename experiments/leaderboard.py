@@ -28,6 +28,48 @@ def _kind(policy: str) -> str:
     return "agent" if policy.startswith("ppo") else "submitted"
 
 
+def shipped_policies(scenario: str) -> list[str]:
+    """The baselines, and the shipped agents trained on ``scenario`` (agents fly only there)."""
+    import json
+
+    from ascent_gym.experiments.protocol import SHIPPED_AGENTS, shipped_agent
+
+    policies = list(BASELINES)
+    for name in SHIPPED_AGENTS:
+        try:
+            folder = shipped_agent(name)
+        except ValueError:
+            continue
+        meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+        if meta.get("record", {}).get("config", {}).get("scenario") == scenario:
+            policies.append(name)
+    return policies
+
+
+def run(
+    scenarios: Iterable[str],
+    episodes: int,
+    seed: int,
+    results: str | Path,
+    **executor_options: Any,
+) -> list[Path]:
+    """Evaluate every shipped policy on each scenario's suite; the results files written.
+
+    ``executor_options`` (``executor``, ``address``, ``workers``) go to the protocol's
+    :func:`~ascent_gym.experiments.protocol.evaluate`.
+    """
+    from ascent_gym.experiments.protocol import Suite, evaluate
+    from ascent_gym.experiments.results_files import results_path, write_results
+
+    paths = []
+    for scenario in scenarios:
+        suite = Suite(scenario, episodes, seed)
+        for spec in shipped_policies(scenario):
+            outcome = evaluate(spec, suite, **executor_options)
+            paths.append(write_results(outcome, results_path(results, spec, suite)))
+    return paths
+
+
 def load(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
     """Read and check results files (each must be of this protocol version)."""
     return [read_results(p) for p in paths]

@@ -69,6 +69,13 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def results_path(folder: str | Path, spec: str, suite: Any) -> Path:
+    """The conventional file name of ``spec``'s results on ``suite`` in ``folder``."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
+    kind = "nominal" if suite.nominal else "dispersed"
+    return Path(folder) / f"{safe}__{suite.scenario}__{kind}{suite.episodes}__seed{suite.seed}.json"
+
+
 def write_results(results: Results, path: str | Path) -> Path:
     """Write the results document atomically (temp file + rename)."""
     doc = {**results.to_json(), "provenance": provenance()}

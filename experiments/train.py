@@ -3,7 +3,9 @@
 1. Hyperparameters from ``agents/hyperparams/ppo.yml`` (RL Zoo format, ``yaml.safe_load``),
    optionally overridden per run (``TrainConfig.overrides``, e.g. by a sweep).
 2. The native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`, with
-   ``VecNormalize`` (observations and returns), optionally as a residual on the mass-law.
+   ``VecNormalize`` (observations and returns); for the residual agent, SB3's ``DummyVecEnv``
+   over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
+   terminal window, so one SB3 step is one decision that matters).
 3. stable-baselines3 PPO, seeded; torch on one thread, so the same seed and hardware give the
    same training curve. The YAML's ``callback:`` entries (RL Zoo format) are instantiated, but
    only from :mod:`ascent_gym.agents.callbacks`: a hyperparameter file names no other code.
@@ -148,6 +150,7 @@ def train(
     *,
     resume: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    report: Callable[[dict[str, Any], Path], None] | None = None,
 ) -> dict[str, Any]:
     """Run PPO training; return the run record (also written to ``run.json``).
 
@@ -157,6 +160,9 @@ def train(
         Continue the run in ``config.out`` from its last checkpoint, up to ``config.timesteps``.
     progress : callable, optional
         Called as ``progress(steps_done, steps_total)`` after each rollout.
+    report : callable, optional
+        Called as ``report(curve_point, agent_folder)`` after each evaluation, with the folder
+        of the agent just evaluated (how a Ray Tune trial reports and checkpoints).
     """
     import gymnasium as gym
     import torch
@@ -167,7 +173,6 @@ def train(
     import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
     from ascent_gym.agents.ppo import export_agent
     from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
-    from ascent_gym.baselines.mass_law import MassLawGuidance
     from ascent_gym.envs.codec import OBSERVATION_BOUND
     from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
     from ascent_gym.experiments.protocol import Suite, evaluate
@@ -190,14 +195,32 @@ def train(
     residual = hp.pop("residual_scale", None)
     normalize = bool(hp.pop("normalize", True))
     callbacks = build_callbacks(hp.pop("callback", None))
-    venv = gym.make_vec(
-        "AscentEnv-v0",
-        num_envs=n_envs,
-        vectorization_mode="vector_entry_point",
-        scenario=config.scenario,
-    )
-    base = MassLawGuidance(venv, batched=True) if residual is not None else None
-    sb3_env = AscentSB3VecEnv(venv, base_policy=base, residual_scale=residual or 1.0)
+    window = hp.pop("residual_window_s", None)
+    if residual is not None and window is None:
+        from ascent_gym.agents.residual import DEFAULT_WINDOW_S
+
+        window = DEFAULT_WINDOW_S
+    if residual is None:
+        venv = gym.make_vec(
+            "AscentEnv-v0",
+            num_envs=n_envs,
+            vectorization_mode="vector_entry_point",
+            scenario=config.scenario,
+        )
+        sb3_env: Any = AscentSB3VecEnv(venv)
+    else:
+        # The residual agent acts in the guidance's terminal window only: single envs that
+        # fly the guidance alone up to it (agents/residual.py), one SB3 step per decision.
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from ascent_gym.agents.residual import ResidualWindowEnv
+
+        def make_env() -> Any:
+            return ResidualWindowEnv(
+                gym.make("AscentEnv-v0", scenario=config.scenario), residual, window
+            )
+
+        sb3_env = DummyVecEnv([make_env] * n_envs)
     sb3_env.seed(config.seed)
     checkpoint_dir = out / CHECKPOINT
     if state is not None:
@@ -256,6 +279,7 @@ def train(
             obs_var=var,
             clip_obs=10.0 if normalize else OBSERVATION_BOUND,  # VecNormalize clips only then
             residual_scale=residual,
+            residual_window_s=window,
             record=record,
         )
 
@@ -310,6 +334,8 @@ def train(
             export(out / "best", {"timesteps": step, "config": asdict(config)})
         write_json_atomic(out / "curve.json", curve)
         save_checkpoint(step)
+        if report is not None:
+            report(curve[-1], out / "last")
 
     rollout_errors: list[float] = []
 

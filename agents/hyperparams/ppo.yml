@@ -18,22 +18,29 @@ AscentEnv-v0:
     log_std_init: -2.0
     net_arch: [64, 64]
 
-# ascent-gym's residual agent: PPO corrects the mass-law guidance by residual_scale * a
-# (action units: 1 = the pitch limit); not an RL Zoo key.
+# ascent-gym's residual agent (not an RL Zoo key): PPO corrects the mass-law guidance by
+# residual_scale * a (action units: 1 = the pitch limit, so 0.01 = 0.9 deg) while the
+# guidance's time to go is under residual_window_s (agents/residual.py). Episodes are ~20
+# decisions, hence the shorter horizon (gamma, gae_lambda).
 ascent-gym-residual:
   n_envs: 16
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 3e5
   policy: MlpPolicy
-  n_steps: 256
-  batch_size: 1024
+  n_steps: 64
+  batch_size: 256
   n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.98
-  learning_rate: lin_1e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
   clip_range: 0.2
   ent_coef: 0.0
   normalize: true
-  residual_scale: 0.02
+  residual_scale: 0.01
+  residual_window_s: 20.0
   policy_kwargs:
     log_std_init: -1.0
     net_arch: [64, 64]
+  callback:
+    - ascent_gym.agents.callbacks.ZeroInitialAction
+    - ascent_gym.agents.callbacks.ExplorationSchedule:
+        final_log_std: -3.0

@@ -10,6 +10,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.agents.ppo import PPOAgent, export_agent
+from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.baselines.mass_law import MassLawGuidance
 from ascent_gym.experiments.protocol import Suite, evaluate
@@ -82,7 +83,7 @@ def test_exported_agent_acts_like_the_sb3_model(trained):
     assert json.loads((folder / "metadata.json").read_text())["record"]["timesteps"] == 256
 
 
-def test_residual_agent_adds_its_scaled_action_to_the_mass_law(trained, tmp_path):
+def test_residual_agent_acts_only_in_its_window_on_top_of_the_mass_law(trained, tmp_path):
     model, norm, _ = trained
     export_agent(
         model,
@@ -91,14 +92,58 @@ def test_residual_agent_adds_its_scaled_action_to_the_mass_law(trained, tmp_path
         obs_var=norm.obs_rms.var,
         clip_obs=10.0,
         residual_scale=0.02,
+        residual_window_s=20.0,
     )
     env = gym.make("AscentEnv-v0", control_interval_s=5.0)
     agent, plain = PPOAgent(tmp_path, env.unwrapped), MassLawGuidance(env.unwrapped)
     obs, _ = env.reset(seed=0)
     agent.reset()
-    normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
-    a, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
-    assert agent(obs)[0] == pytest.approx(plain(obs)[0] + 0.02 * np.clip(a[0, 0], -1, 1), abs=1e-6)
+    plain.reset()
+    seen = {"outside": 0, "inside": 0}
+    while True:
+        got, base = agent(obs)[0], plain(obs)[0]
+        if plain.time_to_go_s[0] < 20.0:
+            normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
+            a, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
+            assert got == pytest.approx(base + 0.02 * np.clip(a[0, 0], -1, 1), abs=1e-6)
+            seen["inside"] += 1
+        else:
+            assert got == base  # exactly the guidance before the window
+            seen["outside"] += 1
+        obs, _, terminated, truncated, _ = env.step(np.array([got], dtype=np.float32))
+        if terminated or truncated:
+            break
+    assert seen["outside"] > 50 and 2 <= seen["inside"] <= 6  # 20 s of 5 s intervals
+
+
+def test_residual_window_env_shows_the_agent_only_its_window():
+    env = ResidualWindowEnv(gym.make("AscentEnv-v0"), residual_scale=0.01, window_s=20.0)
+    obs, _ = env.reset(seed=3)
+    # the first observation is inside the window: late in the burn, guidance t_b < 20 s
+    assert env.base.time_to_go_s[0] < 20.0
+    assert obs[7] > 0.9  # time since ignition / planned burn
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert 15 <= steps <= 25
+    # with a zero residual it is the mass-law's own episode, bit for bit
+    suite = Suite(episodes=1, seed=0)
+    mass_law = evaluate("mass-law", suite, executor="serial", batched=False).episodes[0]
+    again = ResidualWindowEnv(gym.make("AscentEnv-v0"), residual_scale=0.01)
+    again.reset(seed=suite.episode_seed(0))
+    while True:
+        *_, terminated, truncated, info = again.step(np.zeros(1, dtype=np.float32))
+        if terminated or truncated:
+            break
+    assert info["insertion_error_km"] == mass_law["insertion_error_km"]
+    with pytest.raises(ValueError, match="finite"):
+        again.reset(seed=1)
+        again.step(np.array([np.nan], dtype=np.float32))
+    with pytest.raises(ValueError, match="residual_scale"):
+        ResidualWindowEnv(gym.make("AscentEnv-v0"), residual_scale=0.0)
 
 
 class _Exploit:

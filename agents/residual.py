@@ -1,0 +1,81 @@
+"""The residual agent's environment: PPO corrects the mass-law guidance in its terminal window.
+
+``action = mass-law pitch + residual_scale * a`` (action units, 1 = the pitch limit), with the
+agent acting only while the guidance's time to go (its last inner-loop ``t_b``) is below
+``window_s``; before that the guidance flies alone (``a = 0``).
+
+Why a window. The mass-law's inner loop re-targets every second, so a correction made early
+in the burn is undone by the next update; what the guidance cannot correct is the end: when
+``t_b < 10 s`` it holds its mean pitch open-loop to cutoff, and a pointing bias or thrust error
+over the hold is the dominant insertion error (measured on falcon9-leo200, 300 dispersed
+episodes: median 0.134 km with the seed's 10 s hold, 0.012 km if the guidance kept updating to
+2 s). A residual acting over the whole burn gives PPO one informative decision in ~35 and its
+corrections drift at random (measured: 2 M steps left it no better than the guidance); acting
+only in the window, every decision matters. The same rule applies at evaluation
+(:class:`ascent_gym.agents.ppo.PPOAgent`), so the agent is evaluated as trained.
+
+:class:`ResidualWindowEnv` wraps one ``AscentEnv``: ``reset`` flies the guidance alone up to
+the window and returns the first observation in it, so SB3 sees only the agent's decisions
+(an episode that ends before its window, which the guidance's nominal flights never do, is
+flown again from the next seed of the env's generator).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ascent_gym.baselines.mass_law import MassLawGuidance
+
+#: Default window: the seed's 10 s hold and 10 s of closed-loop flight before it.
+DEFAULT_WINDOW_S = 20.0
+
+
+def residual_action(base_action: np.ndarray, a: np.ndarray, scale: float) -> np.ndarray:
+    """``clip(base + scale * clip(a, -1, 1), -1, 1)`` as float32."""
+    return np.clip(base_action + scale * np.clip(a, -1.0, 1.0), -1.0, 1.0).astype(np.float32)
+
+
+class ResidualWindowEnv(gym.Wrapper):
+    """One ``AscentEnv`` seen by the residual agent (see the module docstring)."""
+
+    def __init__(self, env: gym.Env, residual_scale: float, window_s: float = DEFAULT_WINDOW_S):
+        super().__init__(env)
+        if not (0.0 < residual_scale <= 1.0) or not window_s > 0.0:
+            raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
+        self.residual_scale = float(residual_scale)
+        self.window_s = float(window_s)
+        self.base = MassLawGuidance(env.unwrapped, batched=False)
+        self._base_action: np.ndarray | None = None
+
+    def _in_window(self) -> bool:
+        return bool(self.base.time_to_go_s[0] < self.window_s)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Fly the guidance alone to the window; the first observation inside it."""
+        while True:
+            obs, info = self.env.reset(**kwargs)
+            kwargs.pop("seed", None)  # a re-flown episode draws from the env's generator
+            self.base.reset()
+            while True:
+                self._base_action = self.base(obs)
+                if self._in_window():
+                    return obs, info
+                obs, _, terminated, truncated, info = self.env.step(self._base_action)
+                if terminated or truncated:
+                    break
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step with the guidance's action plus the scaled residual."""
+        assert self._base_action is not None
+        a = np.asarray(action, dtype=np.float32).reshape(1)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        obs, reward, terminated, truncated, info = self.env.step(
+            residual_action(self._base_action, a, self.residual_scale)
+        )
+        if not (terminated or truncated):
+            self._base_action = self.base(obs)
+        return obs, reward, terminated, truncated, info
