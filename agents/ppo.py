@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from ascent_gym.agents.action_hold import DecisionClock
 from ascent_gym.agents.residual import residual_action
 from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
 
@@ -36,6 +37,7 @@ def export_agent(
     clip_obs: float,
     residual_scale: float | None,
     residual_window_s: float | None = None,
+    decision_interval_s: float | None = None,
     record: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically)."""
@@ -57,6 +59,7 @@ def export_agent(
         },
         "residual_scale": residual_scale,
         "residual_window_s": residual_window_s,
+        "decision_interval_s": decision_interval_s,
         "record": record or {},
     }
     folder = Path(folder)
@@ -135,12 +138,22 @@ class PPOAgent:
                     raise ValueError(f"{folder}: {name} must be a positive number")
             self.window_s = math.inf if window is None else float(window)
             self.base = MassLawGuidance(env, batched=True)
+        interval = metadata.get("decision_interval_s")
+        if interval is not None and not (
+            isinstance(interval, int | float) and math.isfinite(interval) and interval > 0
+        ):
+            raise ValueError(f"{folder}: decision_interval_s must be a positive number")
+        self.clock = DecisionClock(interval) if interval is not None else None
+        self._held: np.ndarray | None = None
+        self.codec = env.codec
         self.metadata = metadata
 
     def reset(self, seed: int | None = None) -> None:
-        """Reset the residual's base guidance, if any."""
+        """Reset the residual's base guidance and the decision clock, if any."""
         if self.base is not None:
             self.base.reset()
+        if self.clock is not None:
+            self.clock.reset()
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """Deterministic action(s) for the observation(s)."""
@@ -149,6 +162,12 @@ class PPOAgent:
         with torch.no_grad():
             action = self.policy._predict(torch.as_tensor(normed), deterministic=True).numpy()
         action = np.clip(action, -1.0, 1.0)
+        if self.clock is not None:  # hold the last decision between decision instants
+            due = self.clock.due(self.codec.decode(obs).time_since_ignition_s)
+            if self._held is None or self._held.shape != action.shape:
+                self._held = action
+            self._held = np.where(due[:, None], action, self._held)
+            action = self._held
         if self.base is not None:
             # The residual acts only in its window (agents/residual.py), as in training.
             base = self.base(obs)

@@ -293,7 +293,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.train import TrainConfig, train
+    from ascent_gym.experiments.protocol import shipped_agent_folder
+    from ascent_gym.experiments.sweep import parse_seeds
+    from ascent_gym.experiments.train import TrainConfig, ship, train, train_seeds
 
     config = TrainConfig(
         agent=args.agent,
@@ -306,12 +308,28 @@ def _cmd_train(args: argparse.Namespace) -> int:
         out=args.out or f"runs/{args.agent}",
         tensorboard=args.tensorboard,
     )
-    record = train(config, resume=args.resume, progress=_train_progress)
-    print(
-        f"trained {config.agent}: {record['timesteps']} steps in {record['wall_s']:.0f} s; "
-        f"best selection-suite median insertion error "
-        f"{record['best_insertion_error_median_km']:.4f} km; agent in {config.out}/best"
-    )
+    if args.seeds is None:
+        records = [train(config, resume=args.resume, progress=_train_progress)]
+    else:
+        records = train_seeds(
+            config, parse_seeds(args.seeds), resume=args.resume, progress=_train_progress
+        )
+    for record in records:
+        print(
+            f"trained {config.agent} seed {record['config']['seed']}: {record['timesteps']} "
+            f"steps in {record['wall_s']:.0f} s ({record['env_steps_per_s']:.0f} steps/s); "
+            f"best selection-suite median insertion error "
+            f"{record['best_insertion_error_median_km']:.4f} km; agent in "
+            f"{record['config']['out']}/best"
+        )
+    if args.ship:
+        dest = shipped_agent_folder(config.agent)
+        meta = ship(records, dest, command="ascent " + " ".join(sys.argv[1:]))
+        sel = meta["record"]["selection"]
+        print(
+            f"shipped seed {meta['record']['selected_seed']} to {dest}: selection median "
+            f"{sel['insertion_error_median_km']:.4f} km (mass-law {sel['mass_law_median_km']:.4f})"
+        )
     return 0
 
 
@@ -488,6 +506,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
     )
     p.add_argument("--tensorboard", metavar="DIR", help="also write TensorBoard logs here")
+    p.add_argument(
+        "--seeds", help="train several seeds (e.g. 0-2), each in OUT/seed-K; overrides --seed"
+    )
+    p.add_argument(
+        "--ship",
+        action="store_true",
+        help="then write the best seed (selection suite) to agents/pretrained/AGENT",
+    )
     p.set_defaults(func=_cmd_train)
     p = sub.add_parser("sweep", help="PPO seeds x hyperparameters on Ray Tune (ray extra)")
     p.add_argument("agent", choices=("ppo", "ppo-residual"))

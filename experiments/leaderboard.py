@@ -12,7 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.experiments.atomic import write_bytes_atomic
-from ascent_gym.experiments.metrics import BOOTSTRAP_RESAMPLES, SUCCESS_TOLERANCE_KM
+from ascent_gym.experiments.metrics import (
+    BOOTSTRAP_RESAMPLES,
+    SUCCESS_TOLERANCE_KM,
+    paired_comparison,
+)
 from ascent_gym.experiments.protocol import PROTOCOL_VERSION
 from ascent_gym.experiments.results_files import read_results
 from ascent_gym.experiments.tables import format_table
@@ -20,12 +24,28 @@ from ascent_gym.experiments.tables import format_table
 BEGIN = "<!-- leaderboard:begin -->"
 END = "<!-- leaderboard:end -->"
 BASELINES = ("mass-law", "open-loop", "optimal")
+#: Every row is compared with this policy on identical episodes (paired differences).
+PAIRED_REFERENCE = "mass-law"
 
 
 def _kind(policy: str) -> str:
     if policy in BASELINES:
         return "baseline"
     return "agent" if policy.startswith("ppo") else "submitted"
+
+
+def _errors(doc: dict[str, Any]) -> list[float]:
+    return [float(e["insertion_error_km"]) for e in doc["episodes"]]
+
+
+def _paired_cell(doc: dict[str, Any], reference: dict[str, Any] | None) -> str:
+    if reference is None or doc is reference:
+        return "-"
+    cmp = paired_comparison(_errors(doc), _errors(reference))
+    lo, hi = cmp["ci95"]
+    return (
+        f"{cmp['median_difference_km']:+.3f} [{lo:+.3f}, {hi:+.3f}], {cmp['wins']}/{cmp['losses']}"
+    )
 
 
 def shipped_policies(scenario: str) -> list[str]:
@@ -87,6 +107,7 @@ def render(documents: list[dict[str, Any]]) -> str:
         suites.items(), key=lambda kv: str(kv[0])
     ):
         docs.sort(key=lambda d: d["summary"]["insertion_error_km"]["median"])
+        reference = next((d for d in docs if d["policy"] == PAIRED_REFERENCE), None)
         rows = []
         for rank, d in enumerate(docs, 1):
             ins = d["summary"]["insertion_error_km"]
@@ -102,6 +123,7 @@ def render(documents: list[dict[str, Any]]) -> str:
                     f"{100 * d['summary']['success_rate']:.1f} %",
                     f"{d['summary']['propellant_used_kg']['median']:.0f}",
                     f"{d['timing']['decision_time_us_median']:.1f}",
+                    _paired_cell(d, reference),
                     len(d["episodes"]),
                 ]
             )
@@ -124,6 +146,7 @@ def render(documents: list[dict[str, Any]]) -> str:
                             "success",
                             "propellant (kg)",
                             "decision (us/step)",
+                            f"vs {PAIRED_REFERENCE}: median diff [95% CI] (km), wins/losses",
                             "episodes",
                         ],
                         rows,
@@ -136,7 +159,10 @@ def render(documents: list[dict[str, Any]]) -> str:
         "SeedSequence(seed, spawn_key=(i,))). Insertion error = RMS of the periapsis and "
         "apoapsis height errors; success = cutoff with both within "
         f"{SUCCESS_TOLERANCE_KM:g} km; CIs are percentile bootstraps over episodes "
-        f"({BOOTSTRAP_RESAMPLES} resamples); IQM = mean of the middle 50 %. Ranked by median."
+        f"({BOOTSTRAP_RESAMPLES} resamples); IQM = mean of the middle 50 %. Ranked by median. "
+        f"The paired column is the median over episodes of (error - {PAIRED_REFERENCE}'s error "
+        "on the same episode), with its bootstrap CI (negative: better), and the episodes "
+        "each side wins."
     )
     return "\n\n".join([*blocks, method])
 

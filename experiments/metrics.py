@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -67,3 +68,36 @@ def success(termination: str, periapsis_error_km: float, apoapsis_error_km: floa
         and abs(periapsis_error_km) <= SUCCESS_TOLERANCE_KM
         and abs(apoapsis_error_km) <= SUCCESS_TOLERANCE_KM
     )
+
+
+def paired_comparison(errors: Sequence[float], reference: Sequence[float]) -> dict[str, Any]:
+    """Compare two policies on the same episodes: ``d_i = errors_i - reference_i`` (km).
+
+    Returns the median of ``d`` with its percentile-bootstrap 95 % CI (episodes resampled in
+    pairs, :data:`BOOTSTRAP_RESAMPLES` times, seeded), and how many episodes each side wins
+    (strictly smaller error; ties are counted apart). A negative median means ``errors`` is
+    the better policy; the CI excluding 0 means the difference is clear.
+
+    Raises
+    ------
+    ValueError
+        If the two sequences differ in length or are empty.
+    """
+    a = np.asarray(errors, dtype=float)
+    b = np.asarray(reference, dtype=float)
+    if a.shape != b.shape or a.size == 0:
+        raise ValueError(f"paired comparison needs equal, non-empty samples: {a.shape}, {b.shape}")
+    d = a - b
+    finite = np.where(np.isnan(d), 0.0, d)  # both infinite (two escapes): a tie
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    idx = rng.integers(0, d.size, size=(BOOTSTRAP_RESAMPLES, d.size))
+    medians = np.median(finite[idx], axis=1)
+    lo, hi = np.percentile(medians, [2.5, 97.5])
+    return {
+        "median_difference_km": float(np.median(finite)),
+        "ci95": [float(lo), float(hi)],
+        "wins": int(np.sum(a < b)),
+        "losses": int(np.sum(a > b)),
+        "ties": int(np.sum(a == b)),
+        "episodes": int(d.size),
+    }

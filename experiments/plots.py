@@ -122,3 +122,34 @@ def _suite_title(doc: dict) -> str:
     s = doc["suite"]
     kind = "nominal" if s["nominal"] else "dispersed"
     return f"{s['scenario']}: {s['episodes']} {kind} episodes, seed {s['seed']}"
+
+
+def plot_training_curves(
+    curves: dict[int, list[dict]],
+    path: str | Path,
+    title: str,
+    reference_km: float | None = None,
+    reference_label: str = "mass-law",
+) -> Path:
+    """Selection-suite median insertion error vs training steps, one line per seed (log y)."""
+    fig = Figure(figsize=(6.5, 4.2))
+    ax = fig.subplots()
+    for seed, curve in sorted(curves.items()):
+        steps = [p["timesteps"] for p in curve]
+        ax.plot(
+            steps,
+            [p["insertion_error_median_km"] for p in curve],
+            marker="o",
+            ms=3,
+            label=f"seed {seed}",
+        )
+    if reference_km is not None:
+        ax.axhline(reference_km, color="k", ls="--", lw=1, label=f"{reference_label} (same suite)")
+    ax.set_yscale("log")
+    ax.set_xlabel("training steps (agent decisions)")
+    ax.set_ylabel("median insertion error [km]\n(selection suite, deterministic)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)

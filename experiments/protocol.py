@@ -103,12 +103,19 @@ PolicySpec = str | Callable[..., Any]
 SHIPPED_AGENTS = ("ppo", "ppo-residual")
 
 
-def shipped_agent(name: str) -> Path:
-    """The folder of shipped agent ``name``; ``ValueError`` if it is not in this checkout."""
+def shipped_agent_folder(name: str) -> Path:
+    """Where shipped agent ``name`` lives (``agents/pretrained/NAME``), present or not."""
     import ascent_gym.agents
 
-    folder = Path(ascent_gym.agents.__file__).resolve().parent / "pretrained" / name
-    if name not in SHIPPED_AGENTS or not (folder / "metadata.json").is_file():
+    if name not in SHIPPED_AGENTS:
+        raise ValueError(f"no shipped agent {name!r}; shipped agents: {list(SHIPPED_AGENTS)}")
+    return Path(ascent_gym.agents.__file__).resolve().parent / "pretrained" / name
+
+
+def shipped_agent(name: str) -> Path:
+    """The folder of shipped agent ``name``; ``ValueError`` if it is not in this checkout."""
+    folder = shipped_agent_folder(name)
+    if not (folder / "metadata.json").is_file():
         raise ValueError(f"no shipped agent {name!r} (looked in {folder})")
     return folder
 

@@ -31,7 +31,7 @@ import math
 import pickle
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,7 @@ SELECTION_SEED = 1_000_003
 CALLBACK_MODULE = "ascent_gym.agents.callbacks"
 AGENT_KEYS = {"ppo": "AscentEnv-v0", "ppo-residual": "ascent-gym-residual"}
 CHECKPOINT = "checkpoint"
+HOLD_WRAPPER = "ascent_gym.agents.action_hold.HoldActionEnv"
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,26 @@ def build_callbacks(entries: Any) -> list[Any]:
     return built
 
 
+def hold_interval(entries: Any) -> float | None:
+    """The RL-Zoo ``env_wrapper:`` entry's decision interval (``HoldActionEnv`` only), if any.
+
+    Raises
+    ------
+    ValueError
+        For any other wrapper: a hyperparameter file names no other code.
+    """
+    if entries is None:
+        return None
+    if isinstance(entries, dict | str):
+        entries = [entries]
+    if len(entries) != 1 or not isinstance(entries[0], dict) or len(entries[0]) != 1:
+        raise ValueError(f"env_wrapper {entries!r}: expected one {{{HOLD_WRAPPER}: {{...}}}}")
+    path, kwargs = next(iter(entries[0].items()))
+    if path != HOLD_WRAPPER or set(kwargs or {}) != {"decision_interval_s"}:
+        raise ValueError(f"env_wrapper {path!r}: only {HOLD_WRAPPER}(decision_interval_s=...)")
+    return float(kwargs["decision_interval_s"])
+
+
 def _check_resumable(out: Path, config: TrainConfig) -> dict[str, Any]:
     state_path = out / CHECKPOINT / "state.json"
     try:
@@ -196,18 +217,31 @@ def train(
     normalize = bool(hp.pop("normalize", True))
     callbacks = build_callbacks(hp.pop("callback", None))
     window = hp.pop("residual_window_s", None)
+    decision = hold_interval(hp.pop("env_wrapper", None))
+    if decision is not None and residual is not None:
+        raise ValueError("decision_interval_s is for the plain agent, not the residual one")
     if residual is not None and window is None:
         from ascent_gym.agents.residual import DEFAULT_WINDOW_S
 
         window = DEFAULT_WINDOW_S
-    if residual is None:
+    if decision is not None:
+        # Decisions held over decision_interval_s (agents/action_hold.py): single envs.
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from ascent_gym.agents.action_hold import HoldActionEnv
+
+        def make_held() -> Any:
+            return HoldActionEnv(gym.make("AscentEnv-v0", scenario=config.scenario), decision)
+
+        sb3_env: Any = DummyVecEnv([make_held] * n_envs)
+    elif residual is None:
         venv = gym.make_vec(
             "AscentEnv-v0",
             num_envs=n_envs,
             vectorization_mode="vector_entry_point",
             scenario=config.scenario,
         )
-        sb3_env: Any = AscentSB3VecEnv(venv)
+        sb3_env = AscentSB3VecEnv(venv)
     else:
         # The residual agent acts in the guidance's terminal window only: single envs that
         # fly the guidance alone up to it (agents/residual.py), one SB3 step per decision.
@@ -280,6 +314,7 @@ def train(
             clip_obs=10.0 if normalize else OBSERVATION_BOUND,  # VecNormalize clips only then
             residual_scale=residual,
             residual_window_s=window,
+            decision_interval_s=decision,
             record=record,
         )
 
@@ -375,3 +410,95 @@ def train(
     }
     write_json_atomic(out / "run.json", record)
     return record
+
+
+def train_seeds(
+    config: TrainConfig,
+    seeds: list[int],
+    *,
+    resume: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Train ``config`` once per seed, in ``config.out/seed-K``; the run records."""
+    records = []
+    for seed in seeds:
+        run = replace(config, seed=seed, out=str(Path(config.out) / f"seed-{seed}"))
+        records.append(train(run, resume=resume, progress=progress))
+    return records
+
+
+def ship(
+    records: list[dict[str, Any]],
+    destination: str | Path,
+    *,
+    command: str,
+    selection_episodes: int = 200,
+) -> dict[str, Any]:
+    """Pick the best seed on the selection suite and write it to ``destination``.
+
+    Every seed's best checkpoint flies the same ``selection_episodes`` episodes of the
+    selection suite (seed :data:`SELECTION_SEED`, apart from the leaderboard's); the lowest
+    median insertion error is shipped: ``policy.pt``, ``metadata.json`` (its record: command,
+    seeds, budget, wall time, selected seed, selection summary, provenance),
+    ``curves.json`` (every seed's curve) and ``training_curves.png``. Each file is written
+    atomically, ``metadata.json`` last.
+    """
+    from ascent_gym.envs.reward import REWARD_REVISION
+    from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
+    from ascent_gym.experiments.plots import plot_training_curves
+    from ascent_gym.experiments.protocol import Suite, evaluate
+    from ascent_gym.experiments.results_files import provenance
+
+    if not records:
+        raise ValueError("ship needs at least one trained run")
+    scenario = records[0]["config"]["scenario"]
+    suite = Suite(scenario, selection_episodes, SELECTION_SEED)
+    scored = []
+    for rec in records:
+        folder = Path(rec["config"]["out"]) / "best"
+        summary = evaluate(f"ppo:{folder}", suite, executor="serial").summary
+        scored.append((summary["insertion_error_km"]["median"], rec, folder, summary))
+    median, chosen, folder, summary = min(scored, key=lambda s: s[0])
+    reference = evaluate("mass-law", suite, executor="serial").summary
+    metadata = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+    metadata["record"] = {
+        "agent": chosen["config"]["agent"],
+        "command": command,
+        "scenario": scenario,
+        "config": chosen["config"],
+        "hyperparameters": chosen["hyperparameters"],
+        "reward_revision": REWARD_REVISION,
+        "seeds": [r["config"]["seed"] for r in records],
+        "timesteps_per_seed": chosen["timesteps"],
+        "selected_seed": chosen["config"]["seed"],
+        "selected_checkpoint_timesteps": metadata["record"].get("timesteps"),
+        "wall_s_selected_seed": chosen["wall_s"],
+        "wall_s_all_seeds": sum(r["wall_s"] for r in records),
+        "env_steps_per_s": chosen["env_steps_per_s"],
+        "selection": {
+            "suite": suite.to_json(),
+            "insertion_error_median_km": median,
+            "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
+            "success_rate": summary["success_rate"],
+            "mass_law_median_km": reference["insertion_error_km"]["median"],
+            "per_seed_median_km": {str(r["config"]["seed"]): m for m, r, _, _ in scored},
+        },
+        "provenance": provenance(),
+    }
+    dest = Path(destination)
+    write_bytes_atomic(dest / "policy.pt", (folder / "policy.pt").read_bytes())
+    curves = {r["config"]["seed"]: r["curve"] for r in records}
+    write_json_atomic(dest / "curves.json", {str(k): v for k, v in curves.items()})
+    per_point = int(chosen["config"]["eval_episodes"])
+    curve_suite = Suite(scenario, per_point, SELECTION_SEED)
+    plot_training_curves(
+        curves,
+        dest / "training_curves.png",
+        f"{chosen['config']['agent']} on {scenario}: {len(records)} seeds, "
+        f"{per_point} selection episodes per point",
+        reference_km=evaluate("mass-law", curve_suite, executor="serial").summary[
+            "insertion_error_km"
+        ]["median"],
+    )
+    write_json_atomic(dest / "metadata.json", metadata)
+    return metadata

@@ -1,22 +1,40 @@
 # PPO hyperparameters in RL Zoo format, keyed by env id (rl_zoo3.train --algo ppo
 # --env AscentEnv-v0 --gym-packages ascent_gym.envs reads the AscentEnv-v0 block).
-# Loaded with yaml.safe_load only; values are plain data (no Python expressions).
+# Loaded with yaml.safe_load only; values are plain data, and the only code they may name is
+# ascent_gym.agents.callbacks.* (callback:) and ascent_gym.agents.action_hold.HoldActionEnv
+# (env_wrapper:), which experiments/train.py checks.
+#
+# The plain agent decides every 5 s (HoldActionEnv: ~72 decisions a burn instead of ~360),
+# explores with gSDE (noise consistent over a rollout) annealed from exp(-3.5) to exp(-6)
+# over the first half of training, and is kept small-stepped (lr 1e-4, target_kl 0.02): the
+# measured route from a 10-40 km plateau to a few km (see agents/pretrained/README.md).
+# n_timesteps counts decisions.
 AscentEnv-v0:
-  n_envs: 16
-  n_timesteps: !!float 2e6
+  n_envs: 32
+  n_timesteps: !!float 1.6e6
   policy: MlpPolicy
-  n_steps: 256
+  env_wrapper:
+    - ascent_gym.agents.action_hold.HoldActionEnv:
+        decision_interval_s: 5.0
+  n_steps: 128
   batch_size: 1024
-  n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.98
-  learning_rate: lin_3e-4
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_1e-4
   clip_range: 0.2
+  target_kl: 0.02
   ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: -1
   normalize: true
   policy_kwargs:
-    log_std_init: -2.0
+    log_std_init: -3.5
     net_arch: [64, 64]
+  callback:
+    - ascent_gym.agents.callbacks.ExplorationSchedule:
+        final_log_std: -6.0
+        end_fraction: 0.5
 
 # ascent-gym's residual agent (not an RL Zoo key): PPO corrects the mass-law guidance by
 # residual_scale * a (action units: 1 = the pitch limit, so 0.01 = 0.9 deg) while the

@@ -1,4 +1,5 @@
 import json
+import math
 import pickle
 
 import gymnasium as gym
@@ -9,6 +10,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 import ascent_gym.envs  # noqa: F401
+from ascent_gym.agents.action_hold import HoldActionEnv
 from ascent_gym.agents.ppo import PPOAgent, export_agent
 from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
@@ -184,3 +186,48 @@ def test_ppo_spec_in_the_protocol(trained):
     assert len(res.episodes) == 3
     with pytest.raises(ValueError, match=r"metadata\.json"):
         evaluate("ppo:/nonexistent/agent", Suite(episodes=1))
+
+
+def test_held_decisions_agree_between_training_wrapper_and_evaluation(trained, tmp_path):
+    model, norm, _ = trained
+    export_agent(
+        model,
+        tmp_path,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        residual_scale=None,
+        decision_interval_s=3.0,
+    )
+    suite = Suite(episodes=2, seed=8)
+    evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial")  # batched, vector env
+    agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
+    for k in range(2):
+        env = HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=3.0)
+        obs, _ = env.reset(seed=suite.episode_seed(k))
+        decisions = 0
+        while True:
+            normed = np.clip((obs - agent.mean) / agent.std, -10, 10)
+            a, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
+            obs, _, terminated, truncated, info = env.step(np.clip(a[0], -1, 1))
+            decisions += 1
+            if terminated or truncated:
+                break
+        # same decisions; the network's float32 matmul may differ in the last bit between a
+        # batch of 2 (vector env) and of 1, hence not bit-equal
+        assert info["insertion_error_km"] == pytest.approx(
+            evaluated.episodes[k]["insertion_error_km"], rel=1e-9
+        )
+        assert decisions == math.ceil(info["time_s"] / 3.0)
+    # between decisions the evaluated agent repeats itself, whatever it observes
+    env = gym.make("AscentEnv-v0")
+    obs, _ = env.reset(seed=0)
+    agent.reset()
+    actions = []
+    for _ in range(7):
+        actions.append(float(agent(obs)[0]))
+        obs, *_ = env.step(np.array([actions[-1]], dtype=np.float32))
+    assert actions[0] == actions[1] == actions[2] and actions[3] == actions[4] == actions[5]
+    assert actions[2] != actions[3] != actions[6]
+    with pytest.raises(ValueError, match="multiple of the control interval"):
+        HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=2.5)

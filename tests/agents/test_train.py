@@ -4,7 +4,13 @@ import pytest
 import torch
 
 from ascent_gym.experiments.protocol import Suite, evaluate
-from ascent_gym.experiments.train import TrainConfig, build_callbacks, hyperparameters, train
+from ascent_gym.experiments.train import (
+    TrainConfig,
+    build_callbacks,
+    hold_interval,
+    hyperparameters,
+    train,
+)
 
 
 def _run(tmp_path, name, agent="ppo", **kwargs):
@@ -26,10 +32,10 @@ def test_same_seed_same_training_curve(tmp_path):
     b = _run(tmp_path, "b")
     strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
     assert strip(a["curve"]) == strip(b["curve"])
-    # one PPO rollout is n_steps (256) x 4 envs = 1024 steps: evaluated every 128 (the last
+    # one PPO rollout is n_steps (128) x 4 envs = 512 decisions: evaluated every 128 (the last
     # evaluation is at the end, not repeated)
-    assert [p["timesteps"] for p in a["curve"]] == [*range(128, 1025, 128)]
-    assert a["timesteps"] == 1024
+    assert [p["timesteps"] for p in a["curve"]] == [128, 256, 384, 512]
+    assert a["timesteps"] == 512
     assert json.loads((tmp_path / "a" / "curve.json").read_text())[0]["timesteps"] == 128
     run = json.loads((tmp_path / "a" / "run.json").read_text())
     assert {"package_version", "git_commit"} <= set(run["provenance"])
@@ -46,7 +52,7 @@ def test_residual_agent_starts_from_the_mass_law(tmp_path):
 
 def test_hyperparameters_are_plain_rl_zoo_data():
     hp = hyperparameters("ppo")
-    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 2e6
+    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 1.6e6 and hp["use_sde"] is True
     assert hp["policy_kwargs"]["net_arch"] == [64, 64]
     with pytest.raises(ValueError, match="unknown agent"):
         hyperparameters("dqn")
@@ -116,3 +122,18 @@ def test_overrides_replace_keys_and_merge_policy_kwargs():
     assert hp["policy_kwargs"]["net_arch"] == [64, 64]
     with pytest.raises(ValueError, match="timesteps must be an integer"):
         TrainConfig(timesteps=0)
+
+
+def test_env_wrapper_entries_name_only_the_decision_hold():
+    assert hyperparameters("ppo")["env_wrapper"] == [
+        {"ascent_gym.agents.action_hold.HoldActionEnv": {"decision_interval_s": 5.0}}
+    ]
+    assert hold_interval(hyperparameters("ppo")["env_wrapper"]) == 5.0
+    assert hold_interval(None) is None
+    for bad in (
+        [{"gymnasium.wrappers.RecordVideo": {"video_folder": "/tmp"}}],
+        [{"ascent_gym.agents.action_hold.HoldActionEnv": {"evil": 1}}],
+        ["ascent_gym.agents.action_hold.HoldActionEnv"],
+    ):
+        with pytest.raises(ValueError, match="env_wrapper"):
+            hold_interval(bad)
