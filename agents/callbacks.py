@@ -77,3 +77,27 @@ class ZeroInitialAction(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class FreezeNormalization(BaseCallback):
+    """Stop updating ``VecNormalize``'s running statistics after ``at_fraction`` of training.
+
+    Once the policy is consistent its states concentrate and the running observation variance
+    keeps shrinking, which rescales the network's inputs under it; frozen statistics give the
+    policy fixed inputs to refine against. Rewards are still normalised (with frozen scale).
+    """
+
+    def __init__(self, at_fraction: float = 0.5, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if not 0.0 <= at_fraction <= 1.0:
+            raise ValueError(f"at_fraction = {at_fraction!r} must be in [0, 1]")
+        self.at_fraction = float(at_fraction)
+
+    def _on_rollout_start(self) -> None:
+        done = 1.0 - float(self.model._current_progress_remaining)
+        env = self.model.get_env()
+        if done >= self.at_fraction and hasattr(env, "training"):
+            env.training = False
+
+    def _on_step(self) -> bool:
+        return True

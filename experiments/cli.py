@@ -263,7 +263,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print()
     suite = Suite(args.scenario, args.episodes, 0, False)
     paths = []
-    for spec in leaderboard.BASELINES:
+    for spec in leaderboard.shipped_policies(args.scenario):
         results = evaluate(spec, suite)
         print(_summary_text(results))
         paths.append(write_results(results, _results_path(args.results, spec, suite)))
@@ -463,7 +463,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", default="results", help="folder for the results files")
     p.set_defaults(func=_cmd_demo)
     p = sub.add_parser("evaluate", help="fly a policy on the seeded evaluation suite")
-    p.add_argument("spec", help="mass-law, open-loop, optimal or python:module:attr")
+    p.add_argument(
+        "spec",
+        help="mass-law, open-loop, optimal, ppo, ppo-residual, ppo:AGENT_DIR or "
+        "python:module:attr",
+    )
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0, help="suite seed")

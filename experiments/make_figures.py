@@ -53,12 +53,12 @@ def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict
 
 def leaderboard_figures() -> list[Path]:
     """Evaluate the shipped baselines on the default suite and plot them into FIGURES."""
-    from ascent_gym.experiments.leaderboard import BASELINES
+    from ascent_gym.experiments.leaderboard import shipped_policies
     from ascent_gym.experiments.plot_results import write_plots
     from ascent_gym.experiments.protocol import Suite, evaluate
 
     suite = Suite()
-    documents = [{**evaluate(spec, suite).to_json()} for spec in BASELINES]
+    documents = [{**evaluate(spec, suite).to_json()} for spec in shipped_policies(suite.scenario)]
     return write_plots(documents, FIGURES)
 
 

@@ -1,11 +1,12 @@
 import json
+import math
 import os
 
 import numpy as np
 import pytest
 
 from ascent_gym.experiments import leaderboard
-from ascent_gym.experiments.metrics import interquartile_mean, success, summarize
+from ascent_gym.experiments.metrics import interquartile_mean, paired_comparison, success, summarize
 from ascent_gym.experiments.protocol import PROTOCOL_VERSION, Suite, evaluate, resolve_policy
 from ascent_gym.experiments.results_files import read_results, write_results
 
@@ -102,6 +103,10 @@ def test_leaderboard_ranks_and_updates_readme(mass_law, tmp_path):
     ]
     table = leaderboard.render(docs)
     assert table.index("mass-law") < table.index("open-loop")
+    # the paired column: open-loop against the mass-law on the same 12 episodes
+    ol, ml = (np.array([e["insertion_error_km"] for e in d["episodes"]]) for d in docs[::-1])
+    row = next(line for line in table.splitlines() if "| open-loop |" in line)
+    assert f"{np.median(ol - ml):+.3f} [" in row and f"{int(np.sum(ol < ml))}/" in row
     assert "12 dispersed episodes" in table and "Method:" in table
     readme = tmp_path / "README.md"
     readme.write_text(f"head\n{leaderboard.BEGIN}\nold\n{leaderboard.END}\ntail\n")
@@ -167,3 +172,23 @@ def test_worker_processes_give_the_same_records():
     assert [r["index"] for r in pooled.episodes] == list(range(6))
     with pytest.raises(ValueError, match="workers"):
         evaluate("mass-law", suite, workers=0)
+
+
+def test_paired_comparison_of_two_policies_on_the_same_episodes():
+    rng = np.random.default_rng(0)
+    reference = rng.lognormal(-2.0, 0.5, 400)
+    better = reference * 0.5  # halves every error
+    cmp = paired_comparison(better, reference)
+    assert cmp["median_difference_km"] == pytest.approx(np.median(better - reference))
+    lo, hi = cmp["ci95"]
+    assert lo <= cmp["median_difference_km"] <= hi < 0.0  # clearly better: CI excludes 0
+    assert (cmp["wins"], cmp["losses"], cmp["ties"], cmp["episodes"]) == (400, 0, 0, 400)
+    noisy = reference + rng.normal(0.0, 0.01, 400)  # no real difference
+    lo, hi = paired_comparison(noisy, reference)["ci95"]
+    assert lo < 0.0 < hi
+    same = paired_comparison(reference, reference)
+    assert same["median_difference_km"] == 0.0 and same["ties"] == 400
+    both_escape = paired_comparison([math.inf, 1.0], [math.inf, 2.0])
+    assert both_escape["ties"] == 1 and both_escape["wins"] == 1
+    with pytest.raises(ValueError, match="equal"):
+        paired_comparison([1.0], [1.0, 2.0])
