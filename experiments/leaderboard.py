@@ -48,6 +48,31 @@ def _paired_cell(doc: dict[str, Any], reference: dict[str, Any] | None) -> str:
     )
 
 
+def _training_notes(documents: list[dict[str, Any]]) -> list[str]:
+    """One line per shipped agent on the board: its training budget and wall time."""
+    import json
+
+    from ascent_gym.experiments.protocol import SHIPPED_AGENTS, shipped_agent
+
+    lines = []
+    for name in SHIPPED_AGENTS:
+        if not any(d["policy"] == name for d in documents):
+            continue
+        try:
+            record = json.loads((shipped_agent(name) / "metadata.json").read_text())["record"]
+            lines.append(
+                f"`{name}`: PPO, seeds {record['seeds']} x {record['timesteps_per_seed']:,} "
+                f"decisions each, {record['wall_s_all_seeds'] / 60:.1f} min of training in all "
+                f"({record['hardware_note']}); shipped: seed {record['selected_seed']} at "
+                f"{record['selected_checkpoint_timesteps']:,} decisions, chosen on "
+                f"{record['selection']['suite']['episodes']} selection episodes (suite seed "
+                f"{record['selection']['suite']['seed']}, not the leaderboard's)."
+            )
+        except (ValueError, KeyError, OSError):
+            lines.append(f"`{name}`: no training record in its metadata.")
+    return ["Training budget: " + " ".join(lines)] if lines else []
+
+
 def shipped_policies(scenario: str) -> list[str]:
     """The baselines, and the shipped agents trained on ``scenario`` (agents fly only there)."""
     import json
@@ -164,7 +189,7 @@ def render(documents: list[dict[str, Any]]) -> str:
         "on the same episode), with its bootstrap CI (negative: better), and the episodes "
         "each side wins."
     )
-    return "\n\n".join([*blocks, method])
+    return "\n\n".join([*blocks, *_training_notes(documents), method])
 
 
 def update_readme(readme: str | Path, table: str) -> None:

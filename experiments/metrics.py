@@ -87,7 +87,8 @@ def paired_comparison(errors: Sequence[float], reference: Sequence[float]) -> di
     b = np.asarray(reference, dtype=float)
     if a.shape != b.shape or a.size == 0:
         raise ValueError(f"paired comparison needs equal, non-empty samples: {a.shape}, {b.shape}")
-    d = a - b
+    with np.errstate(invalid="ignore"):
+        d = a - b
     finite = np.where(np.isnan(d), 0.0, d)  # both infinite (two escapes): a tie
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     idx = rng.integers(0, d.size, size=(BOOTSTRAP_RESAMPLES, d.size))

@@ -28,6 +28,7 @@ import importlib
 import io
 import json
 import math
+import os
 import pickle
 import time
 from collections.abc import Callable, Mapping
@@ -475,6 +476,7 @@ def ship(
         "wall_s_selected_seed": chosen["wall_s"],
         "wall_s_all_seeds": sum(r["wall_s"] for r in records),
         "env_steps_per_s": chosen["env_steps_per_s"],
+        "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch 1 thread",
         "selection": {
             "suite": suite.to_json(),
             "insertion_error_median_km": median,
