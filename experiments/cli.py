@@ -312,7 +312,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         records = [train(config, resume=args.resume, progress=_train_progress)]
     else:
         records = train_seeds(
-            config, parse_seeds(args.seeds), resume=args.resume, progress=_train_progress
+            config, parse_seeds(args.seeds), resume=args.resume, **_executor_options(args)
         )
     for record in records:
         print(
@@ -517,6 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="then write the best seed (selection suite) to agents/pretrained/AGENT",
     )
+    _add_executor_arguments(p)
     p.set_defaults(func=_cmd_train)
     p = sub.add_parser("sweep", help="PPO seeds x hyperparameters on Ray Tune (ray extra)")
     p.add_argument("agent", choices=("ppo", "ppo-residual"))

@@ -413,18 +413,46 @@ def train(
     return record
 
 
+def _train_seed_chunk(config: TrainConfig, resume: bool, seeds: list[int]) -> list[dict[str, Any]]:
+    return [
+        train(replace(config, seed=k, out=str(Path(config.out) / f"seed-{k}")), resume=resume)
+        for k in seeds
+    ]
+
+
 def train_seeds(
     config: TrainConfig,
     seeds: list[int],
     *,
     resume: bool = False,
-    progress: Callable[[int, int], None] | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
 ) -> list[dict[str, Any]]:
-    """Train ``config`` once per seed, in ``config.out/seed-K``; the run records."""
+    """Train ``config`` once per seed, in ``config.out/seed-K``; the run records, in seed order.
+
+    Seeds train in parallel on ``executor`` (:mod:`ascent_gym.experiments.executors`).
+
+    Raises
+    ------
+    RuntimeError
+        Naming the seed whose training raised (the other seeds' runs are kept on disk).
+    """
+    from ascent_gym.experiments.executors import ChunkFailure, map_chunks
+
+    outcomes = map_chunks(
+        _train_seed_chunk,
+        (config, resume),
+        [[k] for k in seeds],
+        executor=executor,
+        address=address,
+        workers=workers,
+    )
     records = []
-    for seed in seeds:
-        run = replace(config, seed=seed, out=str(Path(config.out) / f"seed-{seed}"))
-        records.append(train(run, resume=resume, progress=progress))
+    for seed, outcome in zip(seeds, outcomes, strict=True):
+        if isinstance(outcome, ChunkFailure):
+            raise RuntimeError(f"training seed {seed} failed: {outcome.error}")
+        records += outcome
     return records
 
 

@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -9,7 +10,9 @@ from ascent_gym.experiments.train import (
     build_callbacks,
     hold_interval,
     hyperparameters,
+    ship,
     train,
+    train_seeds,
 )
 
 
@@ -137,3 +140,43 @@ def test_env_wrapper_entries_name_only_the_decision_hold():
     ):
         with pytest.raises(ValueError, match="env_wrapper"):
             hold_interval(bad)
+
+
+def test_seeds_train_in_parallel_and_the_best_is_shipped(tmp_path):
+    config = TrainConfig(
+        agent="ppo",
+        timesteps=128,
+        n_envs=4,
+        eval_every=128,
+        eval_episodes=3,
+        out=str(tmp_path / "runs"),
+        overrides=SMALL,
+    )
+    records = train_seeds(config, [0, 1], executor="local", workers=2)
+    assert [r["config"]["seed"] for r in records] == [0, 1]
+    assert [r["config"]["out"] for r in records] == [
+        str(tmp_path / "runs" / "seed-0"),
+        str(tmp_path / "runs" / "seed-1"),
+    ]
+    # each seed equals its own serial run (seeded, one torch thread per process)
+    alone = train(replace(config, seed=1, out=str(tmp_path / "alone")))
+    strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
+    assert strip(alone["curve"]) == strip(records[1]["curve"])
+    dest = tmp_path / "shipped"
+    meta = ship(records, dest, command="ascent train ppo --seeds 0-1 --ship", selection_episodes=4)
+    assert sorted(p.name for p in dest.iterdir()) == [
+        "curves.json",
+        "metadata.json",
+        "policy.pt",
+        "training_curves.png",
+    ]
+    rec = meta["record"]
+    per_seed = rec["selection"]["per_seed_median_km"]
+    assert rec["selected_seed"] == min((v, int(k)) for k, v in per_seed.items())[1]
+    assert rec["seeds"] == [0, 1] and rec["reward_revision"] == 2
+    assert rec["command"].startswith("ascent train ppo")
+    assert {"git_commit", "package_version"} <= set(rec["provenance"])
+    assert json.loads((dest / "metadata.json").read_text()) == meta
+    # the shipped agent is an ordinary agent for the protocol, with its decision hold
+    res = evaluate(f"ppo:{dest}", Suite(episodes=2, seed=9))
+    assert len(res.episodes) == 2 and meta["decision_interval_s"] == 5.0
