@@ -5,7 +5,7 @@
 # (env_wrapper:), which experiments/train.py checks.
 #
 # The plain agent decides every 5 s (HoldActionEnv: ~72 decisions a burn instead of ~360),
-# explores with gSDE (noise consistent over a rollout) annealed from exp(-3.5) to exp(-6)
+# explores with gSDE (noise consistent over a rollout) annealed from exp(-3.5) to exp(-5)
 # over the first half of training, and is kept small-stepped (lr 1e-4, target_kl 0.02): the
 # measured route from a 10-40 km plateau to a few km (see agents/pretrained/README.md).
 # n_timesteps counts decisions.
@@ -33,7 +33,7 @@ AscentEnv-v0:
     net_arch: [64, 64]
   callback:
     - ascent_gym.agents.callbacks.ExplorationSchedule:
-        final_log_std: -6.0
+        final_log_std: -5.0
         end_fraction: 0.5
 
 # ascent-gym's residual agent (not an RL Zoo key): PPO corrects the mass-law guidance by
