@@ -42,7 +42,7 @@ AscentEnv-v0:
 # decisions, hence the shorter horizon (gamma, gae_lambda).
 ascent-gym-residual:
   n_envs: 16
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 1.5e5
   policy: MlpPolicy
   n_steps: 64
   batch_size: 256

@@ -180,3 +180,11 @@ def test_seeds_train_in_parallel_and_the_best_is_shipped(tmp_path):
     # the shipped agent is an ordinary agent for the protocol, with its decision hold
     res = evaluate(f"ppo:{dest}", Suite(episodes=2, seed=9))
     assert len(res.episodes) == 2 and meta["decision_interval_s"] == 5.0
+
+
+def test_tensorboard_without_the_package_is_a_clear_error(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "tensorboard", None)
+    with pytest.raises(ValueError, match="pip install tensorboard"):
+        train(TrainConfig(out=str(tmp_path / "tb"), tensorboard=str(tmp_path / "logs")))
