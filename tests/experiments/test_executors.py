@@ -180,3 +180,17 @@ def test_a_two_trial_sweep_reports_and_checkpoints_each_trial(ray_instance, tmp_
         agent = PPOAgent(row["checkpoint"], gym.make("AscentEnv-v0").unwrapped)
         assert agent.metadata["record"] == {}
     assert (tmp_path / "ppo-sweep" / "runs").is_dir()
+
+
+def test_cli_writes_a_failed_campaign_only_as_a_partial_file(tmp_path, capsys):
+    from ascent_gym.experiments.cli import main
+
+    args = ["evaluate", "python:faulty_policy:FailsOnOneEpisode", "--episodes", "12"]
+    args += ["--seed", "21", "--results", str(tmp_path), "--executor", "serial"]
+    assert main(args) == 1
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].endswith(".partial.json")
+    err = capsys.readouterr().err
+    assert "episode 5 (seed" in err and "sensor fault" in err
+    # the leaderboard ignores it (and says there is nothing to rank)
+    assert main(["leaderboard", "--results", str(tmp_path)]) == 1
