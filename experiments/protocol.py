@@ -400,6 +400,16 @@ class EvaluationError(RuntimeError):
         )
 
 
+def _workers_used(executor: str, requested: int) -> int:
+    if executor == "serial":
+        return 1
+    if executor == "ray":  # the cluster's CPUs, whoever started it
+        import ray
+
+        return int(ray.cluster_resources().get("CPU", requested))
+    return requested
+
+
 def _chunk_size(episodes: int, batched: bool, workers: int) -> int:
     if batched:  # the vector env is fast on one core: split only campaigns of many waves
         return min(MAX_BATCH, max(256, -(-episodes // workers)))
@@ -467,6 +477,8 @@ def evaluate(
         progress=tick,
     )
     wall = time.perf_counter() - started
+    if executor == "local" and len(chunks) == 1:
+        executor = "serial"  # what map_chunks did: one chunk runs here, no pool
     flown = _Flown()
     for chunk, outcome in zip(chunks, outcomes, strict=True):
         if isinstance(outcome, _Flown):
@@ -483,7 +495,7 @@ def evaluate(
     label = spec if isinstance(spec, str) else getattr(spec, "__name__", repr(spec))
     timing = {
         "executor": executor,
-        "workers": n_workers if executor != "serial" else 1,
+        "workers": _workers_used(executor, n_workers),
         "chunks": len(chunks),
         "wall_s": wall,
         "episodes_per_s": suite.episodes / wall if wall > 0 else math.inf,
