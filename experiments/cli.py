@@ -317,7 +317,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     for record in records:
         print(
             f"trained {config.agent} seed {record['config']['seed']}: {record['timesteps']} "
-            f"steps in {record['wall_s']:.0f} s ({record['env_steps_per_s']:.0f} steps/s); "
+            f"steps in {record['wall_s']:.0f} s ({record['decisions_per_s']:.0f} decisions/s); "
             f"best selection-suite median insertion error "
             f"{record['best_insertion_error_median_km']:.4f} km; agent in "
             f"{record['config']['out']}/best"

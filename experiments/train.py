@@ -209,6 +209,7 @@ def train(
             ) from None
     out = Path(config.out)
     state = _check_resumable(out, config) if resume else None
+    started_provenance = provenance()  # the code this run starts with (HEAD may move later)
     torch.set_num_threads(1)
     hp = hyperparameters(config.agent, config.overrides)
     n_envs = config.n_envs or int(hp["n_envs"])
@@ -404,10 +405,10 @@ def train(
         "hyperparameters": hyperparameters(config.agent, config.overrides),
         "timesteps": model.num_timesteps,
         "wall_s": time.perf_counter() - started,
-        "env_steps_per_s": model.num_timesteps / (time.perf_counter() - started),
+        "decisions_per_s": model.num_timesteps / (time.perf_counter() - started),
         "best_insertion_error_median_km": best["median_km"],
         "curve": curve,
-        "provenance": provenance(),
+        "provenance": started_provenance,
     }
     write_json_atomic(out / "run.json", record)
     return record
@@ -503,7 +504,7 @@ def ship(
         "selected_checkpoint_timesteps": metadata["record"].get("timesteps"),
         "wall_s_selected_seed": chosen["wall_s"],
         "wall_s_all_seeds": sum(r["wall_s"] for r in records),
-        "env_steps_per_s": chosen["env_steps_per_s"],
+        "decisions_per_s": chosen["decisions_per_s"],
         "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch 1 thread",
         "selection": {
             "suite": suite.to_json(),
@@ -513,6 +514,7 @@ def ship(
             "mass_law_median_km": reference["insertion_error_km"]["median"],
             "per_seed_median_km": {str(r["config"]["seed"]): m for m, r, _, _ in scored},
         },
+        "training_provenance": chosen.get("provenance"),
         "provenance": provenance(),
     }
     dest = Path(destination)
