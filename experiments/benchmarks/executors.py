@@ -4,7 +4,9 @@ Flies ``--episodes`` (default 2000) dispersed mass-law episodes of the default s
 the ``serial``, ``local`` and ``ray`` executors (chunks of ``--chunk`` episodes), writes the
 three results files to ``--out`` and checks they are identical but for their ``timing`` and
 ``provenance`` blocks; prints wall time, episodes/s and each executor's per-task overhead
-(the time to run ``--tasks`` empty tasks, per task). Needs the ``ray`` extra for the Ray row.
+(the time to run ``--tasks`` empty tasks, per task). Each executor runs the campaign twice:
+the first (cold: worker start-up, imports) is reported apart, the second is the figure. Needs
+the ``ray`` extra for the Ray row.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.executors [--episodes N] [--workers W]``.
 """
@@ -16,6 +18,7 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 from ascent_gym.experiments.executors import chunked, ensure_ray, map_chunks
 from ascent_gym.experiments.protocol import Suite, evaluate
@@ -64,9 +67,14 @@ def main() -> None:
             except ValueError as err:
                 print(f"ray: skipped ({err})")
                 continue
-        results = evaluate(
-            "mass-law", suite, executor=executor, workers=args.workers, chunk_size=args.chunk
-        )
+
+        def run(executor: str = executor) -> Any:
+            return evaluate(
+                "mass-law", suite, executor=executor, workers=args.workers, chunk_size=args.chunk
+            )
+
+        cold = run().timing["wall_s"]  # first run: worker start-up, imports, plan cache
+        results = run()
         files[executor] = write_results(results, out / f"mass-law__{executor}.json")
         overhead = (
             task_overhead_ms(executor, args.tasks, args.workers) if executor != "serial" else 0.0
@@ -74,7 +82,8 @@ def main() -> None:
         t = results.timing
         print(
             f"{executor:>6}: {t['wall_s']:7.2f} s, {t['episodes_per_s']:7.1f} episodes/s, "
-            f"{t['chunks']} chunks; per-task overhead {overhead:.2f} ms"
+            f"{t['chunks']} chunks (first run, cold: {cold:.2f} s); "
+            f"per-task overhead {overhead:.2f} ms"
         )
     contents = {k: _content(p) for k, p in files.items()}
     first = next(iter(contents.values()))
