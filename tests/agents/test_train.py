@@ -25,6 +25,7 @@ def _run(tmp_path, name, agent="ppo", **kwargs):
         eval_every=kwargs.pop("eval_every", 128),
         eval_episodes=3,
         out=str(tmp_path / name),
+        overrides=kwargs.pop("overrides", {"batch_size": 256}),  # a divisor of 4 x 128
         **kwargs,
     )
     return train(config)

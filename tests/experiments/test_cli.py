@@ -28,7 +28,10 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
     assert "end of burn: cutoff" in out
     assert "periapsis 200.0000 km, apoapsis 200.0000 km" in out
     assert "10 dispersed episodes" in out and "| rank |" in out
-    assert len(list(tmp_path.glob("*.json"))) == 3
+    # the baselines and the two shipped agents (trained on this, the default, scenario)
+    names = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.json"))
+    assert names == ["mass-law", "open-loop", "optimal", "ppo", "ppo-residual"]
+    assert "Training budget: `ppo`" in out
 
 
 def test_demo_from_an_exported_file(tmp_path, capsys):
