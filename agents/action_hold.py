@@ -10,10 +10,16 @@ Deciding every ``k`` intervals (frame skip, as in the Atari benchmarks) divides 
 :class:`ascent_gym.agents.ppo.PPOAgent`) implement one rule: a decision at ignition and then
 whenever the time since ignition reaches the next multiple of ``decision_interval_s``; the env
 itself still steps (and can cut off) at its own control interval.
+
+Optionally the schedule turns finer near the end (``fine_interval_s`` once the estimated time
+to go, ``(v_p - v_h) / a`` from the observation, is under ``fine_time_to_go_s``): the hold
+length is chosen at each decision from the observation it is made on, by :func:`hold_seconds`,
+in both places.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -23,36 +29,84 @@ import numpy as np
 _TIME_SLACK_S = 1e-3
 
 
+@dataclass(frozen=True)
+class HoldSchedule:
+    """When the agent decides: every ``decision_interval_s``, finer near the end if asked."""
+
+    decision_interval_s: float
+    fine_interval_s: float | None = None
+    fine_time_to_go_s: float | None = None
+
+    def __post_init__(self) -> None:
+        values = [self.decision_interval_s, self.fine_interval_s, self.fine_time_to_go_s]
+        if any(v is not None and not (isinstance(v, int | float) and v > 0) for v in values):
+            raise ValueError(f"decision schedule {self}: intervals must be positive numbers")
+        if (self.fine_interval_s is None) != (self.fine_time_to_go_s is None):
+            raise ValueError("fine_interval_s and fine_time_to_go_s go together")
+
+
+def hold_seconds(schedule: HoldSchedule, codec: Any, observation: np.ndarray) -> np.ndarray:
+    """Hold length of a decision made on ``observation`` (rows), per the schedule."""
+    obs = np.atleast_2d(observation)
+    coarse = np.full(obs.shape[0], float(schedule.decision_interval_s))
+    if schedule.fine_interval_s is None:
+        return coarse
+    phys = codec.decode(obs)
+    deficit = codec.periapsis_speed_m_s - phys.horizontal_speed_m_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        time_to_go = np.where(
+            phys.thrust_acceleration_m_s2 > 0, deficit / phys.thrust_acceleration_m_s2, np.inf
+        )
+    return np.where(time_to_go < schedule.fine_time_to_go_s, schedule.fine_interval_s, coarse)
+
+
 class HoldActionEnv(gym.Wrapper):
     """One env stepped with each action held for ``decision_interval_s``; rewards summed."""
 
-    def __init__(self, env: gym.Env, decision_interval_s: float) -> None:
+    def __init__(self, env: gym.Env, decision_interval_s: float, **fine: float) -> None:
         super().__init__(env)
-        interval = env.unwrapped.config.scenario.control_interval_s
-        steps = decision_interval_s / interval
-        if not decision_interval_s > 0 or abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
-            raise ValueError(
-                f"decision_interval_s = {decision_interval_s!r} must be a positive multiple "
-                f"of the control interval ({interval} s)"
-            )
-        self.hold_steps = round(steps)
+        self.schedule = HoldSchedule(decision_interval_s, **fine)
+        self.control_interval_s = env.unwrapped.config.scenario.control_interval_s
+        for value in (self.schedule.decision_interval_s, self.schedule.fine_interval_s):
+            steps = None if value is None else value / self.control_interval_s
+            if steps is not None and (abs(steps - round(steps)) > 1e-9 or round(steps) < 1):
+                raise ValueError(
+                    f"decision interval {value!r} s must be a positive multiple "
+                    f"of the control interval ({self.control_interval_s} s)"
+                )
+        self._obs: np.ndarray | None = None
+
+    @property
+    def hold_steps(self) -> int:
+        """Env steps per coarse decision."""
+        return round(self.schedule.decision_interval_s / self.control_interval_s)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset; remember the observation the first decision is made on."""
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Up to ``hold_steps`` env steps with ``action``; the episode may end in between."""
+        """Hold ``action`` for this decision's hold length; the episode may end in between."""
+        assert self._obs is not None
+        hold = hold_seconds(self.schedule, self.env.unwrapped.codec, self._obs)[0]
         total = 0.0
-        for _ in range(self.hold_steps):
+        for _ in range(round(hold / self.control_interval_s)):
             obs, reward, terminated, truncated, info = self.env.step(action)
             total += float(reward)
             if terminated or truncated:
                 break
+        self._obs = obs
         return obs, total, terminated, truncated, info
 
 
 class DecisionClock:
     """Per-row decision instants for a batch of episodes (see the module docstring)."""
 
-    def __init__(self, decision_interval_s: float) -> None:
-        self.interval = float(decision_interval_s)
+    def __init__(self, schedule: HoldSchedule, codec: Any) -> None:
+        self.schedule = schedule
+        self.codec = codec
         self._next: np.ndarray | None = None
         self._last_t: np.ndarray | None = None
 
@@ -60,17 +114,18 @@ class DecisionClock:
         """Forget every row."""
         self._next = self._last_t = None
 
-    def due(self, time_since_ignition_s: np.ndarray) -> np.ndarray:
-        """Which rows decide now (and advance their next decision instant)."""
-        t = np.asarray(time_since_ignition_s, dtype=float)
+    def due(self, observation: np.ndarray) -> np.ndarray:
+        """Which rows decide on ``observation`` now (and when each decides next)."""
+        obs = np.atleast_2d(observation)
+        t = self.codec.decode(obs).time_since_ignition_s
         if self._next is None or self._next.shape != t.shape or self._last_t is None:
             self._next = np.zeros_like(t)
             self._last_t = np.full_like(t, np.inf)
         restarted = t < self._last_t - _TIME_SLACK_S  # a new episode in this row
         self._next = np.where(restarted, 0.0, self._next)
         due = t >= self._next - _TIME_SLACK_S
-        self._next = np.where(
-            due, (np.floor((t + _TIME_SLACK_S) / self.interval) + 1.0) * self.interval, self._next
-        )
+        # the next instant on the decision grid: a multiple of the hold after this decision
+        hold = hold_seconds(self.schedule, self.codec, obs)
+        self._next = np.where(due, self._next + hold, self._next)
         self._last_t = t
         return due

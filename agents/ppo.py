@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from ascent_gym.agents.action_hold import DecisionClock
+from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.residual import residual_action
 from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
 
@@ -39,6 +39,7 @@ def export_agent(
     residual_window_s: float | None = None,
     decision_interval_s: float | None = None,
     record: dict[str, Any] | None = None,
+    fine_decisions: dict[str, float] | None = None,
 ) -> Path:
     """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically)."""
     policy = model.policy
@@ -60,6 +61,7 @@ def export_agent(
         "residual_scale": residual_scale,
         "residual_window_s": residual_window_s,
         "decision_interval_s": decision_interval_s,
+        "fine_decisions": fine_decisions,
         "record": record or {},
     }
     folder = Path(folder)
@@ -139,11 +141,16 @@ class PPOAgent:
             self.window_s = math.inf if window is None else float(window)
             self.base = MassLawGuidance(env, batched=True)
         interval = metadata.get("decision_interval_s")
-        if interval is not None and not (
-            isinstance(interval, int | float) and math.isfinite(interval) and interval > 0
-        ):
-            raise ValueError(f"{folder}: decision_interval_s must be a positive number")
-        self.clock = DecisionClock(interval) if interval is not None else None
+        try:
+            self.clock = (
+                DecisionClock(
+                    HoldSchedule(interval, **(metadata.get("fine_decisions") or {})), env.codec
+                )
+                if interval is not None
+                else None
+            )
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{folder}: bad decision schedule ({err})") from None
         self._held: np.ndarray | None = None
         self.codec = env.codec
         self.metadata = metadata
@@ -163,7 +170,7 @@ class PPOAgent:
             action = self.policy._predict(torch.as_tensor(normed), deterministic=True).numpy()
         action = np.clip(action, -1.0, 1.0)
         if self.clock is not None:  # hold the last decision between decision instants
-            due = self.clock.due(self.codec.decode(obs).time_since_ignition_s)
+            due = self.clock.due(obs)
             if self._held is None or self._held.shape != action.shape:
                 self._held = action
             self._held = np.where(due[:, None], action, self._held)

@@ -128,13 +128,16 @@ def build_callbacks(entries: Any) -> list[Any]:
     return built
 
 
-def hold_interval(entries: Any) -> float | None:
-    """The RL-Zoo ``env_wrapper:`` entry's decision interval (``HoldActionEnv`` only), if any.
+def hold_schedule(entries: Any) -> dict[str, float] | None:
+    """The RL-Zoo ``env_wrapper:`` entry's decision schedule (``HoldActionEnv`` only), if any.
+
+    Returns the wrapper's keyword arguments (``decision_interval_s`` and optionally
+    ``fine_interval_s``, ``fine_time_to_go_s``).
 
     Raises
     ------
     ValueError
-        For any other wrapper: a hyperparameter file names no other code.
+        For any other wrapper or argument: a hyperparameter file names no other code.
     """
     if entries is None:
         return None
@@ -143,9 +146,14 @@ def hold_interval(entries: Any) -> float | None:
     if len(entries) != 1 or not isinstance(entries[0], dict) or len(entries[0]) != 1:
         raise ValueError(f"env_wrapper {entries!r}: expected one {{{HOLD_WRAPPER}: {{...}}}}")
     path, kwargs = next(iter(entries[0].items()))
-    if path != HOLD_WRAPPER or set(kwargs or {}) != {"decision_interval_s"}:
-        raise ValueError(f"env_wrapper {path!r}: only {HOLD_WRAPPER}(decision_interval_s=...)")
-    return float(kwargs["decision_interval_s"])
+    allowed = {"decision_interval_s", "fine_interval_s", "fine_time_to_go_s"}
+    kwargs = dict(kwargs or {})
+    if path != HOLD_WRAPPER or "decision_interval_s" not in kwargs or set(kwargs) - allowed:
+        raise ValueError(
+            f"env_wrapper {path!r}: only {HOLD_WRAPPER}(decision_interval_s=..., "
+            "[fine_interval_s=..., fine_time_to_go_s=...])"
+        )
+    return {k: float(v) for k, v in kwargs.items()}
 
 
 def _check_resumable(out: Path, config: TrainConfig) -> dict[str, Any]:
@@ -219,7 +227,13 @@ def train(
     normalize = bool(hp.pop("normalize", True))
     callbacks = build_callbacks(hp.pop("callback", None))
     window = hp.pop("residual_window_s", None)
-    decision = hold_interval(hp.pop("env_wrapper", None))
+    schedule = hold_schedule(hp.pop("env_wrapper", None))
+    decision = None if schedule is None else schedule["decision_interval_s"]
+    fine = (
+        None
+        if schedule is None
+        else {k: v for k, v in schedule.items() if k != "decision_interval_s"}
+    )
     if decision is not None and residual is not None:
         raise ValueError("decision_interval_s is for the plain agent, not the residual one")
     if residual is not None and window is None:
@@ -233,7 +247,7 @@ def train(
         from ascent_gym.agents.action_hold import HoldActionEnv
 
         def make_held() -> Any:
-            return HoldActionEnv(gym.make("AscentEnv-v0", scenario=config.scenario), decision)
+            return HoldActionEnv(gym.make("AscentEnv-v0", scenario=config.scenario), **schedule)
 
         sb3_env: Any = DummyVecEnv([make_held] * n_envs)
     elif residual is None:
@@ -317,6 +331,7 @@ def train(
             residual_scale=residual,
             residual_window_s=window,
             decision_interval_s=decision,
+            fine_decisions=fine or None,
             record=record,
         )
 

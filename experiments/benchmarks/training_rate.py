@@ -27,7 +27,7 @@ import gymnasium as gym
 import torch
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-from ascent_gym.experiments.train import hold_interval, hyperparameters
+from ascent_gym.experiments.train import hold_schedule, hyperparameters
 
 
 class _StepCounter(gym.Wrapper):
@@ -90,11 +90,12 @@ def main() -> None:
 
     hp = hyperparameters("ppo")
     n = int(hp["n_envs"])
-    hold = hold_interval(hp["env_wrapper"])
+    schedule = hold_schedule(hp["env_wrapper"])
+    hold = schedule["decision_interval_s"]
     res = hyperparameters("ppo-residual")
 
     def held() -> gym.Env:
-        return HoldActionEnv(_StepCounter(gym.make("AscentEnv-v0")), hold)
+        return HoldActionEnv(_StepCounter(gym.make("AscentEnv-v0")), **schedule)
 
     def native() -> Any:
         class Counted(AscentSB3VecEnv):

@@ -10,7 +10,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 import ascent_gym.envs  # noqa: F401
-from ascent_gym.agents.action_hold import HoldActionEnv
+from ascent_gym.agents.action_hold import DecisionClock, HoldActionEnv, HoldSchedule, hold_seconds
 from ascent_gym.agents.ppo import PPOAgent, export_agent
 from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
@@ -231,3 +231,48 @@ def test_held_decisions_agree_between_training_wrapper_and_evaluation(trained, t
     assert actions[2] != actions[3] != actions[6]
     with pytest.raises(ValueError, match="multiple of the control interval"):
         HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=2.5)
+
+
+def test_a_finer_end_schedule_agrees_between_wrapper_and_evaluation(trained, tmp_path):
+    """5 s decisions, 1 s once the estimated time to go is under 15 s: same in both places."""
+    model, norm, _ = trained
+    fine = {"fine_interval_s": 1.0, "fine_time_to_go_s": 15.0}
+    export_agent(
+        model,
+        tmp_path,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        residual_scale=None,
+        decision_interval_s=5.0,
+        fine_decisions=fine,
+    )
+    suite = Suite(episodes=1, seed=8)
+    evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial").episodes[0]
+    agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
+    env = HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=5.0, **fine)
+    obs, _ = env.reset(seed=suite.episode_seed(0))
+    while True:
+        normed = np.clip((obs - agent.mean) / agent.std, -10, 10)
+        a, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
+        obs, _, terminated, truncated, info = env.step(np.clip(a[0], -1, 1))
+        if terminated or truncated:
+            break
+    assert info["insertion_error_km"] == pytest.approx(evaluated["insertion_error_km"], rel=1e-9)
+    # the schedule itself: time to go = (v_p - v_h) / a from the observation
+    codec = env.unwrapped.codec
+    vp, m = codec.periapsis_speed_m_s, codec.dry_mass_kg + 0.5 * codec.propellant_mass_kg
+    a = codec.nominal_thrust_n / m
+
+    def obs_at(t, time_to_go):
+        return codec.encode(codec.periapsis_radius_m, 0.0, vp - a * time_to_go, m, a, 0.0, t)
+
+    schedule = HoldSchedule(5.0, **fine)
+    assert hold_seconds(schedule, codec, obs_at(100.0, 40.0))[0] == 5.0
+    assert hold_seconds(schedule, codec, obs_at(100.0, 14.0))[0] == 1.0
+    clock = DecisionClock(schedule, codec)
+    times = np.arange(0.0, 40.0)  # time to go 36 s at t = 0, falling 1 s per s
+    due = [t for t in times if clock.due(obs_at(t, 36.0 - t)[None])[0]]
+    assert due == [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 26.0, 27.0, 28.0, *range(29, 40)]
+    with pytest.raises(ValueError, match="go together"):
+        HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=5.0, fine_interval_s=1.0)

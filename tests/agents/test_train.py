@@ -8,7 +8,7 @@ from ascent_gym.experiments.protocol import Suite, evaluate
 from ascent_gym.experiments.train import (
     TrainConfig,
     build_callbacks,
-    hold_interval,
+    hold_schedule,
     hyperparameters,
     ship,
     train,
@@ -132,15 +132,15 @@ def test_env_wrapper_entries_name_only_the_decision_hold():
     assert hyperparameters("ppo")["env_wrapper"] == [
         {"ascent_gym.agents.action_hold.HoldActionEnv": {"decision_interval_s": 5.0}}
     ]
-    assert hold_interval(hyperparameters("ppo")["env_wrapper"]) == 5.0
-    assert hold_interval(None) is None
+    assert hold_schedule(hyperparameters("ppo")["env_wrapper"]) == {"decision_interval_s": 5.0}
+    assert hold_schedule(None) is None
     for bad in (
         [{"gymnasium.wrappers.RecordVideo": {"video_folder": "/tmp"}}],
         [{"ascent_gym.agents.action_hold.HoldActionEnv": {"evil": 1}}],
         ["ascent_gym.agents.action_hold.HoldActionEnv"],
     ):
         with pytest.raises(ValueError, match="env_wrapper"):
-            hold_interval(bad)
+            hold_schedule(bad)
 
 
 def test_seeds_train_in_parallel_and_the_best_is_shipped(tmp_path):
