@@ -135,3 +135,37 @@ def test_target_rejects_bad_input(capsys):
     assert main(["target", "loi", "--monte-carlo", "0"]) == 1
     assert "--monte-carlo" in capsys.readouterr().err
     assert main(["target", "nope"]) == 1
+
+
+def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
+    args = ["leaderboard", "--run", "--episodes", "4", "--results", str(tmp_path)]
+    assert main([*args, "--executor", "serial"]) == 0
+    out = capsys.readouterr().out
+    assert "5 results files written" in out
+    rows = {line.split("|")[2].strip() for line in out.splitlines() if line.startswith("|    ")}
+    assert rows == {"mass-law", "open-loop", "optimal", "ppo", "ppo-residual"}
+    assert "vs mass-law" in out
+    # agents fly only the scenario they were trained on
+    other = tmp_path / "sivb"
+    assert (
+        main(
+            [
+                "leaderboard",
+                "--run",
+                "--episodes",
+                "2",
+                "--scenario",
+                "sivb-parking185",
+                "--results",
+                str(other),
+                "--executor",
+                "serial",
+            ]
+        )
+        == 0
+    )
+    assert sorted(p.name.split("__")[0] for p in other.glob("*.json")) == [
+        "mass-law",
+        "open-loop",
+        "optimal",
+    ]
