@@ -167,18 +167,24 @@ def _results_path(folder: str, spec: str, suite: Any) -> str:
     return str(results_path(folder, spec, suite))
 
 
-def _progress(done: int, total: int) -> None:
-    """A one-line progress bar on stderr (only on a terminal)."""
-    if sys.stderr.isatty():
-        width = 30
-        filled = width * done // total
-        end = "\n" if done == total else ""
-        print(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} episodes",
-            end=end,
-            file=sys.stderr,
-            flush=True,
-        )
+def _progress_bar(unit: str) -> Any:
+    """A ``progress(done, total)`` drawing a one-line bar of ``unit`` on stderr (terminal only)."""
+
+    def progress(done: int, total: int) -> None:
+        if sys.stderr.isatty():
+            width = 30
+            filled = width * min(done, total) // total
+            print(
+                f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {unit}",
+                end="\n" if done >= total else "",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    return progress
+
+
+_progress = _progress_bar("episodes")
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -309,7 +315,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         tensorboard=args.tensorboard,
     )
     if args.seeds is None:
-        records = [train(config, resume=args.resume, progress=_train_progress)]
+        records = [train(config, resume=args.resume, progress=_progress_bar("steps"))]
     else:
         records = train_seeds(
             config, parse_seeds(args.seeds), resume=args.resume, **_executor_options(args)
@@ -331,19 +337,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
             f"{sel['insertion_error_median_km']:.4f} km (mass-law {sel['mass_law_median_km']:.4f})"
         )
     return 0
-
-
-def _train_progress(done: int, total: int) -> None:
-    """A one-line progress bar of training steps on stderr (only on a terminal)."""
-    if sys.stderr.isatty():
-        width = 30
-        filled = width * done // total
-        print(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} steps",
-            end="\n" if done >= total else "",
-            file=sys.stderr,
-            flush=True,
-        )
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
