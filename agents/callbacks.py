@@ -6,8 +6,6 @@ itself; ``experiments/train.py`` does the same, but only for classes of this mod
 
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -55,10 +53,6 @@ class ExplorationSchedule(BaseCallback):
         value = self.initial_log_std + (self.final_log_std - self.initial_log_std) * done
         with torch.no_grad():
             self.model.policy.log_std.fill_(value)
-
-    def state(self) -> dict[str, Any]:
-        """What a resumed run needs to continue the schedule."""
-        return {"initial_log_std": self.initial_log_std, "final_log_std": self.final_log_std}
 
 
 class ZeroInitialAction(BaseCallback):

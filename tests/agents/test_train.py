@@ -189,3 +189,17 @@ def test_tensorboard_without_the_package_is_a_clear_error(tmp_path, monkeypatch)
     monkeypatch.setitem(sys.modules, "tensorboard", None)
     with pytest.raises(ValueError, match="pip install tensorboard"):
         train(TrainConfig(out=str(tmp_path / "tb"), tensorboard=str(tmp_path / "logs")))
+
+
+def test_frozen_normalisation_keeps_the_statistics_it_froze(tmp_path):
+    freeze = [{"ascent_gym.agents.callbacks.FreezeNormalization": {"at_fraction": 0.0}}]
+
+    def stats(name, steps, callback):
+        overrides = {**SMALL, "callback": callback} if callback else SMALL
+        _run(tmp_path, name, timesteps=steps, eval_every=steps, overrides=overrides)
+        return json.loads((tmp_path / name / "last" / "metadata.json").read_text())["normalization"]
+
+    # frozen from the first rollout (only the reset before training moved them): more training
+    # leaves them as they were; without the callback they keep moving
+    assert stats("f1", 128, freeze) == stats("f2", 256, freeze)
+    assert stats("m1", 128, None) != stats("m2", 256, None)
