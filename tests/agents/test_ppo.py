@@ -30,6 +30,19 @@ def _vec(n=8, **kw):
     )
 
 
+def _export(model, norm, folder, residual_scale=None, **settings):
+    """Export the fixture's model with its normalisation statistics (and any agent settings)."""
+    return export_agent(
+        model,
+        folder,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        residual_scale=residual_scale,
+        **settings,
+    )
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     sb = AscentSB3VecEnv(_vec())
@@ -45,15 +58,7 @@ def trained(tmp_path_factory):
     )
     model.learn(256)
     folder = tmp_path_factory.mktemp("agent")
-    export_agent(
-        model,
-        folder,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=None,
-        record={"timesteps": 256},
-    )
+    _export(model, norm, folder, record={"timesteps": 256})
     return model, norm, folder
 
 
@@ -87,15 +92,7 @@ def test_exported_agent_acts_like_the_sb3_model(trained):
 
 def test_residual_agent_acts_only_in_its_window_on_top_of_the_mass_law(trained, tmp_path):
     model, norm, _ = trained
-    export_agent(
-        model,
-        tmp_path,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=0.02,
-        residual_window_s=20.0,
-    )
+    _export(model, norm, tmp_path, residual_scale=0.02, residual_window_s=20.0)
     env = gym.make("AscentEnv-v0", control_interval_s=5.0)
     agent, plain = PPOAgent(tmp_path, env.unwrapped), MassLawGuidance(env.unwrapped)
     obs, _ = env.reset(seed=0)
@@ -190,15 +187,7 @@ def test_ppo_spec_in_the_protocol(trained):
 
 def test_held_decisions_agree_between_training_wrapper_and_evaluation(trained, tmp_path):
     model, norm, _ = trained
-    export_agent(
-        model,
-        tmp_path,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=None,
-        decision_interval_s=3.0,
-    )
+    _export(model, norm, tmp_path, decision_interval_s=3.0)
     suite = Suite(episodes=2, seed=8)
     evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial")  # batched, vector env
     agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
@@ -237,16 +226,7 @@ def test_a_finer_end_schedule_agrees_between_wrapper_and_evaluation(trained, tmp
     """5 s decisions, 1 s once the estimated time to go is under 15 s: same in both places."""
     model, norm, _ = trained
     fine = {"fine_interval_s": 1.0, "fine_time_to_go_s": 15.0}
-    export_agent(
-        model,
-        tmp_path,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=None,
-        decision_interval_s=5.0,
-        fine_decisions=fine,
-    )
+    _export(model, norm, tmp_path, decision_interval_s=5.0, fine_decisions=fine)
     suite = Suite(episodes=1, seed=8)
     evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial").episodes[0]
     agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
