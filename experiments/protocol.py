@@ -466,10 +466,13 @@ def evaluate(
         if progress is not None:
             progress(done[0], suite.episodes)
 
+    # only a spec that leaves this process needs to carry its agent's bytes (map_chunks runs a
+    # lone local chunk here)
+    travels = executor == "ray" or (executor == "local" and len(chunks) > 1)
     started = time.perf_counter()
     outcomes = map_chunks(
         fly_chunk,
-        (portable(spec), suite, batched),
+        (portable(spec) if travels else spec, suite, batched),
         chunks,
         executor=executor,
         address=address,
