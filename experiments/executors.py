@@ -10,7 +10,10 @@ arguments plain data (policy specs, never live torch objects).
   dependency).
 * ``"ray"``: one Ray task per chunk. ``address`` joins a running cluster (``"auto"``,
   ``"ray://host:10001"``); without it a local instance is started. An instance already started
-  in this process is used as it is, never re-initialised. Needs the ``ray`` extra.
+  in this process is used as it is, never re-initialised. Needs the ``ray`` extra. Ray's token
+  authentication is left as Ray sets it (on by default in current Ray): a local instance
+  generates its token in ``~/.ray/auth_token``; to join a cluster that uses one, copy the head
+  node's token (``ray get-auth-token``) there or point ``RAY_AUTH_TOKEN_PATH`` at it.
 
 Outcomes come back in chunk order whatever the completion order, so every executor gives the
 same results. A chunk whose function raises is returned as a :class:`ChunkFailure` (exception
@@ -78,7 +81,6 @@ def ensure_ray(address: str | None, workers: int | None) -> Any:
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
         if address is None and workers is not None:
             kwargs["num_cpus"] = workers
-        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
         ray.init(address=address, **kwargs)
     return ray
 

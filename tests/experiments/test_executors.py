@@ -100,7 +100,6 @@ def _square_unless_seven(chunk):
 @pytest.fixture(scope="session")
 def ray_instance():
     ray = pytest.importorskip("ray")
-    os.environ["RAY_AUTH_MODE"] = "disabled"
     ray.init(
         num_cpus=2,
         include_dashboard=False,
