@@ -11,6 +11,7 @@ from ascent_gym.envs.scenarios import Scenario
 from ascent_gym.experiments.loi import (
     REPORT_CIRCULAR_SPEED_KM_S,
     REPORT_PERIAPSIS_SPEED_KM_S,
+    REPORT_T0_SHIFT_BOUND_S,
     TABLE_I,
 )
 from ascent_gym.experiments.tables import format_table
@@ -40,6 +41,7 @@ def loi_table_text(rows: list[dict[str, Any]]) -> str:
                 both(f"{row['iterations']}", rep and f"{rep.iterations}"),
                 f"{row['function_evaluations']}",
                 f"{row['t0_shift_s']:+.3f}",
+                f"{row['t0_from_midpoint_s']:+.3f}" if "t0_from_midpoint_s" in row else "-",
                 f"{row['periapsis_speed_km_s']:.4f}",
                 f"{row['mass_flow_kg_s']:.4f}",
                 f"{row['gravity_loss_m_s']:.3f}" if "gravity_loss_m_s" in row else "-",
@@ -63,6 +65,7 @@ def loi_table_text(rows: list[dict[str, Any]]) -> str:
                 "iterations",
                 "integrations",
                 "t0 shift [s]",
+                "from T/2 guess [s]",
                 "v_p [km/s]",
                 "mdot [kg/s]",
                 "gravity loss [m/s]",
@@ -80,7 +83,32 @@ def loi_table_text(rows: list[dict[str, Any]]) -> str:
         f"Report: speed at periapsis {REPORT_PERIAPSIS_SPEED_KM_S} km/s, circular speed "
         f"{REPORT_CIRCULAR_SPEED_KM_S} km/s.",
     ]
+    lines += _t0_note(rows)
     return "\n".join(lines)
+
+
+def _t0_note(rows: list[dict[str, Any]]) -> list[str]:
+    """Why the ignition time moves as it does (the report's "never more than 0.4 s")."""
+    table = [r for r in rows if float(r["burn_duration_s"]) in {t.burn_duration_s for t in TABLE_I}]
+    if not table or "t0_from_midpoint_s" not in table[0]:
+        return []
+    guess = str(table[0].get("ignition_guess", "impulse_centroid"))
+    worst = max(abs(float(r["t0_shift_s"])) for r in table)
+    mid = ", ".join(f"{float(r['t0_from_midpoint_s']):+.2f}" for r in table)
+    inside = "inside" if worst <= REPORT_T0_SHIFT_BOUND_S else "OUTSIDE"
+    first = table[0]
+    # the centroid fraction f, from the distance of that guess to the crossing: t_c - f T
+    f = (float(first["t0_from_impulse_centroid_s"]) - float(first["t0_from_crossing_s"])) / float(
+        first["burn_duration_s"]
+    )
+    return [
+        f"t0 shift: from the {guess!r} guess; largest on the Table I rows {worst:.3f} s, "
+        f"{inside} the report's {REPORT_T0_SHIFT_BOUND_S} s. The guess puts the burn's "
+        f"acceleration-weighted mean time (the delta-v centroid, {f:.4f} of the burn at this "
+        "mass ratio) on the r = RCA crossing; centring the burn's duration there instead "
+        f"(t_c - T/2) leaves the minimum {f - 0.5:.4f} T away: {mid} s on these rows, the "
+        "figures that exceeded 0.4 s before (see ascent_gym.experiments.loi).",
+    ]
 
 
 def plan_text(scenario: Scenario, plan: IgnitionPlan) -> str:

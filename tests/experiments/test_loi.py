@@ -19,20 +19,24 @@ Two printed values are read as misprints: the table's "88.76" deg against the te
 "2428.83" against the 2428.88 km constraint, met on every other row (we meet 2428.88 within
 0.01 km at 60 s as well).
 
-Measured here (``pytest -s`` prints them) at commit 41b0ca8 (MINMAX with Broyden updates); the
-plain scheme of 667549c gave the same digits to the bands asserted, except where noted:
+Measured here (``pytest -s`` prints them), MINMAX with Broyden updates, each row's ignition
+guess centring its delta-v on the r = RCA crossing (``ignition_guess="impulse_centroid"``, see
+``experiments/loi.py``); t0 shift from that guess and from the burn-midpoint guess:
 
-=========  ==================  ============  ==============  =========  ===========
-burn (s)   pitch (deg)         e             iterations/fev  t0 shift   RCA (km)
-=========  ==================  ============  ==============  =========  ===========
-5          -178.5002           0.000601      5 / 25          -0.11 s    2428.87988
-20         -178.6713           0.000607      5 / 25          -0.45 s    2428.87987
-60         -179.1280           0.000656      8 / 28          -1.33 s    2428.87982
-900        +172.67             0.01410       9 / 36          -5.39 s    2428.88096
-=========  ==================  ============  ==============  =========  ===========
+=========  ==================  ============  ==============  =========  ==========  ===========
+burn (s)   pitch (deg)         e             iterations/fev  t0 shift   from T/2    RCA (km)
+=========  ==================  ============  ==============  =========  ==========  ===========
+5          -178.5002           0.000601      5 / 25          -0.004 s   -0.114 s    2428.87988
+20         -178.6713           0.000607      5 / 25          -0.004 s   -0.446 s    2428.87987
+60         -179.1276           0.000656      6 / 33          +0.004 s   -1.323 s    2428.88
+900        +170.64             0.01204       29 / 104        -17.76 s   -37.67 s    2428.878
+=========  ==================  ============  ==============  =========  ==========  ===========
 
-(667549c: 3/28, 4/35, 5/42 and 5/42 iterations/integrations; the 900 s row stopped early at
-e = 0.01467, pitch +173.01 deg, t0 +0.02 s.)
+With the midpoint guess t0 - T/2 (the guess before this change, still ``loi_problem``'s
+default) the rows were the same to 4e-7 in e and 5e-4 deg, in 5 / 5 / 8 iterations (25 / 25 / 28
+integrations), and t0 moved -0.11 / -0.45 / -1.33 s: the distance from that guess to the
+minimum, 0.0221 T (an independent minimum: -0.101 / -0.432 / -1.316 s), which the report's
+"never more than 0.4 s" rules out as its guess for the 20 and 60 s rows.
 
 The 5 s row is the one the approach was constructed for (``envs/scenarios.py``). Against the
 report: 20 s pitch +0.43 deg and e +0.00021; 60 s pitch 1.57 deg (we are 0.87 deg short of
@@ -42,9 +46,11 @@ retrograde on the other side of 180: -179.13 vs +179.3) and e -0.00024.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
 from ascent_gym.envs import targeting as tg
@@ -119,8 +125,8 @@ def test_5s_row_reproduces_the_report(rows):
     [
         # measured: -178.6713 deg / 0.0006069 (report -179.1 / 0.0004: +0.43 deg, +0.00021)
         (20.0, -178.671, 0.0006070),
-        # measured: -179.1280 deg / 0.0006558 (report +179.3 / 0.0009: 1.57 deg across 180,
-        # -0.00024); 667549c: -179.1273 deg / 0.0006563
+        # measured: -179.1276 deg / 0.0006561 (report +179.3 / 0.0009: 1.57 deg across 180,
+        # -0.00024); from the midpoint guess -179.1280 deg / 0.0006558
         (60.0, -179.127, 0.0006560),
     ],
 )
@@ -153,12 +159,15 @@ def test_minmax_effort_and_t0_shift(rows, duration):
         f"\n{duration:.0f} s: {row['iterations']} iterations, {row['function_evaluations']} "
         f"integrations, t0 shift {row['t0_shift_s']:+.4f} s, yaw {row['yaw_deg']:.2e} deg"
     )
-    # report: 8 / 7 / 4 iterations; measured 5 / 5 / 8 (25 / 25 / 28 integrations; 667549c:
-    # 3 / 4 / 5 with 28 / 35 / 42)
+    # report: 8 / 7 / 4 iterations; measured 5 / 5 / 6 (25 / 25 / 33 integrations; from the
+    # midpoint guess 5 / 5 / 8 with 25 / 25 / 28)
     assert row["iterations"] <= 8
     assert row["function_evaluations"] <= 60
-    # report: t0 within 0.4 s of the guess; measured -0.11 / -0.45 / -1.33 s
-    assert abs(row["t0_shift_s"]) <= 2.0
+    # report: t0 within 0.4 s of the guess; measured -0.004 / -0.004 / +0.004 s from the
+    # impulse-centroid guess (from the midpoint guess: -0.11 / -0.45 / -1.33 s)
+    assert row["ignition_guess"] == "impulse_centroid"
+    assert abs(row["t0_shift_s"]) <= loi.REPORT_T0_SHIFT_BOUND_S
+    assert abs(row["t0_shift_s"]) < 0.02
     # Our approach lies in the target plane: no yaw is needed (report: .002-.003 deg).
     assert abs(row["yaw_deg"]) < 1e-6
 
@@ -240,7 +249,9 @@ def test_gravity_loss_grows_with_burn_duration(rows, exact_60):
     e_900 = rows[900.0]["eccentricity"]
     loss_900 = e_900 / E_PER_M_S - (impulsive - budget)
     print(f"900 s: e {e_900:.5f}, implied loss {loss_900:.3f} m/s, x{loss_900 / loss_60:.0f}")
-    assert 0.5 * 225 < loss_900 / loss_60 < 2.0 * 225  # measured 248 (667549c: 180)
+    # measured 210 at e 0.01204, loss 8.12 m/s (248 at e 0.0141 before the targeter's
+    # unweighted second stage; 667549c: 180)
+    assert 0.5 * 225 < loss_900 / loss_60 < 2.0 * 225
     assert e_900 > 10 * rows[60.0]["eccentricity"]
 
 
@@ -296,3 +307,167 @@ def test_minimum_eccentricity_of_the_60s_row_against_slsqp():
 def test_minimum_eccentricity_of_a_long_burn_is_the_minimum():
     minmax, true_min = _true_minimum_eccentricity(900.0)
     assert minmax == pytest.approx(true_min, rel=0.01)
+
+
+# --------------------------------------------------------------------------------------------
+# The ignition-time guess and the report's "t0 never varied by more than 0.4 s"
+# --------------------------------------------------------------------------------------------
+
+TABLE_I_DURATIONS = tuple(r.burn_duration_s for r in loi.TABLE_I)
+
+
+def _propellant_fraction(duration: float) -> float:
+    p = loi.loi_problem(duration)
+    return p.burn.mass_flow_kg_s * duration / p.coast_state[6]
+
+
+def test_impulse_centroid_fraction_is_the_acceleration_weighted_mean_time():
+    from scipy.integrate import quad
+
+    for mu in (1e-6, 5e-4, 1e-3, 0.05, _propellant_fraction(20.0), 0.9):
+        # a(s) ~ 1 / (1 - mu s) over s = t / T in [0, 1]
+        num = quad(lambda s, mu=mu: s / (1.0 - mu * s), 0.0, 1.0, epsabs=0, epsrel=1e-13)[0]
+        den = quad(lambda s, mu=mu: 1.0 / (1.0 - mu * s), 0.0, 1.0, epsabs=0, epsrel=1e-13)[0]
+        assert loi.impulse_centroid_fraction(mu) == pytest.approx(num / den, rel=1e-10)
+    assert loi.impulse_centroid_fraction(0.0) == 0.5  # an impulse: its middle
+    # the mass falls by the same ratio on every row (the engine is sized to one delta-v)
+    fractions = [loi.impulse_centroid_fraction(_propellant_fraction(d)) for d in loi.DURATIONS_S]
+    assert fractions == pytest.approx([0.52212] * 4, abs=1e-5)
+    for bad in (-0.1, 1.0, math.nan):
+        with pytest.raises(ValueError, match="propellant_fraction"):
+            loi.impulse_centroid_fraction(bad)
+
+
+def test_ignition_guess_conventions():
+    t_c = loi.crossing_time_s()
+    for d in loi.DURATIONS_S:
+        # loi_problem's default is unchanged: the burn's middle on the crossing, bit for bit
+        assert loi.loi_problem(d).ignition_guess_s == t_c - 0.5 * d
+        centroid = loi.loi_problem(d, ignition_guess="impulse_centroid").ignition_guess_s
+        assert t_c - centroid == pytest.approx(0.52212 * d, rel=1e-5)
+    with pytest.raises(ValueError, match="ignition guess 'start'"):
+        loi.loi_problem(20.0, ignition_guess="start")
+    with pytest.raises(ValueError, match="ignition guess"):
+        loi.table_row(20.0, ignition_guess="Midpoint", with_exact_budget=False)
+
+
+def _independent_minimum_t0(duration: float) -> float:
+    """t0 of the minimum-e burn, by our own flight and SLSQP: no code of the targeter.
+
+    Two-body coast (DOP853, dense output) and fixed-inertial-direction burn (DOP853), the same
+    pitch/yaw frame (report's Figure II), e from the eccentricity vector, i and RCA as equality
+    constraints. Returns t0 - (t_c - T / 2), s.
+    """
+    sc = loi._scenario()
+    mu = sc.body.mu_m3_s2
+    burn, m0 = loi.loi_problem(duration).burn, sc.vehicle.gross_mass_kg  # the engine sizing
+
+    def gravity(y: np.ndarray) -> np.ndarray:
+        return -mu * y[:3] / np.linalg.norm(y[:3]) ** 3
+
+    t_c = loi.crossing_time_s()
+    coast = solve_ivp(
+        lambda t, y: np.concatenate([y[3:], gravity(y)]),
+        (0.0, t_c + 5.0),
+        np.array(sc.initial_cartesian_state()[:6], float),
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-7,
+        dense_output=True,
+    )
+    midpoint = t_c - 0.5 * duration
+    cache: dict[tuple[float, ...], tuple[float, float, float]] = {}
+
+    def orbit(x: np.ndarray) -> tuple[float, float, float]:
+        key = tuple(x)
+        if key not in cache:
+            s = coast.sol(midpoint + x[0])
+            r, v = s[:3], s[3:]
+            v_hat = v / np.linalg.norm(v)
+            h_hat = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
+            pitch, yaw = math.pi + 1e-3 * x[1], 1e-3 * x[2]
+            u = (
+                math.cos(yaw) * (math.cos(pitch) * v_hat + math.sin(pitch) * np.cross(v_hat, h_hat))
+                + math.sin(yaw) * h_hat
+            )
+            acc = burn.thrust_n * u
+
+            def rhs(t: float, y: np.ndarray) -> np.ndarray:
+                return np.concatenate([y[3:], gravity(y) + acc / (m0 - burn.mass_flow_kg_s * t)])
+
+            y = solve_ivp(rhs, (0.0, duration), s, method="DOP853", rtol=1e-12, atol=1e-8).y[:, -1]
+            r, v = y[:3], y[3:]
+            h = np.cross(r, v)
+            e = float(np.linalg.norm(((v @ v - mu / np.linalg.norm(r)) * r - (r @ v) * v) / mu))
+            cache[key] = (e, math.acos(h[2] / np.linalg.norm(h)), float(h @ h) / mu / (1.0 + e))
+        return cache[key]
+
+    def constraints(x: np.ndarray) -> np.ndarray:
+        _, inc, rp = orbit(x)
+        return np.array([(inc - loi.INCLINATION_RAD) / math.radians(1e-3), (rp - loi.RCA_M) / 10])
+
+    out = minimize(
+        lambda x: 1e6 * orbit(x)[0] ** 2,
+        np.zeros(3),
+        method="SLSQP",
+        constraints=[{"type": "eq", "fun": constraints}],
+        options=dict(ftol=1e-12, maxiter=200),
+    )
+    assert out.success, out.message
+    assert np.all(np.abs(constraints(out.x)) < 1e-3)
+    return float(out.x[0])
+
+
+@pytest.mark.parametrize("duration", TABLE_I_DURATIONS)
+def test_t0_shift_is_the_delta_v_centroid_offset(rows, duration):
+    """The midpoint guess's 0.45 / 1.33 s are where the minimum is; the new guess is on it."""
+    row = rows[duration]
+    offset = (loi.impulse_centroid_fraction(_propellant_fraction(duration)) - 0.5) * duration
+    independent = _independent_minimum_t0(duration)  # from t_c - T/2
+    print(
+        f"\n{duration:.0f} s: minimum from the T/2 guess: 0.0221 T = {-offset:+.4f}, independent "
+        f"{independent:+.4f}, MINMAX {row['t0_from_midpoint_s']:+.4f} s; from the centroid guess "
+        f"MINMAX {row['t0_shift_s']:+.4f} s"
+    )
+    # measured independent: -0.1005 / -0.4322 / -1.3158 s (offsets 0.1106 / 0.4424 / 1.3272):
+    # the first-order argument to 0.011 s, a difference that does not grow with T
+    assert independent == pytest.approx(-offset, abs=0.015)
+    # ours agrees with it (measured within 0.014 s: the stopping rule's 1e-3 of J)
+    assert row["t0_from_midpoint_s"] == pytest.approx(independent, abs=0.02)
+    # The explained behaviour: from the midpoint guess the minimum is out of the report's 0.4 s
+    # on the 20 and 60 s rows (any burn over 0.4 / 0.0221 = 18 s) ...
+    assert (abs(independent) > loi.REPORT_T0_SHIFT_BOUND_S) == (duration >= 20.0)
+    # ... and from the impulse-centroid guess inside it, by a wide margin, on every row
+    assert abs(independent + offset) < 0.1 * loi.REPORT_T0_SHIFT_BOUND_S
+    assert abs(row["t0_shift_s"]) < 0.1 * loi.REPORT_T0_SHIFT_BOUND_S
+
+
+def test_both_guesses_reach_the_same_minimum(rows):
+    for d in TABLE_I_DURATIONS:
+        mid = loi.table_row(d, ignition_guess="midpoint", with_exact_budget=False)
+        cen = rows[d]
+        assert mid["converged"] and cen["converged"]
+        assert mid["ignition_guess"] == "midpoint"
+        # the midpoint guess moves t0 by the offset (measured -0.114 / -0.446 / -1.329 s)
+        assert mid["t0_shift_s"] == pytest.approx(mid["t0_from_midpoint_s"], abs=1e-12)
+        assert mid["t0_from_midpoint_s"] == pytest.approx(-0.0221 * d, abs=0.02)
+        # same solution to the stopping rule (measured <= 0.006 s, 3.2e-7, 4.2e-4 deg)
+        assert mid["t0_from_crossing_s"] == pytest.approx(cen["t0_from_crossing_s"], abs=0.01)
+        assert mid["eccentricity"] == pytest.approx(cen["eccentricity"], abs=1e-6)
+        assert mid["pitch_deg"] == pytest.approx(cen["pitch_deg"], abs=2e-3)
+
+
+def test_holding_t0_at_the_midpoint_guess_costs_eccentricity(rows):
+    """t0 is observable: had the report's iteration not moved it from t_c - T/2, e would show it."""
+    held = []
+    for d in TABLE_I_DURATIONS:
+        res = tg.solve(
+            replace(loi.loi_problem(d, ignition_guess="midpoint"), free=("pitch", "yaw"))
+        )
+        assert res.converged
+        held.append(res.achieved["min_eccentricity"])
+    free = [rows[d]["eccentricity"] for d in TABLE_I_DURATIONS]
+    print(f"\ne with t0 held at t_c - T/2: {held}; free: {free}")
+    # measured 0.000603 / 0.000623 / 0.000712 vs 0.000601 / 0.000607 / 0.000656
+    assert all(h > f for h, f in zip(held, free, strict=True))
+    assert held[2] - free[2] > 5e-5  # 60 s: +8.5 %
