@@ -9,7 +9,8 @@ Choices the report leaves open, made here (see also ``envs/scenarios.py``, prese
 ``loi-tmx66180``):
 
 * Approach: selenocentric hyperbola with v_inf = 834 m/s and periapsis 2428.439 km in the target
-  plane; each burn is centred on its outbound crossing of r = RCA (flight-path angle +0.827 deg).
+  plane; each burn is placed on its outbound crossing of r = RCA (flight-path angle +0.827 deg),
+  the impulsive point: its delta-v, not its duration, centred there (below).
 * Target inclination 88.7 deg (the text's constraint); the table's 88.76 reads as a misprint.
 * Pitch: from the velocity vector towards the outward in-plane normal, so +-180 deg is
   retrograde; yaw towards the orbit normal (``ascent_gym.envs.targeting``).
@@ -52,9 +53,12 @@ burn (s)     0.0221 T        MINMAX            independent minimum (own DOP853 f
 ===========  ==============  ================  ==============================================
 
 so the 0.45 and 1.33 s were the distance from that guess to the minimum, not a wandering
-iteration, and holding t0 at the midpoint guess costs eccentricity (0.000603 / 0.000623 /
-0.000712 against 0.000601 / 0.000607 / 0.000656). The reproduction therefore guesses
-``t0 = t_c - f T`` (``ignition_guess="impulse_centroid"``, the default of :func:`table_row`):
+iteration: an implementation that stays inside 0.4 s of ``t_c - T / 2`` on the 20 and 60 s rows
+either guessed otherwise or stopped short of the minimum. Holding t0 at the midpoint guess
+costs eccentricity (0.000603 / 0.000623 / 0.000712 against 0.000601 / 0.000607 / 0.000656).
+The reproduction therefore guesses
+``t0 = t_c - f T`` (``ignition_guess="impulse_centroid"``, the default of :func:`table_row`,
+:func:`exact_budget_dv_m_s` and :func:`nominal_solution`, so of ``ascent target loi``):
 t0 then moves by -0.004, -0.004 and +0.004 s, inside the report's 0.4 s on every Table I row,
 to the same minimum (e and pitch unchanged to 4e-7 and 5e-4 deg; iterations 5 / 5 / 6 instead of
 5 / 5 / 8). The independent minimum lies +0.010 / +0.010 / +0.011 s from this guess: the

@@ -108,6 +108,12 @@ def _t0_note(rows: list[dict[str, Any]]) -> list[str]:
         "mass ratio) on the r = RCA crossing; centring the burn's duration there instead "
         f"(t_c - T/2) leaves the minimum {f - 0.5:.4f} T away: {mid} s on these rows, the "
         "figures that exceeded 0.4 s before (see ascent_gym.experiments.loi).",
+    ] + [
+        f"The {float(r['burn_duration_s']):g} s row (not in Table I) moves "
+        f"{float(r['t0_shift_s']):+.2f} s: a burn this long is past the first-order "
+        "(impulse-equivalent) argument."
+        for r in rows
+        if r not in table and abs(float(r["t0_shift_s"])) > REPORT_T0_SHIFT_BOUND_S
     ]
 
 

@@ -442,10 +442,18 @@ def test_t0_shift_is_the_delta_v_centroid_offset(rows, duration):
     assert abs(row["t0_shift_s"]) < 0.1 * loi.REPORT_T0_SHIFT_BOUND_S
 
 
-def test_both_guesses_reach_the_same_minimum(rows):
+@pytest.fixture(scope="module")
+def midpoint_rows() -> dict[float, dict]:
+    """The Table I rows from the guess t_c - T/2 (the burn's middle on the crossing)."""
+    return {
+        d: loi.table_row(d, ignition_guess="midpoint", with_exact_budget=False)
+        for d in TABLE_I_DURATIONS
+    }
+
+
+def test_both_guesses_reach_the_same_minimum(rows, midpoint_rows):
     for d in TABLE_I_DURATIONS:
-        mid = loi.table_row(d, ignition_guess="midpoint", with_exact_budget=False)
-        cen = rows[d]
+        mid, cen = midpoint_rows[d], rows[d]
         assert mid["converged"] and cen["converged"]
         assert mid["ignition_guess"] == "midpoint"
         # the midpoint guess moves t0 by the offset (measured -0.114 / -0.446 / -1.329 s)
@@ -471,3 +479,18 @@ def test_holding_t0_at_the_midpoint_guess_costs_eccentricity(rows):
     # measured 0.000603 / 0.000623 / 0.000712 vs 0.000601 / 0.000607 / 0.000656
     assert all(h > f for h, f in zip(held, free, strict=True))
     assert held[2] - free[2] > 5e-5  # 60 s: +8.5 %
+
+
+def test_printout_explains_the_t0_shift(rows, midpoint_rows):
+    from ascent_gym.experiments.target_report import loi_table_text
+
+    text = loi_table_text([rows[d] for d in loi.DURATIONS_S])
+    print("\n" + text)
+    assert "from T/2 guess [s]" in text
+    assert "largest on the Table I rows 0.004 s, inside the report's 0.4 s" in text
+    assert "delta-v centroid, 0.5221 of the burn" in text and "0.0221 T away" in text
+    assert "-0.11, -0.45, -1.32 s" in text  # the midpoint distances, measured on the same minimum
+    assert "The 900 s row (not in Table I) moves -17.76 s" in text
+    # from the midpoint guess the same printout says that the report's bound is broken
+    text = loi_table_text([midpoint_rows[d] for d in TABLE_I_DURATIONS])
+    assert "from the 'midpoint' guess; largest on the Table I rows 1.329 s, OUTSIDE" in text
