@@ -32,11 +32,55 @@ def interquartile_mean(values: np.ndarray) -> float:
     return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
 
 
+def percentile(values: np.ndarray, q: float, axis: int | None = None) -> np.ndarray:
+    """``np.percentile`` (linear), right where the data hold infinities.
+
+    numpy interpolates towards an infinite neighbour with ``b - (b - a) (1 - t)`` or
+    ``a + (b - a) t``, which gives NaN (``inf - inf``, ``inf * 0``) where the answer is
+    ``+-inf`` or, at an exact rank (``t = 0``), the finite value there. An escape's infinite
+    error is a legitimate sample, so those cases are put right; finite data give numpy's
+    numbers bit for bit.
+    """
+    x = np.asarray(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = np.percentile(x, q, axis=axis)
+    if np.all(np.isfinite(x)):
+        return out
+    rows = np.sort(x.ravel() if axis is None else x, axis=-1)
+    n = rows.shape[-1]
+    pos = q / 100.0 * (n - 1)
+    lo = math.floor(pos)
+    hi = min(lo + 1, n - 1)
+    a, b = rows[..., lo], rows[..., hi]
+    if pos == lo:
+        return np.asarray(a) if axis is not None else np.float64(a)
+    fixed = np.where(a == -np.inf, -np.inf, np.where(b == np.inf, np.inf, out))
+    return fixed if axis is not None else np.float64(fixed)
+
+
 _STATISTICS: dict[str, Callable[[np.ndarray], float]] = {
     "median": lambda x: float(np.median(x)),
     "iqm": interquartile_mean,
-    "p95": lambda x: float(np.percentile(x, 95)),
+    "p95": lambda x: float(percentile(x, 95)),
     "max": lambda x: float(np.max(x)),
+}
+
+
+def _interquartile_mean_rows(x: np.ndarray) -> np.ndarray:
+    """:func:`interquartile_mean` of every row of ``x`` (same trimming)."""
+    n = x.shape[1]
+    lo, hi = math.floor(0.25 * n), math.ceil(0.75 * n)
+    rows = np.sort(x, axis=1)
+    return rows[:, lo:hi].mean(axis=1) if hi > lo else rows.mean(axis=1)
+
+
+#: The same statistics over the rows of a bootstrap sample matrix, in one numpy call each
+#: (the validator recomputes every file's summary, so this has to be fast).
+_ROW_STATISTICS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "median": lambda x: np.median(x, axis=1),
+    "iqm": _interquartile_mean_rows,
+    "p95": lambda x: percentile(x, 95, axis=1),
+    "max": lambda x: np.max(x, axis=1),
 }
 
 
@@ -55,8 +99,9 @@ def summarize(values: Sequence[float]) -> dict[str, float | list[float]]:
     out: dict[str, float | list[float]] = {}
     for name, stat in _STATISTICS.items():
         out[name] = stat(x)
-        boot = np.array([stat(row) for row in samples])
-        out[f"{name}_ci95"] = [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))]
+        with np.errstate(invalid="ignore"):  # inf - inf in an interpolation: as row by row
+            boot = _ROW_STATISTICS[name](samples)
+        out[f"{name}_ci95"] = [float(percentile(boot, 2.5)), float(percentile(boot, 97.5))]
     out["ci95"] = out["median_ci95"]
     return out
 
@@ -93,7 +138,7 @@ def paired_comparison(errors: Sequence[float], reference: Sequence[float]) -> di
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     idx = rng.integers(0, d.size, size=(BOOTSTRAP_RESAMPLES, d.size))
     medians = np.median(finite[idx], axis=1)
-    lo, hi = np.percentile(medians, [2.5, 97.5])
+    lo, hi = percentile(medians, 2.5), percentile(medians, 97.5)
     return {
         "median_difference_km": float(np.median(finite)),
         "ci95": [float(lo), float(hi)],

@@ -21,7 +21,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,14 @@ import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.envs.scenario_files import resolve_scenario
 from ascent_gym.envs.scenarios import DEFAULT_SCENARIO
 from ascent_gym.experiments.executors import ChunkFailure, check_executor, map_chunks
-from ascent_gym.experiments.metrics import success, summarize
+from ascent_gym.experiments.identity import fingerprint, to_plain
+from ascent_gym.experiments.metrics import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    SUCCESS_TOLERANCE_KM,
+    success,
+    summarize,
+)
 
 PROTOCOL_VERSION = "2"
 #: Largest batch the vector env flies at once.
@@ -86,10 +93,21 @@ class Results:
     errors: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
-        """The public results document (see the README's 'Results files')."""
+        """The public results document (schema: ``docs/results.md``).
+
+        The suite carries the ``fingerprint`` of the ``identity`` block (the resolved scenario,
+        env options and protocol settings, :func:`suite_identity`) and the ignition plan's
+        status, so files of different content are never ranked or paired together.
+        """
+        identity, plan = suite_identity(self.suite)
         doc = {
             "policy": self.policy,
-            "suite": self.suite.to_json(),
+            "suite": {
+                **self.suite.to_json(),
+                "fingerprint": fingerprint(identity),
+                "ignition_plan": plan,
+            },
+            "identity": identity,
             "summary": self.summary,
             "episodes": self.episodes,
             "timing": self.timing,
@@ -210,8 +228,58 @@ def _env_options(suite: Suite) -> dict[str, Any]:
         "scenario": suite.scenario,
         "dispersions": not suite.nominal,
         "control_interval_s": suite.control_interval_s,
-        "max_episode_steps": 100_000,
+        "max_episode_steps": MAX_EPISODE_STEPS,
     }
+
+
+#: The step limit every protocol episode runs under (a wrapper setting, not an env option).
+MAX_EPISODE_STEPS = 100_000
+#: How episode ``i`` of a suite is seeded (part of a results file's identity).
+EPISODE_SEEDING = "SeedSequence(suite seed, spawn_key=(i,)).generate_state(1)[0]"
+
+
+def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
+    """What the episodes of ``suite`` depend on, fully resolved, and the ignition plan status.
+
+    The identity has three blocks: ``scenario`` (every field of the resolved scenario,
+    recursively: a scenario file is read now, so an edited file gives another identity),
+    ``environment`` (every other field of the env's resolved
+    :class:`~ascent_gym.envs.env_config.AscentConfig`: dispersions on/off, observation noise,
+    pitch limit, altitude floor, reward weights, substeps, and any option added later) and
+    ``protocol`` (version, episodes, suite seed, nominal flag, step limit, seeding scheme,
+    success tolerance, bootstrap settings). Its fingerprint
+    (:func:`~ascent_gym.experiments.identity.fingerprint`) is what the leaderboard groups by.
+
+    The status is ``"converged"`` when the env's open-loop ignition plan converged and
+    ``"fallback"`` when the env ignites at the staging state instead (an ``IgnitionPlan``
+    without a ``converged`` attribute is one that converged).
+    """
+    from ascent_gym.envs.env_config import make_config
+    from ascent_gym.envs.ignition import plan_ignition
+
+    options = {k: v for k, v in _env_options(suite).items() if k != "max_episode_steps"}
+    config = make_config(options)
+    environment = {
+        f.name: to_plain(getattr(config, f.name)) for f in fields(config) if f.name != "scenario"
+    }
+    identity = {
+        "scenario": to_plain(config.scenario),
+        "environment": environment,
+        "protocol": {
+            "version": PROTOCOL_VERSION,
+            "env_id": "AscentEnv-v0",
+            "episodes": suite.episodes,
+            "seed": suite.seed,
+            "nominal": suite.nominal,
+            "max_episode_steps": _env_options(suite)["max_episode_steps"],
+            "episode_seeding": EPISODE_SEEDING,
+            "success_tolerance_km": SUCCESS_TOLERANCE_KM,
+            "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+            "bootstrap_seed": BOOTSTRAP_SEED,
+        },
+    }
+    plan = plan_ignition(config.scenario)
+    return identity, "converged" if getattr(plan, "converged", True) else "fallback"
 
 
 @dataclass

@@ -75,10 +75,10 @@ def test_results_file_round_trip_and_rejections(mass_law, tmp_path):
     with pytest.raises(ValueError, match="protocol version"):
         read_results(tmp_path / "old.json")
     (tmp_path / "bad.json").write_text('{"policy": "x", "suite"')
-    with pytest.raises(ValueError, match="not a readable results file"):
+    with pytest.raises(ValueError, match="not valid JSON"):
         read_results(tmp_path / "bad.json")
     (tmp_path / "partial.json").write_text(json.dumps({"policy": "x"}))
-    with pytest.raises(ValueError, match="missing field"):
+    with pytest.raises(ValueError, match="lacks the field"):
         read_results(tmp_path / "partial.json")
 
 
