@@ -11,7 +11,9 @@ Sub-commands (more arrive with later work):
   burn under a targeted linear pitch program, then every shipped policy on the seeded suite
   (200 dispersed episodes), their results files and the leaderboard.
 * ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
-* ``ascent leaderboard [--results DIR] [--update-readme README]``.
+* ``ascent leaderboard [--results DIR] [--update-readme README]``: one table per fingerprint;
+  the README gets the default track's.
+* ``ascent compare FILE REFERENCE``: a paired comparison of two results files of one suite.
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
 * ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
   [--out DIR] [--resume] [--tensorboard DIR]``: PPO training
@@ -167,6 +169,28 @@ def _results_path(folder: str, spec: str, suite: Any) -> str:
     return str(results_path(folder, spec, suite))
 
 
+def _partial_path(path: str) -> str:
+    from ascent_gym.experiments.results_files import partial_path
+
+    return str(partial_path(path))
+
+
+def _results_in(folder: str) -> list[Any]:
+    """The complete results files of ``folder``; each partial one is skipped with a note.
+
+    ``leaderboard`` and ``plot`` both read folders through this, so a ``*.partial.json``
+    (a campaign in which some episodes raised) is treated the same way by every command.
+    """
+    from ascent_gym.experiments.results_files import find_results
+
+    files, partial = find_results(folder)
+    for p in partial:
+        print(f"ascent: note: skipped {p} (a partial campaign, never ranked)", file=sys.stderr)
+    if not files:
+        raise ValueError(f"no results files in {folder!r}; run 'ascent evaluate' first")
+    return files
+
+
 def _progress_bar(unit: str) -> Any:
     """A ``progress(done, total)`` drawing a one-line bar of ``unit`` on stderr (terminal only)."""
 
@@ -196,7 +220,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     try:
         results = evaluate(args.spec, suite, progress=_progress, **_executor_options(args))
     except EvaluationError as err:
-        partial = str(path).removesuffix(".json") + ".partial.json"
+        partial = _partial_path(path)
         write_results(err.results, partial)
         for e in err.results.errors:
             print(f"episode {e['index']} (seed {e['seed']}): {e['error']}", file=sys.stderr)
@@ -232,7 +256,6 @@ def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from ascent_gym.experiments import leaderboard
 
@@ -245,14 +268,27 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
             **_executor_options(args),
         )
         print(f"{len(written)} results files written to {args.results}/")
-    files = sorted(p for p in Path(args.results).glob("*.json") if ".partial." not in p.name)
-    if not files:
-        raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
-    table = leaderboard.render(leaderboard.load(files))
-    print(table)
+    documents = leaderboard.load(_results_in(args.results))
+    print(leaderboard.render(documents))
     if args.update_readme:
-        leaderboard.update_readme(args.update_readme, table)
-        print(f"\nleaderboard written into {args.update_readme}")
+        readme_table = leaderboard.render(documents, only_default_track=True)
+        leaderboard.update_readme(args.update_readme, readme_table)
+        print(f"\nthe default track's leaderboard written into {args.update_readme}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from ascent_gym.experiments import leaderboard
+
+    doc, reference = leaderboard.load([args.results_file, args.reference_file])
+    cmp = leaderboard.paired(doc, reference)
+    lo, hi = cmp["ci95"]
+    print(
+        f"{doc['policy']} vs {reference['policy']} on {cmp['episodes']} paired episodes of "
+        f"{doc['suite']['scenario']}: median insertion error difference "
+        f"{cmp['median_difference_km']:+.4f} km [{lo:+.4f}, {hi:+.4f}] (negative: "
+        f"{doc['policy']} better); wins {cmp['wins']}, losses {cmp['losses']}, ties {cmp['ties']}"
+    )
     return 0
 
 
@@ -284,17 +320,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from ascent_gym.experiments import leaderboard
     from ascent_gym.experiments.plot_results import write_plots
 
-    files = sorted(Path(args.results).glob("*.json"))
-    if not files:
-        raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
-    documents = leaderboard.load(files)
-    for p in write_plots(documents, args.out or args.results):
-        print(f"plot written to {p}")
+    documents = leaderboard.load(_results_in(args.results))
+    for docs in leaderboard.tracks(documents).values():  # one set of figures per fingerprint
+        for p in write_plots(docs, args.out or args.results):
+            print(f"plot written to {p}")
     return 0
 
 
@@ -492,6 +525,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="with --run: suite seed")
     _add_executor_arguments(p)
     p.set_defaults(func=_cmd_leaderboard)
+    p = sub.add_parser(
+        "compare",
+        help="pair two results files episode by episode (refused unless the fingerprints match)",
+    )
+    p.add_argument("results_file", help="results file of the policy to judge")
+    p.add_argument("reference_file", help="results file of the reference (e.g. the mass-law)")
+    p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("train", help="train a PPO agent (stable-baselines3)")
     p.add_argument("agent", choices=("ppo", "ppo-residual"))
     p.add_argument("--scenario", default=DEFAULT_SCENARIO)
@@ -542,7 +582,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ValueError, RuntimeError, OSError) as err:
-        print(f"ascent: error: {err}", file=sys.stderr)
+        for line in str(err).splitlines() or [type(err).__name__]:  # several bad files
+            print(f"ascent: error: {line}", file=sys.stderr)
         return 1
 
 

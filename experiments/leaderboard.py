@@ -1,8 +1,17 @@
-"""The leaderboard: results files rendered as a ranked Markdown table.
+"""The leaderboard: results files rendered as ranked Markdown tables, one per fingerprint.
 
-Rows are ranked by the median insertion error; every row of one table comes from the same suite
-(scenario, episodes, seed, nominal) and protocol version, so the policies flew the same
-episodes. Never hand-edited: ``ascent leaderboard [--update-readme]`` regenerates it.
+Rows are ranked by the median insertion error. Every row of one table has the same
+``suite.fingerprint`` (the SHA-256 of the resolved scenario, env options and protocol settings,
+:func:`~ascent_gym.experiments.protocol.suite_identity`), so the policies flew the same physics
+and the same episodes, and the paired column pairs episode by episode only inside a table.
+Files whose fingerprints differ are never ranked or paired together: they get tables of their
+own, and :func:`paired` refuses them with one line naming both files. Every file is validated
+(:func:`~ascent_gym.experiments.results_files.read_results`) before it is used.
+
+The README holds the default track's table only: the suite ``Suite()`` (the default scenario,
+200 dispersed episodes, suite seed 0, its own control interval) as this package resolves it
+now (:func:`default_track_fingerprint`). Never hand-edited: ``ascent leaderboard
+[--update-readme]`` regenerates it.
 """
 
 from __future__ import annotations
@@ -12,13 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.experiments.atomic import write_bytes_atomic
+from ascent_gym.experiments.identity import fingerprint, short
 from ascent_gym.experiments.metrics import (
     BOOTSTRAP_RESAMPLES,
     SUCCESS_TOLERANCE_KM,
     paired_comparison,
 )
 from ascent_gym.experiments.protocol import PROTOCOL_VERSION
-from ascent_gym.experiments.results_files import read_results
+from ascent_gym.experiments.results_files import ResultsFileError, read_results
 from ascent_gym.experiments.tables import format_table
 
 BEGIN = "<!-- leaderboard:begin -->"
@@ -38,10 +48,46 @@ def _errors(doc: dict[str, Any]) -> list[float]:
     return [float(e["insertion_error_km"]) for e in doc["episodes"]]
 
 
+#: Key under which :func:`load` notes where a document was read from (never written).
+SOURCE = "_source"
+
+
+def source(doc: dict[str, Any]) -> str:
+    """Where ``doc`` came from: its file, or its policy for a document built in memory."""
+    return str(doc.get(SOURCE, f"<{doc['policy']} results>"))
+
+
+class ResultsMismatchError(ValueError):
+    """Two results files that cannot be paired or ranked together (one line, both named)."""
+
+
+def paired(doc: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
+    """Episode-by-episode comparison of two results documents (``paired_comparison``).
+
+    Raises
+    ------
+    ResultsMismatchError
+        If their fingerprints differ (other physics or other episodes) or their episodes do
+        not have the same indices and seeds.
+    """
+    a, b = doc["suite"]["fingerprint"], reference["suite"]["fingerprint"]
+    if a != b:
+        raise ResultsMismatchError(
+            f"cannot pair {source(doc)} with {source(reference)}: different fingerprints "
+            f"({short(a)} vs {short(b)}), so not the same physics and episodes"
+        )
+    keys = [(e["index"], e["seed"]) for e in doc["episodes"]]
+    if keys != [(e["index"], e["seed"]) for e in reference["episodes"]]:
+        raise ResultsMismatchError(
+            f"cannot pair {source(doc)} with {source(reference)}: their episodes differ"
+        )
+    return paired_comparison(_errors(doc), _errors(reference))
+
+
 def _paired_cell(doc: dict[str, Any], reference: dict[str, Any] | None) -> str:
     if reference is None or doc is reference:
         return "-"
-    cmp = paired_comparison(_errors(doc), _errors(reference))
+    cmp = paired(doc, reference)
     lo, hi = cmp["ci95"]
     return (
         f"{cmp['median_difference_km']:+.3f} [{lo:+.3f}, {hi:+.3f}], {cmp['wins']}/{cmp['losses']}"
@@ -115,23 +161,98 @@ def run(
     return paths
 
 
+class ResultsFilesError(ValueError):
+    """Several bad results files: one line per file (``str`` joins them with newlines)."""
+
+    def __init__(self, errors: list[ResultsFileError]) -> None:
+        self.errors = errors
+        super().__init__("\n".join(str(e) for e in errors))
+
+
 def load(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
-    """Read and check results files (each must be of this protocol version)."""
-    return [read_results(p) for p in paths]
+    """Read and validate results files; each document notes its file under :data:`SOURCE`.
+
+    Raises
+    ------
+    ResultsFilesError
+        If any file is refused (every bad file is named, one line each).
+    """
+    documents, errors = [], []
+    for p in paths:
+        try:
+            doc = read_results(p)
+        except ResultsFileError as err:
+            errors.append(err)
+            continue
+        doc[SOURCE] = str(p)
+        documents.append(doc)
+    if errors:
+        raise ResultsFilesError(errors)
+    return documents
 
 
-def render(documents: list[dict[str, Any]]) -> str:
-    """One ranked table per suite, with the method stated."""
-    suites: dict[tuple, list[dict[str, Any]]] = {}
+def default_track_fingerprint() -> str:
+    """The fingerprint of the default track (``Suite()``) as this package resolves it now."""
+    from ascent_gym.experiments.protocol import Suite, suite_identity
+
+    return fingerprint(suite_identity(Suite())[0])
+
+
+def tracks(documents: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """Documents grouped by fingerprint, each group sorted by policy.
+
+    Raises
+    ------
+    ResultsMismatchError
+        If one fingerprint holds two files of the same policy (which one ranks?).
+    """
+    groups: dict[str, list[dict[str, Any]]] = {}
     for doc in documents:
-        s = doc["suite"]
-        key = (s["scenario"], s["episodes"], s["seed"], s["nominal"], s.get("control_interval_s"))
-        suites.setdefault(key, []).append(doc)
+        group = groups.setdefault(doc["suite"]["fingerprint"], [])
+        twin = next((d for d in group if d["policy"] == doc["policy"]), None)
+        if twin is not None:
+            raise ResultsMismatchError(
+                f"{source(twin)} and {source(doc)} both hold {doc['policy']!r} on the same "
+                "suite; keep one"
+            )
+        group.append(doc)
+    return {k: sorted(v, key=lambda d: d["policy"]) for k, v in groups.items()}
+
+
+def render(documents: list[dict[str, Any]], *, only_default_track: bool = False) -> str:
+    """One ranked table per fingerprint (the default track first), with the method stated.
+
+    With ``only_default_track`` (what goes into the README), only the default track's table.
+
+    Raises
+    ------
+    ResultsMismatchError
+        Two files of one policy on one suite; with ``only_default_track``, no file of it.
+    """
+    groups = tracks(documents)
+    default = default_track_fingerprint()
+    if only_default_track:
+        if default not in groups:
+            raise ResultsMismatchError(
+                f"no results of the default track (fingerprint {short(default)}: the default "
+                "scenario, 200 dispersed episodes, suite seed 0) among "
+                f"{len(documents)} file(s); run 'ascent leaderboard --run' first"
+            )
+        groups = {default: groups[default]}
+    documents = [d for docs in groups.values() for d in docs]
+
+    def order(item: tuple[str, list[dict[str, Any]]]) -> tuple[bool, str]:
+        s = item[1][0]["suite"]
+        return item[0] != default, str(
+            (s["scenario"], s["nominal"], s["episodes"], s["seed"], s.get("control_interval_s"))
+        ) + item[0]
+
     blocks = []
-    for (scenario, episodes, seed, nominal, interval), docs in sorted(
-        suites.items(), key=lambda kv: str(kv[0])
-    ):
-        docs.sort(key=lambda d: d["summary"]["insertion_error_km"]["median"])
+    for fp, docs in sorted(groups.items(), key=order):
+        s = docs[0]["suite"]
+        scenario, episodes, seed, nominal = s["scenario"], s["episodes"], s["seed"], s["nominal"]
+        interval = s.get("control_interval_s")
+        docs = sorted(docs, key=lambda d: float(d["summary"]["insertion_error_km"]["median"]))
         reference = next((d for d in docs if d["policy"] == PAIRED_REFERENCE), None)
         rows = []
         for rank, d in enumerate(docs, 1):
@@ -158,7 +279,8 @@ def render(documents: list[dict[str, Any]]) -> str:
                 [
                     f"**{scenario}**, {episodes} {kind} episodes"
                     + ("" if interval is None else f", {interval:g} s control interval")
-                    + f", suite seed {seed}, protocol v{PROTOCOL_VERSION}",
+                    + f", suite seed {seed}, protocol v{PROTOCOL_VERSION}, fingerprint {short(fp)}"
+                    + ("" if s["ignition_plan"] == "converged" else ", no open-loop plan"),
                     "",
                     format_table(
                         [
@@ -188,6 +310,11 @@ def render(documents: list[dict[str, Any]]) -> str:
         f"The paired column is the median over episodes of (error - {PAIRED_REFERENCE}'s error "
         "on the same episode), with its bootstrap CI (negative: better), and the episodes "
         "each side wins."
+    )
+    method += (
+        " Tables are per fingerprint (the SHA-256 of the resolved scenario, env options and "
+        "protocol settings): files with different fingerprints are never ranked or paired "
+        "together."
     )
     return "\n\n".join([*blocks, *_training_notes(documents), method])
 

@@ -59,7 +59,8 @@ def leaderboard_figures() -> list[Path]:
 
     suite = Suite()
     documents = [{**evaluate(spec, suite).to_json()} for spec in shipped_policies(suite.scenario)]
-    return write_plots(documents, FIGURES)
+    # a fixed stem: the README links these names
+    return write_plots(documents, FIGURES, stem=f"{suite.scenario}__dispersed{suite.episodes}")
 
 
 def main() -> None:

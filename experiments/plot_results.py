@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ascent_gym.envs.scenario_files import resolve_scenario
+from ascent_gym.experiments.identity import fingerprint, short
 from ascent_gym.experiments.plots import (
     plot_error_cdf,
     plot_error_scatter,
     plot_median_episodes,
+    suite_title,
 )
-from ascent_gym.experiments.protocol import Suite, fly_episode
+from ascent_gym.experiments.protocol import Suite, fly_episode, suite_identity
 
 
 def median_index(document: dict[str, Any]) -> int:
@@ -23,16 +26,45 @@ def median_index(document: dict[str, Any]) -> int:
     return int(document["episodes"][int(order[(len(order) - 1) // 2])]["index"])
 
 
-def write_plots(documents: list[dict[str, Any]], folder: str | Path) -> list[Path]:
-    """Scatter, CDF and median-episode plots of results of one suite, as PNG in ``folder``."""
+def write_plots(
+    documents: list[dict[str, Any]], folder: str | Path, stem: str | None = None
+) -> list[Path]:
+    """Scatter, CDF and median-episode plots of results of one suite, as PNG in ``folder``.
+
+    File names are ``STEM__errors.png``, ``STEM__cdf.png`` and ``STEM__median_episodes.png``;
+    the default stem is ``SCENARIO__{dispersed|nominal}N__FINGERPRINT`` (sanitised, so no
+    file lands outside ``folder`` and suites that differ never overwrite each other's plots).
+    The median episodes are flown again, so the suite must still resolve to the documents'
+    fingerprint (an edited scenario file would fly other episodes than the ones plotted).
+
+    Raises
+    ------
+    ValueError
+        If the documents mix fingerprints, or the suite no longer resolves to theirs.
+    """
+    from ascent_gym.experiments.leaderboard import source
+    from ascent_gym.experiments.results_files import scenario_label
+
     folder = Path(folder)
     s = documents[0]["suite"]
-    if any(d["suite"] != s for d in documents):
-        raise ValueError("plots compare results of one suite; these files mix suites")
-    suite = Suite(
-        s["scenario"], s["episodes"], s["seed"], s["nominal"], s.get("control_interval_s")
-    )
-    stem = f"{s['scenario']}__{'nominal' if s['nominal'] else 'dispersed'}{s['episodes']}"
+    fp = s["fingerprint"]
+    mixed = next((d for d in documents if d["suite"]["fingerprint"] != fp), None)
+    if mixed is not None:
+        raise ValueError(
+            f"plots compare results of one suite; {source(documents[0])} and {source(mixed)} "
+            f"have different fingerprints ({short(fp)} vs {short(mixed['suite']['fingerprint'])})"
+        )
+    known = {f.name for f in fields(Suite)}
+    suite = Suite(**{k: v for k, v in s.items() if k in known})
+    now = fingerprint(suite_identity(suite)[0])
+    if now != fp:
+        raise ValueError(
+            f"{source(documents[0])}: scenario {s['scenario']!r} now resolves to fingerprint "
+            f"{short(now)}, not the file's {short(fp)} (edited since?); its median episodes "
+            "cannot be flown again"
+        )
+    kind = "nominal" if s["nominal"] else "dispersed"
+    stem = stem or f"{scenario_label(s['scenario'])}__{kind}{s['episodes']}__{short(fp)}"
     traces = {d["policy"]: fly_episode(d["policy"], suite, median_index(d)) for d in documents}
     radius = resolve_scenario(s["scenario"]).body.radius_m
     return [
@@ -42,6 +74,6 @@ def write_plots(documents: list[dict[str, Any]], folder: str | Path) -> list[Pat
             traces,
             radius,
             folder / f"{stem}__median_episodes.png",
-            f"median episode of each policy, {stem}",
+            "Median episode of each policy (by insertion error)\n" + suite_title(documents[0]),
         ),
     ]

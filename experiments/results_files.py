@@ -247,7 +247,31 @@ def read_results(path: str | Path, *, allow_partial: bool = False) -> dict[str, 
     """
     doc = parse(path)
     validate(doc, path, allow_partial=allow_partial)
-    return doc
+    return _decoded(doc)
+
+
+def _number_strings(value: Any, skip: tuple[str, ...] = ()) -> Any:
+    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
+        return float(value)
+    if isinstance(value, dict):
+        return {k: v if k in skip else _number_strings(v, skip) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_number_strings(v, skip) for v in value]
+    return value
+
+
+def _decoded(doc: dict[str, Any]) -> dict[str, Any]:
+    """The document with the strings ``"inf"``/``"-inf"`` of its numbers back as floats.
+
+    Only where numbers live (summary, episodes, timing), so a policy or termination that is
+    spelled ``"inf"`` stays a string.
+    """
+    return {
+        **doc,
+        "summary": _number_strings(doc["summary"], ("terminations",)),
+        "episodes": [_number_strings(e, ("termination",)) for e in doc["episodes"]],
+        "timing": _number_strings(doc["timing"], ("executor",)),
+    }
 
 
 def _brief(value: Any) -> str:
