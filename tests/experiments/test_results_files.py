@@ -366,3 +366,15 @@ def test_the_readme_gets_only_the_default_track(files, tmp_path):
     block = leaderboard.render([*docs, fake], only_default_track=True)
     assert block.count("| rank |") == 1 and f"fingerprint {short(default)}" in block
     assert leaderboard.render([*docs, fake]).count("| rank |") == 2
+
+
+def test_figure_titles_and_legends_use_names_people_read(runs):
+    from ascent_gym.experiments.plots import policy_label, suite_title
+
+    title = suite_title(runs["mass-law"].to_json())
+    assert DEFAULT_SCENARIO not in title and "__" not in title
+    assert "Falcon-9-like second stage" in title and "200 x 200 km orbit" in title
+    assert "8 dispersed episodes" in title
+    assert policy_label("mass-law") == "mass-law guidance"
+    assert policy_label("ppo:runs/x/best") == "PPO agent (runs/x/best)"
+    assert policy_label("python:mypol:policy") == "policy (mypol)"
