@@ -509,7 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--update-readme",
         metavar="README",
-        help="write the table between the leaderboard markers of this file",
+        help="write the default track's table (the default scenario, 200 dispersed episodes, "
+        "suite seed 0) between the leaderboard markers of this file",
     )
     p.add_argument(
         "--run",

@@ -251,11 +251,13 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
     (:func:`~ascent_gym.experiments.identity.fingerprint`) is what the leaderboard groups by.
 
     The status is ``"converged"`` when the env's open-loop ignition plan converged and
-    ``"fallback"`` when the env ignites at the staging state instead (an ``IgnitionPlan``
-    without a ``converged`` attribute is one that converged).
+    ``"fallback"`` when the env ignites at the staging state instead (a plan whose
+    ``converged`` is false, or a targeter that raises; an ``IgnitionPlan`` without a
+    ``converged`` attribute is one that converged).
     """
     from ascent_gym.envs.env_config import make_config
     from ascent_gym.envs.ignition import plan_ignition
+    from ascent_gym.envs.targeting import TargetingError
 
     options = {k: v for k, v in _env_options(suite).items() if k != "max_episode_steps"}
     config = make_config(options)
@@ -278,7 +280,10 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
             "bootstrap_seed": BOOTSTRAP_SEED,
         },
     }
-    plan = plan_ignition(config.scenario)
+    try:
+        plan = plan_ignition(config.scenario)
+    except TargetingError:  # no plan: the env ignites at the staging state
+        return identity, "fallback"
     return identity, "converged" if getattr(plan, "converged", True) else "fallback"
 
 

@@ -378,3 +378,29 @@ def test_figure_titles_and_legends_use_names_people_read(runs):
     assert policy_label("mass-law") == "mass-law guidance"
     assert policy_label("ppo:runs/x/best") == "PPO agent (runs/x/best)"
     assert policy_label("python:mypol:policy") == "policy (mypol)"
+
+
+def test_a_fallback_ignition_plan_is_recorded_in_the_header(monkeypatch, tmp_path, runs):
+    import dataclasses
+
+    import ascent_gym.envs.ignition as ignition
+
+    real = ignition.plan_ignition
+
+    @dataclasses.dataclass(frozen=True)
+    class Fallback:
+        plan: object
+        converged: bool = False
+
+        def __getattr__(self, name):
+            return getattr(self.plan, name)
+
+    monkeypatch.setattr(ignition, "plan_ignition", lambda sc: Fallback(real(sc)))
+    assert suite_identity(SMALL)[1] == "fallback"
+    doc = runs["mass-law"].to_json()
+    assert doc["suite"]["ignition_plan"] == "fallback"
+    path = write_results(runs["mass-law"], tmp_path / "f.json")
+    assert read_results(path)["suite"]["ignition_plan"] == "fallback"
+    assert "no open-loop plan" in leaderboard.render([read_results(path)])
+    monkeypatch.undo()
+    assert suite_identity(SMALL)[1] == "converged"
