@@ -331,7 +331,7 @@ class _Checker:
             self.fail(f"{where} must be a number, got {_brief(value)}")
         else:
             x = float(value)
-            if not math.isfinite(x):
+            if math.isnan(x) or (math.isinf(x) and not infinite):
                 self.fail(f"{where} = {x}: not a finite number")
         if (low is not None and x < low) or (high is not None and x > high):
             bounds = f"[{'-inf' if low is None else f'{low:g}'}, "
