@@ -223,6 +223,12 @@ def _record(index: int, seed: int, info: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+#: The step limit every protocol episode runs under (a wrapper setting, not an env option).
+MAX_EPISODE_STEPS = 100_000
+#: How episode ``i`` of a suite is seeded (part of a results file's identity).
+EPISODE_SEEDING = "SeedSequence(suite seed, spawn_key=(i,)).generate_state(1)[0]"
+
+
 def _env_options(suite: Suite) -> dict[str, Any]:
     return {
         "scenario": suite.scenario,
@@ -230,12 +236,6 @@ def _env_options(suite: Suite) -> dict[str, Any]:
         "control_interval_s": suite.control_interval_s,
         "max_episode_steps": MAX_EPISODE_STEPS,
     }
-
-
-#: The step limit every protocol episode runs under (a wrapper setting, not an env option).
-MAX_EPISODE_STEPS = 100_000
-#: How episode ``i`` of a suite is seeded (part of a results file's identity).
-EPISODE_SEEDING = "SeedSequence(suite seed, spawn_key=(i,)).generate_state(1)[0]"
 
 
 def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
