@@ -404,3 +404,36 @@ def test_a_fallback_ignition_plan_is_recorded_in_the_header(monkeypatch, tmp_pat
     assert "no open-loop plan" in leaderboard.render([read_results(path)])
     monkeypatch.undo()
     assert suite_identity(SMALL)[1] == "converged"
+
+
+def test_vectorised_bootstrap_matches_the_row_by_row_definition():
+    import numpy as np
+
+    from ascent_gym.experiments import metrics
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 40):
+        x = rng.lognormal(size=n)
+        idx = np.random.default_rng(metrics.BOOTSTRAP_SEED).integers(
+            0, n, size=(metrics.BOOTSTRAP_RESAMPLES, n)
+        )
+        s = metrics.summarize(x)
+        for name, stat in metrics._STATISTICS.items():
+            boot = np.array([stat(row) for row in x[idx]])
+            assert s[f"{name}_ci95"] == [np.percentile(boot, 2.5), np.percentile(boot, 97.5)]
+
+
+def test_percentiles_with_an_escape_are_infinite_or_exact_never_nan():
+    import numpy as np
+
+    from ascent_gym.experiments.metrics import percentile, summarize
+
+    inf = float("inf")
+    x = np.array([1.0, 2.0, 3.0, inf])
+    assert percentile(x, 95) == inf  # between 3 and inf
+    assert percentile(x, 100 * 2 / 3) == 3.0  # an exact rank: the value there
+    assert percentile(x, 50) == 2.5
+    s = summarize([0.1] * 18 + [inf, inf])
+    assert s["p95"] == inf and s["max"] == inf and s["median"] == 0.1
+    assert not any(np.isnan(v) for k, v in s.items() if not isinstance(v, list))
+    assert not any(np.isnan(v).any() for v in s.values() if isinstance(v, list))
