@@ -198,6 +198,13 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"the literal {name} (non-finite numbers are written as strings)")
 
 
+def _strict_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"the number {text[:20]} does not fit a float")
+    return value
+
+
 def parse(path: str | Path) -> dict[str, Any]:
     """The JSON object of a results file, unchecked beyond being one strict JSON object.
 
@@ -205,7 +212,8 @@ def parse(path: str | Path) -> dict[str, Any]:
     ------
     ResultsFileError
         Not a regular file, too large, not UTF-8, a byte-order mark, invalid or truncated
-        JSON, duplicate keys, ``NaN``/``Infinity`` literals, or not an object.
+        JSON, duplicate keys, ``NaN``/``Infinity`` literals, a number too large for a float,
+        nesting too deep, or not an object.
     """
     path = Path(path)
     try:
@@ -224,7 +232,12 @@ def parse(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError as err:
         raise ResultsFileError(path, f"not UTF-8 (byte {err.start})") from None
     try:
-        doc = json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
+        doc = json.loads(
+            text,
+            object_pairs_hook=_no_duplicates,
+            parse_constant=_no_constant,
+            parse_float=_strict_float,
+        )
     except json.JSONDecodeError as err:
         raise ResultsFileError(
             path, f"not valid JSON ({err.msg} at line {err.lineno} column {err.colno})"

@@ -177,6 +177,11 @@ RAW = {
     "byte-order mark": (lambda text: b"\xef\xbb\xbf" + text.encode(), "byte-order mark"),
     "invalid UTF-8": (lambda text: text.encode().replace(b"mass-law", b"mass-\xff"), "not UTF-8"),
     "not an object": (lambda text: b"[1, 2, 3]", "one JSON object"),
+    "number too large for a float": (
+        lambda text: text.replace('"burn_time_s": ', '"burn_time_s": 1e999, "x": ', 1).encode(),
+        "the number 1e999 does not fit a float",
+    ),
+    "nesting too deep": (lambda text: b"[" * 100_000, "not valid JSON"),
     "empty file": (lambda text: b"", "not valid JSON"),
 }
 
