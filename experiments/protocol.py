@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import functools
 import importlib
+import inspect
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -124,12 +126,14 @@ def shipped_agent(name: str) -> Path:
 def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
     """Build the policy named by ``spec`` for ``env`` (unwrapped single or vector env).
 
-    Specs: ``mass-law`` (the seed's guidance), ``mass-law-tuned`` (with the two documented
-    departures of :data:`~ascent_gym.baselines.mass_law.TUNED_SETTINGS`), ``open-loop``,
-    ``optimal``, the shipped agents ``ppo`` and
-    ``ppo-residual``, ``ppo:PATH`` (an agent folder written by
-    :func:`ascent_gym.agents.ppo.export_agent`, loaded without unpickling code) and
-    ``python:module:attr`` (a factory called as ``attr(env, batched=...)`` or a policy object).
+    Specs: ``mass-law`` (the guidance of the mass-law ascent guidance document),
+    ``mass-law-tuned`` (with the two documented departures of
+    :data:`~ascent_gym.baselines.mass_law.TUNED_SETTINGS`), ``open-loop``, ``optimal``, the
+    shipped agents ``ppo`` and ``ppo-residual``, ``ppo:PATH`` (an agent folder written by
+    :func:`ascent_gym.agents.ppo.export_agent` or ``ascent import-sb3``, loaded without
+    unpickling code) and ``python:module:attr`` (a factory called as
+    ``attr(env, batched=...)`` or a policy object; the module is found as ``python -m`` finds
+    it, :func:`submitted_policy`).
 
     A callable spec is a factory ``spec(env, batched=...)`` (how benchmarks fly a policy with
     non-default parameters).
@@ -163,11 +167,7 @@ def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
             raise ValueError(f"policy spec {spec!r} needs a path: ppo:PATH")
         return PPOAgent(path, env, batched=batched)
     if spec.startswith("python:"):
-        try:
-            _, module, attr = spec.split(":", 2)
-            target = getattr(importlib.import_module(module), attr)
-        except (ValueError, ImportError, AttributeError) as err:
-            raise ValueError(f"cannot resolve policy spec {spec!r}: {err}") from None
+        target = submitted_policy(spec)
         # A policy object (it has reset) is used as it is; a class or function is a factory.
         if isinstance(target, type) or not hasattr(target, "reset"):
             return target(env, batched=batched)
@@ -177,6 +177,58 @@ def resolve_policy(spec: PolicySpec, env: Any, batched: bool) -> Any:
         "ppo, ppo-residual, ppo:PATH or "
         "python:module:attr"
     )
+
+
+def submitted_policy(spec: str) -> Any:
+    """The object a ``python:module:attr`` spec names, imported as ``python -m`` would.
+
+    The current directory comes first on ``sys.path`` (as ``python -m`` puts it), so
+    ``ascent evaluate python:mypol:policy`` finds ``mypol.py`` in the folder it is run from,
+    here and in the local executor's workers (which resolve the spec again, in the same
+    folder). Ray workers only see modules installed on, or shipped to, the cluster.
+
+    Raises
+    ------
+    ValueError
+        If the spec is malformed or the module or attribute cannot be imported.
+    """
+    try:
+        _, module, attr = spec.split(":", 2)
+        if not module or not attr:
+            raise ValueError("expected python:module:attr")
+        here = os.getcwd()
+        if sys.path[:1] != [here]:
+            sys.path.insert(0, here)
+        return getattr(importlib.import_module(module), attr)
+    except (ValueError, ImportError, AttributeError) as err:
+        raise ValueError(f"cannot resolve policy spec {spec!r}: {err}") from None
+
+
+def declares_batched(target: Any) -> bool:
+    """Whether a submitted policy (object, class or factory) says it flies in the vector env.
+
+    It says so with an attribute ``batched = True`` (on the object, class or function) or, for
+    a factory, with ``batched=True`` as the default of its ``batched`` parameter. Anything else
+    is flown one episode at a time, which every policy supports.
+    """
+    if getattr(target, "batched", None) is True:
+        return True
+    if not callable(target):
+        return False
+    try:
+        parameter = inspect.signature(target).parameters.get("batched")
+    except (TypeError, ValueError):  # no signature (some builtins)
+        return False
+    return parameter is not None and parameter.default is True
+
+
+def _default_batched(spec: PolicySpec) -> bool:
+    """``evaluate``'s choice for ``batched=None`` (see :func:`evaluate`)."""
+    if callable(spec):
+        return declares_batched(spec)
+    if spec.startswith("python:"):
+        return declares_batched(submitted_policy(spec))
+    return True
 
 
 def _record(index: int, seed: int, info: dict[str, Any]) -> dict[str, Any]:
@@ -439,7 +491,9 @@ def evaluate(
     """Fly ``spec`` on every episode of ``suite``; per-episode records and summaries.
 
     ``batched=None`` uses the vector env for the built-in baselines and agents (all batched)
-    and the single env for ``python:`` policies. The executor (``"serial"``, ``"local"``
+    and for submitted (``python:`` or callable) policies that declare themselves batched
+    (:func:`declares_batched`), the single env for the other submitted ones; both give the same
+    records. The executor (``"serial"``, ``"local"``
     processes, ``"ray"``; :mod:`ascent_gym.experiments.executors`) maps chunks of episode
     indices to :func:`fly_chunk`; records are re-ordered by index, so every executor, worker
     count and chunk size gives the same records. ``workers`` defaults to the cores here (the
@@ -455,7 +509,7 @@ def evaluate(
     """
     check_executor(executor, workers)
     if batched is None:
-        batched = isinstance(spec, str) and not spec.startswith("python:")
+        batched = _default_batched(spec)
     if callable(spec):
         if executor == "ray":
             raise ValueError(
