@@ -18,8 +18,16 @@ Sub-commands (more arrive with later work):
   (see :mod:`ascent_gym.experiments.train`).
 * ``ascent sweep ppo|ppo-residual --seeds 0-7 [--space FILE] [--storage DIR] [--address A]``:
   a Ray Tune sweep (:mod:`ascent_gym.experiments.sweep`; the ``ray`` extra).
+* ``ascent import-sb3 MODEL.zip OUT_DIR [--scenario S] [--vecnormalize FILE|auto|none]
+  [--algo ppo|a2c]``: bring a stable-baselines3 / RL Zoo model in as a ``ppo:OUT_DIR`` agent
+  (:mod:`ascent_gym.agents.sb3_import`; it unpickles the zip: trusted files only).
 * ``evaluate``, ``leaderboard --run`` and ``target --monte-carlo`` take ``--executor
-  serial|local|ray [--address A] [--workers N]`` (:mod:`ascent_gym.experiments.executors`).
+  serial|local|ray [--address A] [--workers N]`` (:mod:`ascent_gym.experiments.executors`);
+  the default, ``local``, runs a job of one chunk in this process (reported as serial).
+* ``evaluate``, ``demo``, ``leaderboard``, ``train`` and ``sweep`` take ``--torch-threads N``
+  (default 1, :mod:`ascent_gym.experiments.threads`).
+
+Every option has a help text (``ascent COMMAND --help``; a test walks the parsers).
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
 """
@@ -45,9 +53,28 @@ def _km(value_m: float) -> float:
 
 
 def scenarios_table() -> str:
-    """Key figures of every preset, in km, km/s, t and degrees."""
+    """Key figures of every preset, in km, km/s, t and degrees.
+
+    The presets the environment flies come first; presets it cannot fly (not ascents, such as
+    the lunar orbit insertion of NASA TM-X-66180, which only the targeter uses) are listed
+    apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
+    """
+    from ascent_gym.envs.ignition import is_ascent
+
+    flown = {n: sc for n, sc in SCENARIOS.items() if is_ascent(sc)}
+    targeting = {n: sc for n, sc in SCENARIOS.items() if not is_ascent(sc)}
+    text = _presets_table(flown)
+    if targeting:
+        text += (
+            "\n\nTargeting-only presets (not flown by AscentEnv, ascent evaluate or demo; "
+            "use ascent target loi):\n\n" + _presets_table(targeting)
+        )
+    return text
+
+
+def _presets_table(presets: dict[str, Scenario]) -> str:
     rows = []
-    for name, sc in SCENARIOS.items():
+    for name, sc in presets.items():
         v, s, t = sc.vehicle, sc.initial_state, sc.target
         rows.append(
             [
@@ -204,10 +231,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         return 1
     print(_summary_text(results))
     t = results.timing
-    print(
-        f"{t['executor']} executor, {t['workers']} workers, {t['chunks']} chunks: "
-        f"{t['wall_s']:.2f} s, {t['episodes_per_s']:.1f} episodes/s"
-    )
+    ran = f"{t['executor']} executor, {t['workers']} workers, {t['chunks']} chunks"
+    if args.executor == "local" and t["executor"] == "serial":  # as --help says it does
+        ran = "local executor: one chunk, run in this process (no pool)"
+    print(f"{ran}: {t['wall_s']:.2f} s, {t['episodes_per_s']:.1f} episodes/s")
     write_results(results, path)
     print(f"results written to {path}")
     return 0
@@ -222,13 +249,51 @@ def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
         "--executor",
         choices=("serial", "local", "ray"),
         default="local",
-        help="where episodes run: this process, local processes (default) or Ray",
+        help="where the chunks of work run: serial (this process), local (a pool of processes "
+        "here; the default, except that a job of one chunk runs in this process and is reported "
+        "as serial) or ray (see docs/usage.md)",
     )
     p.add_argument(
         "--address",
         help="Ray cluster to join ('auto', 'ray://host:10001'); default: a local instance",
     )
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores here)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: all cores here; with ray: the cluster's CPUs)",
+    )
+
+
+def _add_torch_threads_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--torch-threads",
+        type=int,
+        metavar="N",
+        help="torch threads per process, here and in workers (default: $ASCENT_TORCH_THREADS "
+        "or 1; torch's own default of one per core makes these small networks slower)",
+    )
+
+
+def _cmd_import_sb3(args: argparse.Namespace) -> int:
+    from ascent_gym.agents.sb3_import import import_sb3
+
+    stats = args.vecnormalize
+    done = import_sb3(
+        args.model,
+        args.out,
+        scenario=args.scenario,
+        vecnormalize=None if stats == "none" else stats,
+        algorithm=args.algo,
+    )
+    used = done["vecnormalize"]
+    print(
+        f"imported {args.model} ({args.algo}) into {done['folder']}: "
+        f"{'normalisation from ' + str(used) if used else 'no observation normalisation'}; "
+        f"actions equal model.predict on {done['checked']} observations (max difference "
+        f"{done['max_action_difference']:.1e}); evaluate it as ppo:{done['folder']}"
+    )
+    return 0
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -454,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
     p.add_argument("--episodes", type=int, default=200, help="dispersed episodes per policy")
     p.add_argument("--results", default="results", help="folder for the results files")
+    _add_torch_threads_argument(p)
     p.set_defaults(func=_cmd_demo)
     p = sub.add_parser("evaluate", help="fly a policy on the seeded evaluation suite")
     p.add_argument(
@@ -464,11 +530,12 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
-    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--episodes", type=int, default=200, help="episodes in the suite")
     p.add_argument("--seed", type=int, default=0, help="suite seed")
     p.add_argument("--nominal", action="store_true", help="fly the undispersed case")
     p.add_argument("--json", metavar="FILE", help="results file (default: in --results)")
     _add_executor_arguments(p)
+    _add_torch_threads_argument(p)
     p.add_argument("--results", default="results", help="folder for the results files")
     p.set_defaults(func=_cmd_evaluate)
     p = sub.add_parser("leaderboard", help="rank the results files as a Markdown table")
@@ -491,15 +558,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=200, help="with --run: episodes per suite")
     p.add_argument("--seed", type=int, default=0, help="with --run: suite seed")
     _add_executor_arguments(p)
+    _add_torch_threads_argument(p)
     p.set_defaults(func=_cmd_leaderboard)
     p = sub.add_parser("train", help="train a PPO agent (stable-baselines3)")
-    p.add_argument("agent", choices=("ppo", "ppo-residual"))
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO)
-    p.add_argument("--timesteps", type=int, default=100_000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=None, help="default: the hyperparameter file's")
-    p.add_argument("--eval-every", type=int, default=50_000)
-    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument(
+        "agent",
+        choices=("ppo", "ppo-residual"),
+        help="plain PPO, or PPO acting as a residual on the mass-law guidance",
+    )
+    p.add_argument(
+        "--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file to train on"
+    )
+    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps to train")
+    p.add_argument("--seed", type=int, default=0, help="training seed")
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        default=None,
+        help="parallel environments (default: the hyperparameter file's)",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=50_000,
+        help="steps between evaluations on the selection suite",
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=50, help="episodes of each selection evaluation"
+    )
     p.add_argument("--out", help="run directory (default: runs/AGENT)")
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
@@ -514,25 +600,81 @@ def build_parser() -> argparse.ArgumentParser:
         help="then write the best seed (selection suite) to agents/pretrained/AGENT",
     )
     _add_executor_arguments(p)
+    _add_torch_threads_argument(p)
     p.set_defaults(func=_cmd_train)
     p = sub.add_parser("sweep", help="PPO seeds x hyperparameters on Ray Tune (ray extra)")
-    p.add_argument("agent", choices=("ppo", "ppo-residual"))
+    p.add_argument(
+        "agent",
+        choices=("ppo", "ppo-residual"),
+        help="plain PPO, or PPO acting as a residual on the mass-law guidance",
+    )
     p.add_argument("--seeds", default="0-7", help="e.g. 0-7, 3 or 0,2,5 (default 0-7)")
     p.add_argument("--space", metavar="FILE", help="search space (YAML; see experiments.sweep)")
     p.add_argument("--storage", default="runs/sweeps", help="where results and checkpoints go")
     p.add_argument("--name", help="experiment name (default: AGENT-sweep)")
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO)
-    p.add_argument("--timesteps", type=int, default=100_000, help="per trial")
-    p.add_argument("--n-envs", type=int, default=None)
-    p.add_argument("--eval-every", type=int, default=50_000)
-    p.add_argument("--eval-episodes", type=int, default=50)
-    p.add_argument("--cpus-per-trial", type=int, default=1)
-    p.add_argument("--address", help="Ray cluster to join; default: a local instance")
+    p.add_argument(
+        "--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file to train on"
+    )
+    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps per trial")
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        default=None,
+        help="parallel environments per trial (default: the hyperparameter file's)",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=50_000,
+        help="steps between evaluations on the selection suite",
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=50, help="episodes of each selection evaluation"
+    )
+    p.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs Ray reserves per trial")
+    p.add_argument(
+        "--address",
+        help="Ray cluster to join (see docs/usage.md for token authentication); "
+        "default: a local instance",
+    )
+    _add_torch_threads_argument(p)
     p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("plot", help="plots of the results files of one suite")
     p.add_argument("--results", default="results", help="folder of results files")
     p.add_argument("--out", help="folder for the PNG files (default: --results)")
     p.set_defaults(func=_cmd_plot)
+    p = sub.add_parser(
+        "import-sb3",
+        help="import an SB3 / RL Zoo model (.zip) as a ppo:DIR agent; UNPICKLES the zip",
+        description=(
+            "Import a PPO (or A2C) model trained with stable-baselines3 or RL Zoo on AscentEnv-v0 "
+            "into a weights-only agent folder (policy.pt + metadata.json) that 'ascent evaluate "
+            "ppo:OUT_DIR' scores. WARNING: the zip and any vecnormalize.pkl are unpickled, which "
+            "can run code from the file: only import files you trust (your own runs). The folder "
+            "written is safe to share (loading it unpickles nothing). Observation and action "
+            "spaces must be the environment's; the written agent is checked to act as "
+            "model.predict(obs, deterministic=True) before anything is written."
+        ),
+    )
+    p.add_argument("model", help="the SB3 model file (MODEL.zip; unpickled: trusted files only)")
+    p.add_argument("out", metavar="OUT_DIR", help="agent folder to write")
+    p.add_argument(
+        "--scenario",
+        default=DEFAULT_SCENARIO,
+        help="scenario whose environment the spaces and actions are checked on",
+    )
+    p.add_argument(
+        "--vecnormalize",
+        default="auto",
+        metavar="FILE|auto|none",
+        help="the run's VecNormalize statistics (unpickled: trusted files only); auto (default) "
+        "takes vecnormalize.pkl beside the zip or in RL Zoo's ENV_ID/ folder; none: no "
+        "normalisation",
+    )
+    p.add_argument(
+        "--algo", choices=("ppo", "a2c"), default="ppo", help="the SB3 algorithm of the zip"
+    )
+    p.set_defaults(func=_cmd_import_sb3)
     return parser
 
 
@@ -540,6 +682,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``ascent``; return the exit code."""
     args = build_parser().parse_args(argv)
     try:
+        if hasattr(args, "torch_threads"):
+            from ascent_gym.experiments.threads import set_torch_threads
+
+            set_torch_threads(args.torch_threads)
         return args.func(args)
     except (ValueError, RuntimeError, OSError) as err:
         print(f"ascent: error: {err}", file=sys.stderr)

@@ -53,10 +53,10 @@ def check_executor(executor: str, workers: int | None) -> None:
 
 def _guarded(function: Callable[..., Any], args: tuple[Any, ...], chunk: list[int]) -> Any:
     """Worker side: run one chunk; an exception becomes a :class:`ChunkFailure`."""
-    try:
-        import torch
+    try:  # one core per worker unless told otherwise: workers are the parallelism
+        from ascent_gym.experiments.threads import set_torch_threads
 
-        torch.set_num_threads(1)  # one core per worker: workers are the parallelism
+        set_torch_threads()
     except ImportError:  # pragma: no cover (torch is a dependency)
         pass
     try:

@@ -6,9 +6,11 @@
    ``VecNormalize`` (observations and returns); for the residual agent, SB3's ``DummyVecEnv``
    over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
    terminal window, so one SB3 step is one decision that matters).
-3. stable-baselines3 PPO, seeded; torch on one thread, so the same seed and hardware give the
-   same training curve. The YAML's ``callback:`` entries (RL Zoo format) are instantiated, but
-   only from :mod:`ascent_gym.agents.callbacks`: a hyperparameter file names no other code.
+3. stable-baselines3 PPO, seeded; torch on one thread unless told otherwise
+   (:mod:`ascent_gym.experiments.threads`, ``--torch-threads``), so the same seed and hardware
+   give the same training curve. The YAML's ``callback:`` entries (RL Zoo format) are
+   instantiated, but only from :mod:`ascent_gym.agents.callbacks`: a hyperparameter file names
+   no other code.
 4. Every ``eval_every`` steps: evaluation through the evaluation protocol (insertion error, on a
    suite seeded apart from the leaderboard's), the best agent exported safely
    (``agents/ppo.py``), the curve written to ``curve.json``, and a checkpoint (SB3 model,
@@ -195,7 +197,6 @@ def train(
         of the agent just evaluated (how a Ray Tune trial reports and checkpoints).
     """
     import gymnasium as gym
-    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -207,6 +208,7 @@ def train(
     from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
     from ascent_gym.experiments.protocol import Suite, evaluate
     from ascent_gym.experiments.results_files import provenance
+    from ascent_gym.experiments.threads import set_torch_threads
 
     if config.tensorboard is not None:
         try:
@@ -218,7 +220,7 @@ def train(
     out = Path(config.out)
     state = _check_resumable(out, config) if resume else None
     started_provenance = provenance()  # the code this run starts with (HEAD may move later)
-    torch.set_num_threads(1)
+    threads = set_torch_threads()  # one unless told otherwise (experiments.threads)
     hp = hyperparameters(config.agent, config.overrides)
     n_envs = config.n_envs or int(hp["n_envs"])
     for key in ("n_envs", "n_timesteps"):
@@ -422,6 +424,7 @@ def train(
         "wall_s": time.perf_counter() - started,
         "decisions_per_s": model.num_timesteps / (time.perf_counter() - started),
         "best_insertion_error_median_km": best["median_km"],
+        "torch_threads": threads,
         "curve": curve,
         "provenance": started_provenance,
     }
@@ -520,7 +523,8 @@ def ship(
         "wall_s_selected_seed": chosen["wall_s"],
         "wall_s_all_seeds": sum(r["wall_s"] for r in records),
         "decisions_per_s": chosen["decisions_per_s"],
-        "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch 1 thread",
+        "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch "
+        f"{chosen.get('torch_threads', 1)} thread(s)",
         "selection": {
             "suite": suite.to_json(),
             "insertion_error_median_km": median,
