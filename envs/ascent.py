@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
 
 from ascent_gym.envs.codec import OBSERVATION_SIZE, ObservationCodec, observation_space
 from ascent_gym.envs.dynamics import PlanarState, propagate_planar
@@ -20,6 +22,7 @@ from ascent_gym.envs.episode import (
     reset_info,
     start_episode,
     step_info,
+    step_limit_warning,
     termination_of,
     thrust_acceleration,
 )
@@ -73,12 +76,22 @@ class AscentEnv(gym.Env):
 
     ## Rewards
 
-    Paid once, at the end of the episode (:mod:`ascent_gym.envs.reward`): ``insertion`` at cutoff,
-    ``1 - log10(1 + err / 10 m) / 5`` clipped to [0, 1] for the insertion error ``err`` (RMS of
-    the periapsis and apoapsis height errors); ``failure`` -1 on propellant exhaustion or
-    re-entry; ``propellant``, minus the fraction of the propellant load used. Default weights
-    1, 1, 0.05 (``reward_weights=``); every failure scores below every cutoff. The terms are
-    reported in ``info["reward_terms"]`` at the end. Higher return means lower insertion error.
+    Paid once, at the end of the episode, as the weighted sum of three named terms
+    (:mod:`ascent_gym.envs.reward`, revision 2); every other step pays 0:
+
+    * ``insertion``, at cutoff only: ``max(0, 1 - log10(1 + err / 10 m) / 5)`` for the
+      insertion error ``err`` (RMS of the periapsis and apoapsis height errors): 1 for a
+      perfect insertion, 0.79 at 0.1 km, 0.60 at 1 km, 0 from 1000 km.
+    * ``failure``, on propellant exhaustion or re-entry: ``-(1 - 0.5 * progress)``, graded by
+      the specific orbital energy reached (``progress`` 1 on the target orbit's energy, 0 at
+      rest on the surface or as far above the target), so -1 to -0.5; 0 at cutoff.
+    * ``propellant``: minus the fraction of the propellant load used.
+
+    Default weights ``insertion`` 1, ``failure`` 1, ``propellant`` 0.05 (``reward_weights=``,
+    validated so that every failure scores below every cutoff). ``info["reward_terms"]`` holds
+    the terms **unweighted**; the reward is ``sum(weight * term)``. An episode cut by the step
+    limit (truncation) pays nothing and has no end-of-episode ``info``. Higher return means
+    lower insertion error.
 
     ## Starting State
 
@@ -91,11 +104,16 @@ class AscentEnv(gym.Env):
     ## Episode End
 
     Termination (``terminated=True``, ``info["termination"]``): ``"cutoff"`` when the cutoff
-    rule is met (default: horizontal speed reaches the target's periapsis speed, the mass-law
-    seed's terminal rule; also ``"energy"`` and ``"angular_momentum"``), located at the exact
-    instant inside the step; ``"propellant_exhausted"``; ``"reentry"`` when the altitude falls
-    below ``altitude_floor_m``. Truncation only from the registered ``max_episode_steps``
-    (1500 control intervals). Stepping a finished episode raises ``RuntimeError``.
+    rule is met (default: horizontal speed reaches the target's periapsis speed, the terminal
+    rule of the mass-law ascent guidance document; also ``"energy"`` and
+    ``"angular_momentum"``), located at the exact instant inside the step;
+    ``"propellant_exhausted"``; ``"reentry"`` when the altitude falls below
+    ``altitude_floor_m``. Truncation only from the registered ``max_episode_steps`` (1500
+    control intervals, by ``gym.make``'s ``TimeLimit``), which at the default 1 s interval
+    never cuts a burn; at shorter intervals it can (centaur-leo185 at 0.5 s is cut at 750 s,
+    before its 751.6 s cutoff), and the first ``reset`` then warns and names the limit that
+    lets every episode end by itself (``gym.make(..., max_episode_steps=N)``), as the vector
+    env does at construction. Stepping a finished episode raises ``RuntimeError``.
 
     ``info`` (SI, unit in the key; public API). Every step: ``time_s`` (since ignition),
     ``altitude_m``, ``downrange_rad``, ``radial_speed_m_s``, ``horizontal_speed_m_s``,
@@ -122,6 +140,8 @@ class AscentEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    #: Whether the first reset has looked for a step limit that truncates burns (once per env).
+    _step_limit_checked: bool = False
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -173,6 +193,9 @@ class AscentEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode at ignition (see the class docstring)."""
         super().reset(seed=seed)
+        if not self._step_limit_checked:
+            self._step_limit_checked = True
+            _warn_if_truncating(self, _enclosing_step_limit(self))
         self._start = start_episode(self.config, self.np_random, options)
         self._state = self._start.state
         self._time = 0.0
@@ -253,3 +276,30 @@ class AscentEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _enclosing_step_limit(env: AscentEnv) -> int | None:
+    """The ``max_episode_steps`` of the ``TimeLimit`` wrapped around ``env``, if any.
+
+    ``gym.make`` gives the unwrapped env a spec with ``max_episode_steps=None`` and puts the
+    limit in a ``TimeLimit`` wrapper outside it, which the env cannot reach. The first
+    ``reset`` is called through that wrapper, so the wrapper is found among the calling frames
+    (at most 16 up); failing that, the env's own spec is read (an env built with a spec).
+    """
+    frame = sys._getframe(1)
+    for _ in range(16):
+        if frame is None:
+            break
+        owner = frame.f_locals.get("self")
+        if isinstance(owner, TimeLimit) and owner.unwrapped is env:
+            return int(owner._max_episode_steps)
+        frame = frame.f_back
+    spec = env.spec
+    return None if spec is None else spec.max_episode_steps
+
+
+def _warn_if_truncating(env: AscentEnv, max_episode_steps: int | None) -> None:
+    """Warn, as the vector env does, when the step limit can cut a burn short."""
+    message = step_limit_warning(env.config, max_episode_steps, env.plan.burn_time_s)
+    if message:
+        gym.logger.warn("%s", message)  # the message is not a format string

@@ -12,7 +12,9 @@ that sub-environment, ignores its action and returns reward 0); ``info`` in the 
 convention (``info[key]`` an array, ``info["_" + key]`` the mask of sub-environments that report
 it); ``reset(seed=[s0, s1, ...])`` seeds sub-environment ``i`` with ``s_i`` and
 ``reset(seed=s)`` with ``s + i``, as ``SyncVectorEnv`` does; truncation after
-``max_episode_steps`` (the registration's 1500). Rendering is not supported in the batch.
+``max_episode_steps`` (the registration's 1500; a limit that can cut a burn short, as at
+control intervals below 1 s, warns at construction with the limit that covers every burn).
+Rendering is not supported in the batch.
 """
 
 from __future__ import annotations
@@ -70,7 +72,13 @@ def _add(info: dict[str, Any], key: str, index: int, value: Any, n: int) -> None
 
 
 class AscentVectorEnv(VectorEnv):
-    """A batch of :class:`~ascent_gym.envs.ascent.AscentEnv` (see the module docstring)."""
+    """A batch of :class:`~ascent_gym.envs.ascent.AscentEnv` (see the module docstring).
+
+    Spaces, rewards and ``info`` keys are the single env's, batched: the reward of each
+    sub-environment is the weighted sum of its (unweighted) ``info["reward_terms"]``, paid at
+    the end of its episode (see ``AscentEnv``'s Rewards section); ``info["reward_terms"]`` is a
+    dict of arrays, masked like every other key.
+    """
 
     metadata: ClassVar[dict[str, Any]] = {
         "render_modes": [],

@@ -4,7 +4,7 @@ Terms (unweighted values):
 
 * ``insertion``, at cutoff only: ``max(0, 1 - log10(1 + err / 10 m) / 5)`` with ``err`` the
   insertion error (RMS of the periapsis and apoapsis height errors). 1 for a perfect insertion,
-  0.79 at 0.1 km, 0.58 at 1 km, 0 from 1000 km. Logarithmic so that 0.1 km and 0.01 km still
+  0.79 at 0.1 km, 0.60 at 1 km, 0 from 1000 km. Logarithmic so that 0.1 km and 0.01 km still
   differ by far more than learning noise (a linear term does not).
 * ``failure``: when the episode ends in propellant exhaustion or re-entry,
   ``-(1 - FAILURE_CREDIT * progress)`` with ``progress = 1 - |E - E_t| / (E_t - E_s)``

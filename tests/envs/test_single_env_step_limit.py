@@ -1,0 +1,46 @@
+"""The single env warns, as the vector env does, when its step limit can cut a burn short."""
+
+import warnings
+
+import gymnasium as gym
+import pytest
+from gymnasium.wrappers import TimeLimit
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.envs.ascent import AscentEnv
+
+KW = {"scenario": "centaur-leo185", "control_interval_s": 0.5, "dispersions": False}
+
+
+def test_gym_make_with_the_registered_limit_warns_at_the_first_reset_and_truncates():
+    """centaur-leo185 at 0.5 s: 1500 steps are 750 s; its nominal cutoff is at 751.6 s."""
+    env = gym.make("AscentEnv-v0", **KW)
+    with pytest.warns(UserWarning, match=r"max_episode_steps = 1500 .* >= 1858"):
+        obs, _ = env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.reset(seed=0)  # once per env
+    guidance = MassLawGuidance(env.unwrapped)
+    guidance.reset()
+    for _ in range(1500):
+        obs, _, terminated, truncated, info = env.step(guidance(obs))
+        if terminated or truncated:
+            break
+    assert truncated and not terminated  # what the warning was about
+    assert info["time_s"] == pytest.approx(750.0)
+
+
+def test_no_warning_when_the_limit_covers_the_burn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym.make("AscentEnv-v0", max_episode_steps=1858, **KW).reset(seed=0)
+        gym.make("AscentEnv-v0").reset(seed=0)  # every preset at its default interval
+        gym.make("AscentEnv-v0", max_episode_steps=-1, **KW).reset(seed=0)  # no TimeLimit
+        AscentEnv(**KW).reset(seed=0)  # unwrapped: no limit at all
+
+
+def test_a_time_limit_wrapped_by_hand_is_seen_too():
+    env = TimeLimit(AscentEnv(**KW), max_episode_steps=1000)
+    with pytest.warns(UserWarning, match="max_episode_steps >= 1858"):
+        env.reset(seed=1)
