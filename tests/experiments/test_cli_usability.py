@@ -106,3 +106,21 @@ def test_presets_the_env_cannot_fly_are_listed_apart(capsys):
     for name, sc in SCENARIOS.items():
         assert (name in flown) == is_ascent(sc) and (name in targeting) != is_ascent(sc)
     assert "loi-tmx66180" in targeting
+
+
+@pytest.mark.slow  # a (tiny) training run: about 5 to 10 s here
+def test_training_runs_torch_on_the_count_it_is_given(threads_env, monkeypatch, tmp_path):
+    from ascent_gym.experiments.train import TrainConfig, train
+
+    config = TrainConfig(
+        timesteps=128,
+        n_envs=4,
+        eval_every=128,
+        eval_episodes=1,
+        out=str(tmp_path / "run"),
+        overrides={"batch_size": 128, "n_steps": 32},
+    )
+    torch.set_num_threads(3)  # whatever torch had; the run is told 2
+    monkeypatch.setenv(TORCH_THREADS_ENV, "2")
+    record = train(config)
+    assert record["torch_threads"] == 2 and torch.get_num_threads() == 2
