@@ -526,7 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
         "spec",
         help=(
             "mass-law, mass-law-tuned, open-loop, optimal, ppo, ppo-residual, ppo:AGENT_DIR "
-            "or python:module:attr"
+            "(also from ascent import-sb3) or python:module:attr (a module in the current "
+            "folder or installed; flown in the vector env if it declares batched = True)"
         ),
     )
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")

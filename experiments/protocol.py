@@ -227,7 +227,10 @@ def _default_batched(spec: PolicySpec) -> bool:
     if callable(spec):
         return declares_batched(spec)
     if spec.startswith("python:"):
-        return declares_batched(submitted_policy(spec))
+        try:
+            return declares_batched(submitted_policy(spec))
+        except ValueError:  # not importable here: the workers import it, or report why not
+            return False
     return True
 
 

@@ -138,3 +138,8 @@ def test_the_console_script_imports_from_the_current_folder_in_local_workers(her
     assert "local executor" in res.stdout and "2 chunks" in res.stdout
     doc = json.loads(out.read_text())
     assert [e["termination"] for e in doc["episodes"]] == ["cutoff", "cutoff"]
+
+
+def test_a_module_that_cannot_be_imported_fails_once_with_its_name(here):
+    with pytest.raises(ValueError, match="cannot resolve policy spec 'python:nomod:x'"):
+        evaluate("python:nomod:x", Suite(episodes=2, seed=1), executor="serial")
