@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -25,6 +24,7 @@ from ascent_gym.envs.episode import (
 )
 from ascent_gym.envs.ignition import EpisodeStart, plan_ignition
 from ascent_gym.envs.render import FrameRenderer, speed
+from ascent_gym.envs.validation import require_actions, require_seed
 
 
 class AscentEnv(gym.Env):
@@ -46,8 +46,10 @@ class AscentEnv(gym.Env):
     ``Box(-1, 1, (1,), float32)``: the commanded thrust pitch above the local horizontal is
     ``action * pitch_limit_rad`` (default limit 90 deg, so -1 points straight down and +1
     straight up). It is held over the control interval. Finite actions outside [-1, 1] are
-    clipped; a NaN or infinite action raises ``ValueError``. The actual thrust direction is the
-    command plus the episode's pitch pointing error.
+    clipped; a NaN or infinite action or one of another shape raises ``ValueError``, one that
+    is not real numbers (complex, string, bool, object) ``TypeError`` (complex is never cut to
+    its real part). ``reset(seed=...)`` takes Python or numpy integers. The actual thrust
+    direction is the command plus the episode's pitch pointing error.
 
     ## Observation Space
 
@@ -172,7 +174,7 @@ class AscentEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode at ignition (see the class docstring)."""
-        super().reset(seed=seed)
+        super().reset(seed=require_seed(seed))
         self._start = start_episode(self.config, self.np_random, options)
         self._state = self._start.state
         self._time = 0.0
@@ -188,11 +190,7 @@ class AscentEnv(gym.Env):
         """Hold the commanded pitch for one control interval (see the class docstring)."""
         if self._done or self._start is None:
             raise RuntimeError("the episode has ended (or never started): call reset()")
-        if np.shape(action) != (1,):
-            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-        value = float(action[0])
-        if not math.isfinite(value):
-            raise ValueError(f"action must be finite, got {action!r}")
+        value = float(require_actions(action, (1,))[0])
         self._command = pitch_command(value, self.config.pitch_limit_rad)
         pitch = self._command + self._start.pointing_error_rad
         c, s = cos_sin(pitch)

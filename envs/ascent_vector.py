@@ -30,7 +30,6 @@ from ascent_gym.envs.codec import OBSERVATION_SIZE, ObservationCodec, observatio
 from ascent_gym.envs.dynamics import PlanarState, propagate_planar_batch
 from ascent_gym.envs.env_config import AscentConfig, make_config
 from ascent_gym.envs.episode import (
-    check_actions,
     cos_sin_batch,
     end_of_episode,
     initial_command,
@@ -40,6 +39,7 @@ from ascent_gym.envs.episode import (
     termination_of,
 )
 from ascent_gym.envs.ignition import EpisodeStart, plan_ignition
+from ascent_gym.envs.validation import require_actions, require_seed
 
 _STEP_KEYS = (
     "time_s",
@@ -123,6 +123,7 @@ class AscentVectorEnv(VectorEnv):
         self._pointing = np.zeros(n)
         self._engine_on = np.ones(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._started = np.zeros(n, dtype=bool)  # stepping before reset is an error
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
 
     # --------------------------------------------------------------------------------------
@@ -173,10 +174,17 @@ class AscentVectorEnv(VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(n)]
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_):
+            first = require_seed(seed)
+            assert first is not None
+            seeds = [first + i for i in range(n)]
         else:
-            seeds = list(seed)
+            try:
+                seeds = [require_seed(s) for s in seed]
+            except TypeError as err:  # not a sequence, or an entry that is not an integer
+                raise TypeError(
+                    f"reset seed must be an integer or a list of {n} integers, got {seed!r} ({err})"
+                ) from None
             if len(seeds) != n:
                 raise ValueError(f"reset seed list has {len(seeds)} entries for {n} envs")
         mask = np.ones(n, dtype=bool)
@@ -191,6 +199,7 @@ class AscentVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
             self._start(int(i), options, info)
             self._autoreset[i] = False
+            self._started[i] = True
         pitch = self._command + self._pointing
         self._step_info(info, pitch)
         return self._observe(), info
@@ -200,10 +209,12 @@ class AscentVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every sub-environment one control interval (autoreset on the next step)."""
         n = self.num_envs
-        if np.shape(actions) != (n, 1):
-            raise ValueError(f"actions must have shape ({n}, 1), got {np.shape(actions)}")
-        a = np.asarray(actions, dtype=np.float64)
-        check_actions(a)
+        if not self._started.all():
+            raise RuntimeError(
+                f"sub-environment(s) {np.flatnonzero(~self._started).tolist()} never reset: "
+                "call reset() before step()"
+            )
+        a = require_actions(actions, (n, 1))
         info: dict[str, Any] = {}
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)

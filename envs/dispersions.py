@@ -86,6 +86,9 @@ class Dispersions:
                 "Dispersions.state_covariance is not symmetric positive semi-definite: smallest "
                 f"eigenvalue {smallest:.3g}"
             )
+        # Sequences become tuples of floats (lists, numpy arrays, ints are accepted), so the
+        # dataclass hashes and the ignition-plan cache can key on a scenario built in Python.
+        object.__setattr__(self, "state_covariance", tuple(map(tuple, cov.tolist())))
         require_range("Dispersions", "thrust_sigma_fraction", self.thrust_sigma_fraction, 0.0, 0.2)
         require_range("Dispersions", "pitch_sigma_rad", self.pitch_sigma_rad, 0.0, 0.2)
         require_range("Dispersions", "yaw_sigma_rad", self.yaw_sigma_rad, 0.0, 0.2)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 
 def require_finite(owner: str, field: str, value: Any) -> float:
     """Return ``value`` as a float, or raise if it is not a finite real number.
@@ -32,7 +34,10 @@ def require_finite(owner: str, field: str, value: Any) -> float:
     """
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"{owner}.{field} must be a real number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond 1.8e308
+        raise ValueError(f"{owner}.{field} must be finite: integer too large for a float") from None
     if not math.isfinite(value):
         raise ValueError(f"{owner}.{field} must be finite, got {value!r}")
     return value
@@ -82,3 +87,64 @@ def require_range(
             f"{left}{low:g}, {high:g}{right}"
         )
     return value
+
+
+def require_seed(value: Any, owner: str = "reset") -> int | None:
+    """Return a reset seed as a Python ``int`` (or ``None``), accepting numpy integers.
+
+    Gymnasium's seeding takes Python ints only; a numpy integer (``np.int64``, what
+    ``np.arange`` and ``rng.integers`` hand out) is the same seed, so it is converted rather
+    than refused.
+
+    Raises
+    ------
+    TypeError
+        If ``value`` is not an integer (a bool, a float, a string).
+    ValueError
+        If it is negative.
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{owner} seed must be a non-negative integer, got {value!r}")
+    seed = int(value)
+    if seed < 0:
+        raise ValueError(f"{owner} seed must be a non-negative integer, got {seed}")
+    return seed
+
+
+#: dtype kinds an action may have: signed/unsigned integers and floats (booleans, complex
+#: numbers, strings, bytes, objects, dates are refused rather than converted).
+_ACTION_KINDS = "iuf"
+
+
+def require_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Return ``actions`` as a float64 array of ``shape``, or raise naming what is wrong.
+
+    Why not ``np.asarray(actions, dtype=float)``: it turns a complex action into its real
+    part (with only a warning) and a numeric string into a number, so a wrong action would
+    silently fly. Here only real numbers pass.
+
+    Raises
+    ------
+    TypeError
+        If the action is not an array of real numbers (complex, string, bool, object).
+    ValueError
+        If its shape is not ``shape`` or a component is NaN or infinite.
+    """
+    try:
+        array = np.asarray(actions)
+    except (TypeError, ValueError) as err:  # ragged nested sequences
+        raise ValueError(
+            f"action must be an array of shape {shape}, got {actions!r} ({err})"
+        ) from None
+    if array.dtype.kind not in _ACTION_KINDS:
+        raise TypeError(
+            f"action must hold real numbers (int or float), got dtype {array.dtype} ({actions!r})"
+        )
+    if array.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {array.shape}")
+    array = array.astype(np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"action must be finite, got {actions!r}")
+    return array
