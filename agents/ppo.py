@@ -6,11 +6,20 @@ base policy if any, and the training record). Loading reads the JSON, builds the
 it names and loads the weights with ``torch.load(weights_only=True)``: nothing from the files is
 unpickled as code (SB3's own ``PPO.load`` unpickles objects, which executes code from an
 untrusted file). Weights that do not fit the architecture are rejected with a clear message.
+
+Both files are bounded before anything is read or allocated, so a hostile or broken folder
+fails with one ``ValueError`` line instead of exhausting memory: each must be a regular file
+(a ``policy.pt`` linked to ``/dev/zero`` is refused), ``metadata.json`` at most
+:data:`MAX_METADATA_BYTES` and ``policy.pt`` at most :data:`MAX_WEIGHTS_BYTES`; the architecture
+in ``metadata.json`` is checked (at most :data:`MAX_LAYERS` hidden layers of at most
+:data:`MAX_LAYER_WIDTH` units, at most :data:`MAX_PARAMETERS` parameters) before the network is
+built. The shipped agents (two layers of 64, about 10 000 parameters, 44 kB) are far inside.
 """
 
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 from pathlib import Path
@@ -28,6 +37,149 @@ FORMAT = "ascent-gym-ppo-1"
 #: Rows per network call when acting (see :meth:`PPOAgent._network`).
 NETWORK_BLOCK = 64
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+#: Largest ``metadata.json`` read, bytes (the shipped ones are about 4 kB with their record).
+MAX_METADATA_BYTES = 1 << 20
+#: Largest ``policy.pt`` read, bytes (64 MiB: 16 M float32 parameters plus the archive's own).
+MAX_WEIGHTS_BYTES = 64 << 20
+#: Most hidden layers per network, units per layer and parameters an agent may declare.
+MAX_LAYERS = 16
+MAX_LAYER_WIDTH = 4096
+MAX_PARAMETERS = 16_000_000
+
+
+def _read_bounded(path: Path, limit: int) -> bytes:
+    """The bytes of ``path``, refused (``ValueError``) unless a regular file of <= ``limit``."""
+    import stat
+
+    try:
+        info = path.stat()  # follows links: a link to a regular file is fine
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"{path}: not a regular file")
+        if info.st_size > limit:
+            raise ValueError(f"{path}: {info.st_size} bytes, more than the {limit} allowed")
+        with path.open("rb") as handle:
+            data = handle.read(limit + 1)  # never more, whatever the file became since
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read it ({err.strerror or err})") from None
+    if len(data) > limit:
+        raise ValueError(f"{path}: grew past the {limit} bytes allowed while being read")
+    return data
+
+
+def read_agent_files(folder: str | Path) -> tuple[str, bytes]:
+    """``metadata.json`` (text) and ``policy.pt`` (bytes) of an agent folder, size-checked.
+
+    Raises
+    ------
+    ValueError
+        If either is missing, not a regular file, over its limit (:data:`MAX_METADATA_BYTES`,
+        :data:`MAX_WEIGHTS_BYTES`) or the metadata is not UTF-8; the message names the file.
+    """
+    folder = Path(folder)
+    raw = _read_bounded(folder / "metadata.json", MAX_METADATA_BYTES)
+    try:
+        metadata_json = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{folder}/metadata.json: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
+            f"{err.start})"
+        ) from None
+    return metadata_json, _read_bounded(folder / "policy.pt", MAX_WEIGHTS_BYTES)
+
+
+def _layer_sizes(value: Any, where: str) -> list[int]:
+    if not isinstance(value, list) or len(value) > MAX_LAYERS:
+        raise ValueError(f"{where} must be a list of at most {MAX_LAYERS} layer sizes")
+    for width in value:
+        if (
+            isinstance(width, bool)
+            or not isinstance(width, int)
+            or not 1 <= width <= MAX_LAYER_WIDTH
+        ):
+            raise ValueError(
+                f"{where}: layer size {width!r} is not an integer in [1, {MAX_LAYER_WIDTH}]"
+            )
+    return value
+
+
+def check_architecture(arch: Any, folder: str) -> int:
+    """Refuse an architecture that is malformed or too large, before anything is allocated.
+
+    ``net_arch`` is SB3's form: a list of hidden sizes shared by actor and critic, or
+    ``{"pi": [...], "vf": [...]}``. The parameter count is the two MLPs' weights and biases
+    plus the action head, value head and log-std.
+
+    Returns
+    -------
+    int
+        The parameter count (an upper bound: gSDE's log-std counted at its largest).
+
+    Raises
+    ------
+    ValueError
+        Naming the folder and the field.
+    """
+    if not isinstance(arch, dict):
+        raise ValueError(f"{folder}: metadata.json 'architecture' must be an object")
+    sizes = {}
+    for key in ("observation_size", "action_size"):
+        value = arch.get(key)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int)
+            or not 1 <= value <= MAX_LAYER_WIDTH
+        ):
+            raise ValueError(
+                f"{folder}: architecture.{key} = {value!r} is not an integer in "
+                f"[1, {MAX_LAYER_WIDTH}]"
+            )
+        sizes[key] = value
+    net = arch.get("net_arch")
+    if isinstance(net, dict):
+        if set(net) - {"pi", "vf"}:
+            raise ValueError(f"{folder}: architecture.net_arch keys must be 'pi' and 'vf'")
+        pi = _layer_sizes(net.get("pi", []), f"{folder}: architecture.net_arch.pi")
+        vf = _layer_sizes(net.get("vf", []), f"{folder}: architecture.net_arch.vf")
+    else:
+        pi = vf = _layer_sizes(net, f"{folder}: architecture.net_arch")
+    n_obs, n_act = sizes["observation_size"], sizes["action_size"]
+
+    def mlp(layers: list[int], out: int) -> int:
+        widths = [n_obs, *layers, out]
+        return sum((a + 1) * b for a, b in itertools.pairwise(widths))
+
+    # heads are in mlp(); log-std is at most latent x actions (gSDE)
+    parameters = mlp(pi, n_act) + mlp(vf, 1) + n_act * (pi[-1] if pi else n_obs)
+    if parameters > MAX_PARAMETERS:
+        raise ValueError(
+            f"{folder}: architecture {net!r} has {parameters} parameters, more than the "
+            f"{MAX_PARAMETERS} allowed"
+        )
+    return parameters
+
+
+def _check_normalization(norm: Any, size: int, folder: str) -> None:
+    if not isinstance(norm, dict):
+        raise ValueError(f"{folder}: metadata.json 'normalization' must be an object")
+    for key in ("mean", "var"):
+        value = norm.get(key)
+        if (
+            not isinstance(value, list)
+            or len(value) != size
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
+            or not all(math.isfinite(x) for x in value)
+        ):
+            raise ValueError(f"{folder}: normalization.{key} must be {size} finite numbers")
+    if any(x < 0 for x in norm["var"]):
+        raise ValueError(f"{folder}: normalization.var must not be negative")
+    clip = norm.get("clip")
+    if (
+        isinstance(clip, bool)
+        or not isinstance(clip, int | float)
+        or not clip > 0
+        or not math.isfinite(clip)
+    ):
+        raise ValueError(f"{folder}: normalization.clip = {clip!r} must be a positive number")
 
 
 def export_agent(
@@ -79,11 +231,8 @@ class PPOAgent:
 
     def __init__(self, folder: str | Path, env: Any, *, batched: bool = False) -> None:
         folder = Path(folder)
-        try:
-            metadata_json = (folder / "metadata.json").read_text(encoding="utf-8")
-        except OSError as err:
-            raise ValueError(f"{folder}: no readable metadata.json ({err})") from None
-        self._load(metadata_json, folder / "policy.pt", env, batched, str(folder))
+        metadata_json, weights = read_agent_files(folder)
+        self._load(metadata_json, io.BytesIO(weights), env, batched, str(folder))
 
     @classmethod
     def from_contents(
@@ -93,6 +242,8 @@ class PPOAgent:
 
         The same checks as loading a folder; ``label`` stands for the folder in messages.
         """
+        if len(metadata_json) > MAX_METADATA_BYTES or len(weights) > MAX_WEIGHTS_BYTES:
+            raise ValueError(f"{label}: agent files over their size limits")
         agent = cls.__new__(cls)
         agent._load(metadata_json, io.BytesIO(weights), env, batched, label)
         return agent
@@ -104,9 +255,13 @@ class PPOAgent:
             metadata = json.loads(metadata_json)
         except json.JSONDecodeError as err:
             raise ValueError(f"{folder}: no readable metadata.json ({err})") from None
+        except (ValueError, RecursionError) as err:  # a huge integer, absurd nesting
+            kind = "nested too deeply" if isinstance(err, RecursionError) else "a huge number"
+            raise ValueError(f"{folder}: no readable metadata.json ({kind})") from None
         if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
             raise ValueError(f"{folder}: metadata.json is not an {FORMAT} agent description")
-        arch = metadata["architecture"]
+        arch = metadata.get("architecture")
+        check_architecture(arch, folder)
         if arch.get("activation") not in ACTIVATIONS:
             raise ValueError(f"{folder}: unknown activation {arch.get('activation')!r}")
         obs_space = (
@@ -122,6 +277,12 @@ class PPOAgent:
                 f"{folder}: agent expects {arch.get('observation_size')} "
                 f"observations, the environment gives {obs_space.shape[0]}"
             )
+        if arch.get("action_size") != act_space.shape[0]:
+            raise ValueError(
+                f"{folder}: agent gives {arch.get('action_size')} actions, the environment "
+                f"takes {act_space.shape[0]}"
+            )
+        _check_normalization(metadata.get("normalization"), obs_space.shape[0], folder)
         self.policy = ActorCriticPolicy(
             obs_space,
             act_space,

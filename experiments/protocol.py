@@ -367,14 +367,12 @@ def portable(spec: PolicySpec) -> PolicySpec | AgentFiles:
     if isinstance(spec, str) and (spec in SHIPPED_AGENTS or spec.startswith("ppo:")):
         if spec == "ppo:":
             raise ValueError(f"policy spec {spec!r} needs a path: ppo:PATH")
+        from ascent_gym.agents.ppo import read_agent_files
+
         folder = shipped_agent(spec) if spec in SHIPPED_AGENTS else Path(spec[4:])
-        try:
-            return AgentFiles(
-                str(folder),
-                (folder / "metadata.json").read_text(encoding="utf-8"),
-                (folder / "policy.pt").read_bytes(),
-            )
-        except OSError as err:
+        try:  # size-checked before reading (a policy.pt linked to /dev/zero is refused)
+            return AgentFiles(str(folder), *read_agent_files(folder))
+        except ValueError as err:
             raise ValueError(f"policy spec {spec!r}: cannot read the agent ({err})") from None
     return spec
 
