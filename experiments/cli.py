@@ -21,20 +21,28 @@ Sub-commands (more arrive with later work):
 * ``evaluate``, ``leaderboard --run`` and ``target --monte-carlo`` take ``--executor
   serial|local|ray [--address A] [--workers N]`` (:mod:`ascent_gym.experiments.executors`).
 
-Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback).
+Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback), 130 interrupted
+by SIGINT (Ctrl-C) and 143 by SIGTERM (one line each; local worker processes are stopped with
+the command, see :mod:`ascent_gym.experiments.executors`). Output paths (``--json``, ``--plot``,
+``--out``, ``--update-readme``, the results folder) are checked for writing before a run starts.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from ascent_gym.envs.orbits import planar_orbit
 from ascent_gym.envs.scenario_files import FORMATS, dumps_scenario, resolve_scenario
 from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.experiments.atomic import check_writable
+from ascent_gym.experiments.executors import Terminated, raise_terminated
 from ascent_gym.experiments.tables import format_table
 
 M_PER_KM = 1000.0
@@ -193,6 +201,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
     path = args.json or _results_path(args.results, args.spec, suite)
+    check_writable(path, "results file")  # before the run, not after it
     try:
         results = evaluate(args.spec, suite, progress=_progress, **_executor_options(args))
     except EvaluationError as err:
@@ -236,7 +245,10 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
     from ascent_gym.experiments import leaderboard
 
+    if args.update_readme:
+        check_writable(args.update_readme, "--update-readme file")
     if args.run:
+        check_writable(Path(args.results) / "x.json", "results folder")
         written = leaderboard.run(
             args.scenario or [DEFAULT_SCENARIO],
             args.episodes,
@@ -262,6 +274,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.results_files import read_results, write_results
 
     scenario = resolve_scenario(args.scenario)
+    check_writable(Path(args.results) / "x.json", "results folder")
     print("Scenario presets\n")
     print(scenarios_table())
     print()
@@ -292,6 +305,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     files = sorted(Path(args.results).glob("*.json"))
     if not files:
         raise ValueError(f"no results files in {args.results!r}; run 'ascent evaluate' first")
+    check_writable(Path(args.out or args.results) / "x.png", "plot folder")
     documents = leaderboard.load(files)
     for p in write_plots(documents, args.out or args.results):
         print(f"plot written to {p}")
@@ -369,6 +383,9 @@ def _cmd_target(args: argparse.Namespace) -> int:
 
     if args.monte_carlo is not None and args.monte_carlo < 1:
         raise ValueError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
+    for option, value in (("--json", args.json), ("--plot", args.plot)):
+        if value:
+            check_writable(value, f"{option} file")
     data: dict[str, object]
     if args.case == "loi":
         scenario = SCENARIOS[loi.SCENARIO_NAME]
@@ -537,13 +554,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``ascent``; return the exit code."""
+    """Run ``ascent``; return the exit code.
+
+    SIGINT and SIGTERM end the command with one line on stderr and exit codes 130 and 143:
+    both arrive as exceptions (``KeyboardInterrupt``, :class:`~ascent_gym.experiments.executors.
+    Terminated`), so worker pools are stopped and atomic writes remove their temporary files on
+    the way out. The SIGTERM handler is installed only while ``main`` runs in the main thread.
+    """
     args = build_parser().parse_args(argv)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print("ascent: interrupted (SIGINT); nothing more was written", file=sys.stderr)
+        return 130
+    except Terminated as err:
+        print(f"ascent: {err}; nothing more was written", file=sys.stderr)
+        return 128 + int(err.signum)
     except (ValueError, RuntimeError, OSError) as err:
         print(f"ascent: error: {err}", file=sys.stderr)
         return 1
+    finally:
+        if in_main and previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -31,12 +31,19 @@ import numpy as np
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.envs.scenario_files import resolve_scenario
 from ascent_gym.envs.scenarios import DEFAULT_SCENARIO
-from ascent_gym.experiments.executors import ChunkFailure, check_executor, map_chunks
+from ascent_gym.experiments.executors import ChunkFailure, Chunks, check_executor, map_chunks
 from ascent_gym.experiments.metrics import success, summarize
 
 PROTOCOL_VERSION = "2"
 #: Largest batch the vector env flies at once.
 MAX_BATCH = 512
+#: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
+#: submitted; this keeps each one small however large the suite).
+MAX_SINGLE_CHUNK = 256
+#: Memory one episode costs the evaluating process until its results file is written, bytes:
+#: its record (measured ~470 B as a Python dict) and its share of the results file's text
+#: (~550 B of indented JSON, held once as text and once encoded), rounded up.
+BYTES_PER_EPISODE = 2048
 _M_PER_KM = 1000.0
 
 
@@ -420,7 +427,37 @@ def _workers_used(executor: str, requested: int) -> int:
 def _chunk_size(episodes: int, batched: bool, workers: int) -> int:
     if batched:  # the vector env is fast on one core: split only campaigns of many waves
         return min(MAX_BATCH, max(256, -(-episodes // workers)))
-    return max(1, -(-episodes // (4 * workers)))
+    return max(1, min(MAX_SINGLE_CHUNK, -(-episodes // (4 * workers))))
+
+
+def _physical_memory_bytes() -> int | None:
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):  # pragma: no cover (not POSIX)
+        return None
+
+
+def check_episode_memory(episodes: int) -> None:
+    """Refuse, before anything runs, a suite whose records cannot fit in this machine's memory.
+
+    The chunks of a suite stream (:class:`~ascent_gym.experiments.executors.Chunks`: nothing is
+    built up front), but every episode's record is kept until the results file is written, at
+    about :data:`BYTES_PER_EPISODE` each. A suite that would need more than the physical memory
+    here (10^9 episodes: about 2 TB) fails now with one line rather than after days of flying.
+
+    Raises
+    ------
+    ValueError
+        Naming the episode count, the memory it needs and the memory there is.
+    """
+    total = _physical_memory_bytes()
+    need = episodes * BYTES_PER_EPISODE
+    if total is not None and need > total:
+        raise ValueError(
+            f"a suite of {episodes} episodes keeps about {need / 2**30:.0f} GiB of episode "
+            f"records in memory until its results file is written, more than this machine's "
+            f"{total / 2**30:.0f} GiB; fly fewer episodes (at most {total // BYTES_PER_EPISODE})"
+        )
 
 
 def evaluate(
@@ -450,8 +487,11 @@ def evaluate(
     ------
     EvaluationError
         If any episode raised; its ``results`` hold the other episodes and the errors.
+    ValueError
+        If the suite's records would not fit in memory (:func:`check_episode_memory`).
     """
     check_executor(executor, workers)
+    check_episode_memory(suite.episodes)
     if batched is None:
         batched = isinstance(spec, str) and not spec.startswith("python:")
     if callable(spec):
@@ -462,7 +502,7 @@ def evaluate(
         executor = "serial"
     n_workers = workers or os.cpu_count() or 1
     size = chunk_size or _chunk_size(suite.episodes, batched, n_workers)
-    chunks = [list(range(i, min(i + size, suite.episodes))) for i in range(0, suite.episodes, size)]
+    chunks = Chunks(suite.episodes, size)  # built one at a time, as they are submitted
     done = [0]
 
     def tick(outcome: _Flown | ChunkFailure) -> None:
