@@ -158,6 +158,29 @@ def check_architecture(arch: Any, folder: str) -> int:
     return parameters
 
 
+def _load_failure(err: Exception) -> str:
+    """One line on why ``torch.load(weights_only=True)`` refused a file (torch's is a page)."""
+    import re
+
+    text = re.sub(r"\x1b\[[0-9;]*m", "", " ".join(str(err).split()))
+    found = re.search(r"Unsupported global: GLOBAL (\S+)", text)
+    if found:
+        return f"it pickles {found.group(1)}, code that is never run"
+    found = re.search(r"WeightsUnpickler error: (.*?)(?: Check the documentation|$)", text)
+    cause = found.group(1) if found else text
+    return (cause[:157] + "...") if len(cause) > 160 else (cause or type(err).__name__)
+
+
+def _first_cause(err: Exception) -> str:
+    """The first specific line of ``load_state_dict``'s report (its first line is a header)."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    specific = [
+        line for line in lines[1:] if line.startswith(("size mismatch", "Missing", "Unexp"))
+    ]
+    line = (specific or lines or [type(err).__name__])[0]
+    return line if len(line) <= 200 else line[:197] + "..."
+
+
 def _check_normalization(norm: Any, size: int, folder: str) -> None:
     if not isinstance(norm, dict):
         raise ValueError(f"{folder}: metadata.json 'normalization' must be an object")
@@ -296,14 +319,14 @@ class PPOAgent:
             state = torch.load(weights, weights_only=True, map_location="cpu")
         except Exception as err:  # any failure: a corrupt or untrusted (pickled-code) file
             raise ValueError(
-                f"{folder}/policy.pt: not a weights-only tensor file ({err})"
+                f"{folder}/policy.pt: not a weights-only tensor file ({_load_failure(err)})"
             ) from None
         try:
             self.policy.load_state_dict(state)
         except (RuntimeError, TypeError, AttributeError) as err:
             raise ValueError(
                 f"{folder}/policy.pt: weights do not fit the architecture "
-                f"{arch}: {str(err).splitlines()[0]}"
+                f"{arch}: {_first_cause(err)}"
             ) from None
         self.policy.eval()
         norm = metadata["normalization"]

@@ -63,13 +63,21 @@ class Dispersions:
     yaw_sigma_rad: float
 
     def __post_init__(self) -> None:
-        try:
+        try:  # numbers only: np.array(..., dtype=float) would also parse "1e4" or take True
+            numeric = all(
+                isinstance(x, int | float | np.integer | np.floating)
+                and not isinstance(x, bool | np.bool_)
+                for row in self.state_covariance
+                for x in row
+            )
             cov = np.array(self.state_covariance, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
+            numeric = False
+        if not numeric:
+            text = " ".join(repr(self.state_covariance).split())
             raise ValueError(
-                f"Dispersions.state_covariance must be a 6 x 6 table of numbers, got "
-                f"{self.state_covariance!r}"
-            ) from None
+                f"Dispersions.state_covariance must be a 6 x 6 table of numbers, got {text[:120]}"
+            )
         if cov.shape != (6, 6):
             raise ValueError(f"Dispersions.state_covariance must be 6 x 6, got shape {cov.shape}")
         if not np.all(np.isfinite(cov)):

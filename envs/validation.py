@@ -134,17 +134,30 @@ def require_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     """
     try:
         array = np.asarray(actions)
-    except (TypeError, ValueError) as err:  # ragged nested sequences
+    except (TypeError, ValueError):  # ragged nested sequences
         raise ValueError(
-            f"action must be an array of shape {shape}, got {actions!r} ({err})"
+            f"action must be an array of shape {shape}, got the ragged {_brief(actions)}"
         ) from None
     if array.dtype.kind not in _ACTION_KINDS:
         raise TypeError(
-            f"action must hold real numbers (int or float), got dtype {array.dtype} ({actions!r})"
+            f"action must hold real numbers (int or float), got dtype {array.dtype} "
+            f"({_brief(actions)})"
         )
     if array.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {array.shape}")
     array = array.astype(np.float64)
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"action must be finite, got {actions!r}")
+    finite = np.isfinite(array)
+    if not finite.all():
+        if array.ndim > 1:
+            rows = np.flatnonzero(~finite.reshape(len(array), -1).all(axis=1))
+            where = f" in row(s) {rows[:10].tolist()}"
+        else:
+            where = ""
+        raise ValueError(f"action must be finite, got NaN or inf{where} ({_brief(actions)})")
     return array
+
+
+def _brief(value: Any, limit: int = 80) -> str:
+    """``repr(value)`` on one line, cut to ``limit`` characters (messages stay one line)."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
