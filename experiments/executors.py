@@ -39,6 +39,7 @@ own. Workers write nothing, so there is nothing of theirs to clean up.
 from __future__ import annotations
 
 import contextlib
+import operator
 import os
 import signal
 import sys
@@ -148,8 +149,16 @@ class Chunks(Sequence[list[int]]):
     """
 
     def __init__(self, count: int, size: int) -> None:
-        self.count = max(0, int(count))
-        self.size = max(1, int(size))
+        checked = []
+        for name, value in (("count", count), ("size", size)):
+            try:  # an int or a numpy integer, not a float (2.5 samples) nor a bool
+                checked.append(operator.index(value) if not isinstance(value, bool) else None)
+            except TypeError:
+                checked.append(None)
+            if checked[-1] is None:
+                raise TypeError(f"Chunks {name} must be an integer, got {value!r}")
+        self.count = max(0, checked[0])
+        self.size = max(1, checked[1])
 
     def __len__(self) -> int:
         return -(-self.count // self.size)

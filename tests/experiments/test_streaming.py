@@ -25,6 +25,9 @@ def test_chunks_are_the_list_of_lists_they_stand_for():
     assert list(Chunks(0, 5)) == [] and len(Chunks(5, 0)) == 5  # size floors at 1
     with pytest.raises(IndexError):
         c[4]
+    for bad in ((2.5, 3), (10, 1.5), (True, 3), ("10", 3)):  # 2.5 samples are not 2
+        with pytest.raises(TypeError, match="must be an integer"):
+            Chunks(*bad)
 
 
 @pytest.mark.parametrize("executor", ["serial", "local"])
