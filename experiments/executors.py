@@ -33,7 +33,11 @@ SIGINT (a Ctrl-C reaches the whole process group; the parent alone handles it). 
 any exception while the pool runs (``KeyboardInterrupt``, :class:`Terminated`) cancels the
 pending chunks and kills the workers before it propagates; while :func:`map_chunks` runs in the
 main thread, SIGTERM raises :class:`Terminated` unless the program has a SIGTERM handler of its
-own. Workers write nothing, so there is nothing of theirs to clean up.
+own. Evaluation workers write nothing; training workers write their checkpoints atomically
+(:mod:`ascent_gym.experiments.atomic`), so a killed one leaves at worst a stale temporary file,
+which readers ignore and the next write removes. ``PR_SET_PDEATHSIG`` fires when the *thread*
+that started a worker ends: :func:`map_chunks` starts them from the calling thread and returns
+only after the pool is shut down, so that thread outlives them.
 """
 
 from __future__ import annotations

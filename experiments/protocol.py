@@ -40,10 +40,11 @@ MAX_BATCH = 512
 #: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
 #: submitted; this keeps each one small however large the suite).
 MAX_SINGLE_CHUNK = 256
-#: Memory one episode costs the evaluating process until its results file is written, bytes:
-#: its record (measured ~470 B as a Python dict) and its share of the results file's text
-#: (~550 B of indented JSON, held once as text and once encoded), rounded up.
-BYTES_PER_EPISODE = 2048
+#: Memory one episode costs the evaluating process at its peak, bytes: its record (measured
+#: 800 B as a Python dict) plus, while the results file is written, its share of the copies
+#: ``write_results`` makes (measured 3.3 kB peak per episode for 547 B of indented JSON on
+#: disk; 4000 mass-law episodes, Python 3.11), rounded up.
+BYTES_PER_EPISODE = 4096
 _M_PER_KM = 1000.0
 
 
@@ -443,7 +444,7 @@ def check_episode_memory(episodes: int) -> None:
     The chunks of a suite stream (:class:`~ascent_gym.experiments.executors.Chunks`: nothing is
     built up front), but every episode's record is kept until the results file is written, at
     about :data:`BYTES_PER_EPISODE` each. A suite that would need more than the physical memory
-    here (10^9 episodes: about 2 TB) fails now with one line rather than after days of flying.
+    here (10^9 episodes: about 4 TB) fails now with one line rather than after days of flying.
 
     Raises
     ------
