@@ -1,6 +1,8 @@
 """The bad-input catalogue: its judge tells handled from unhandled, and the fast classes pass."""
 
 import json
+import subprocess
+import sys
 import time
 
 import pytest
@@ -57,9 +59,19 @@ def test_the_judge_calls_a_hang_unhandled(tmp_path, monkeypatch):
     assert time.perf_counter() - started < 5
 
 
-@pytest.mark.parametrize("klass", ["scenario-file", "vector-env", "scenario"])
-def test_every_case_of_the_fast_classes_is_handled(klass):
-    outcomes = bi.run((klass,))
-    assert len(outcomes) >= 25
-    assert [o.case.name + ": " + o.detail for o in outcomes if not o.handled] == []
-    assert f"| {klass} |" in " ".join(bi.table(outcomes).split()).replace("  ", " ")
+def test_every_case_of_the_fast_classes_is_handled():
+    # In a child: the catalogue caps its own address space there, so a regression that reads
+    # /dev/zero ends in MemoryError in the child, not in this machine's memory.
+    classes = ["scenario-file", "vector-env", "scenario"]
+    argv = [sys.executable, "-m", "ascent_gym.experiments.benchmarks.bad_inputs"]
+    for klass in classes:
+        argv += ["--class", klass]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=True).stdout
+    assert [line for line in out.splitlines() if line.startswith("BAD")] == []
+    counts = {}
+    for line in out.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 3 and cells[1].isdigit():
+            counts[cells[0]] = (int(cells[1]), int(cells[2]))
+    assert set(counts) == {*classes, "all"}
+    assert all(tried == handled and tried >= 25 for tried, handled in counts.values())
