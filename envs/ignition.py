@@ -25,7 +25,8 @@ The ascent is planar: the dispersed 3-D ignition state is reduced to ``(r, v_r, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -45,22 +46,57 @@ from ascent_gym.envs.targeting import (
     MinmaxSettings,
     TargetingProblem,
     TargetingResult,
+    fly,
+    residuals,
     solve,
 )
 
 #: Latest ignition considered after the staging state, s.
 MAX_COAST_S = 600.0
+#: RK4 step of the plan's burn integration, s: the targeter's own, independent of the env's
+#: control interval. It is 1 s, the presets' control interval, so their plans are the ones the
+#: leaderboard and the shipped agents were made with (pinned bit for bit in
+#: tests/envs/test_ignition.py). Why the control interval is not needed: the plan is an
+#: attitude turning at a constant rate, smooth on the scale of a second, and RK4's error per
+#: burn is O(h^4) on dynamics whose shortest time scale is the burn itself (>= ~50 s); halving
+#: the step moves the presets' plans by less than a millimetre-scale change in burnout state
+#: (tests/envs/test_ignition.py). Tying the step to the interval made ``gym.make`` cost
+#: grow as 1 / interval (41 s at 0.01 s; at 1e-6 s it never returned).
+PLAN_RK4_STEP_S = 1.0
 #: Step scales of the ascent iteration: t0 may move tens of seconds per step here.
 ASCENT_SETTINGS = MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3), max_function_evaluations=150)
-# Starting guesses (pitch from the velocity vector [rad], inertial pitch rate [rad/s]), tried in
-# order; the first three converge on the presets (measured), the rest widen the net for user
-# scenarios. A failing guess costs at most ASCENT_SETTINGS.max_function_evaluations.
+#: Trajectory integrations one attempt from a fixed guess may spend (the presets' plans take
+#: 18-27), and one from a scanned guess (the user scenarios of the benchmark that converge
+#: there take up to 71).
+FIXED_ATTEMPT_EVALUATIONS = 40
+SCAN_ATTEMPT_EVALUATIONS = 80
+#: Trajectory integrations the whole plan may spend (attempts and the guess scan): the bound
+#: on the work of a scenario that falls back (an integration costs ~5-10 ms on a ~900 s burn
+#: at the 1 s step, so about 1.5-2.5 s there, less on shorter burns).
+PLAN_FUNCTION_EVALUATIONS = 260
+#: Attempts from the scan's best-ranked guesses, after the fixed guesses.
+SCAN_ATTEMPTS = 2
+# Fixed starting guesses (pitch from the velocity vector [rad], inertial pitch rate [rad/s]),
+# tried first and in this order: the presets converge on the first (falcon9, sivb) or the second
+# (centaur; the first falls below the surface at once), measured.
 _GUESSES = (
     (0.2, -1.5e-3),
     (0.4, -1.5e-3),
     (0.6, -2e-3),
-    *((p, q) for p in (0.0, 0.3, 0.5, 0.8, -0.1) for q in (-1e-3, -2e-3, -3e-3, -5e-4)),
 )
+# The scan for user scenarios: pitch from the velocity vector [rad], and the pitch turned over
+# the estimated burn [rad] (so the rate scales with the burn: -1.5e-3 rad/s suits a ~350 s burn
+# and is too fast for a ~700 s one, which then falls below the surface).
+_SCAN_PITCH_RAD = (0.0, 0.3, 0.6, 0.9, 1.2)
+_SCAN_TURN_RAD = (0.0, 0.5, 1.0, 2.0)
+
+
+class IgnitionPlanWarning(UserWarning):
+    """No open-loop ignition plan converged; the scenario ignites at its staging state."""
+
+
+class NoIgnitionPlanError(ValueError):
+    """A policy that plays the open-loop plan back was asked to fly a scenario without one."""
 
 
 @dataclass(frozen=True)
@@ -78,11 +114,19 @@ class IgnitionPlan:
     pitch_rate_rad_s : float
         Inertial turn rate of the thrust vector (positive pitches up).
     burn_time_s : float
-        Nominal burn duration to cutoff.
+        Nominal burn duration to cutoff. Without a plan (``converged`` False), the
+        rocket-equation estimate of :func:`fallback_burn_time_s`: it only sets the codec's time
+        scale (observation 7), so it needs the right size, not the exact value.
     problem : TargetingProblem
         The problem solved (3-D).
     result : TargetingResult
-        The converged targeter output.
+        The converged targeter output; without a plan, the best attempt (``converged`` False).
+
+    Without a plan the vehicle ignites at the staging state (``ignition_time_s`` 0,
+    ``pitch_rate_rad_s`` 0, ``initial_pitch_rad`` the flight-path angle: thrust along the
+    velocity), which is all a closed-loop policy needs; the open-loop attitude of
+    :meth:`open_loop_pitch_rad` then is not a flyable plan, and the policies that play it back
+    refuse the scenario (:func:`require_ignition_plan`).
     """
 
     ignition_time_s: float
@@ -92,6 +136,16 @@ class IgnitionPlan:
     burn_time_s: float
     problem: TargetingProblem
     result: TargetingResult
+
+    @property
+    def converged(self) -> bool:
+        """Whether the targeter found the open-loop burn (False: ignition at staging)."""
+        return self.result.converged
+
+    @property
+    def status(self) -> str:
+        """``"converged"`` or ``"fallback"``: what ``info["ignition_plan"]`` reports at reset."""
+        return "converged" if self.converged else "fallback"
 
     def open_loop_pitch_rad(self, time_since_ignition_s: float, downrange_rad: float) -> float:
         """Pitch above the local horizontal of the planned attitude.
@@ -124,8 +178,17 @@ def _planar(r: np.ndarray, v: np.ndarray, mass: float) -> PlanarState:
     return PlanarState(rn, 0.0, float(r @ v) / rn, float(np.linalg.norm(np.cross(r, v))) / rn, mass)
 
 
-def ascent_problem(scenario: Scenario, pitch_guess: float, rate_guess: float) -> TargetingProblem:
-    """The targeting problem behind :func:`plan_ignition`."""
+def ascent_problem(
+    scenario: Scenario,
+    pitch_guess: float,
+    rate_guess: float,
+    rk4_step_s: float = PLAN_RK4_STEP_S,
+) -> TargetingProblem:
+    """The targeting problem behind :func:`plan_ignition`.
+
+    ``rk4_step_s`` is the targeter's own integration step (:data:`PLAN_RK4_STEP_S`), not the
+    scenario's control interval.
+    """
     body, vehicle, target = scenario.body, scenario.vehicle, scenario.target
     rp = target.periapsis_radius_m(body)
     return TargetingProblem(
@@ -151,7 +214,7 @@ def ascent_problem(scenario: Scenario, pitch_guess: float, rate_guess: float) ->
         pitch_rate_guess_rad_s=rate_guess,
         free=("ignition_time", "pitch", "pitch_rate"),
         ignition_bounds_s=(0.0, MAX_COAST_S),
-        rk4_step_s=scenario.control_interval_s,
+        rk4_step_s=rk4_step_s,
         min_radius_m=body.radius_m,
     )
 
@@ -161,45 +224,186 @@ def is_ascent(scenario: Scenario) -> bool:
     return scenario.target.periapsis_speed_m_s(scenario.body) > scenario.initial_state.speed_m_s
 
 
+def fallback_burn_time_s(scenario: Scenario) -> float:
+    """Burn-time estimate of a scenario without a plan: the rocket equation to the target speed.
+
+    ``t = m0 / mdot (1 - exp(-dv / c_e))`` with ``dv = v_p - v0`` (target periapsis speed minus
+    the staging speed), at most the vehicle's full burn time. It ignores gravity and steering
+    losses, so it is short of the real burn (by 3-25 % on the presets, whose plans are 355,
+    356, 750 and 128 s), which is all the codec needs of it: a time scale that keeps
+    observation 7 of order one.
+    """
+    vehicle = scenario.vehicle
+    engine = vehicle.engine
+    dv = scenario.target.periapsis_speed_m_s(scenario.body) - scenario.initial_state.speed_m_s
+    ideal = (
+        vehicle.gross_mass_kg
+        / engine.mass_flow_kg_s
+        * -math.expm1(-max(dv, 0.0) / engine.exhaust_velocity_m_s)
+    )
+    return min(ideal, vehicle.burn_time_s)
+
+
+def _plan_of(
+    scenario: Scenario, problem: TargetingProblem, result: TargetingResult
+) -> IgnitionPlan:
+    ign = result.flown.ignition_state
+    r, v = np.array(ign[:3]), np.array(ign[3:6])
+    state = _planar(r, v, ign[6])
+    gamma = math.atan2(state.radial_speed_m_s, state.horizontal_speed_m_s)
+    return IgnitionPlan(
+        ignition_time_s=result.ignition_time_s,
+        ignition_state=state,
+        initial_pitch_rad=gamma + result.pitch_rad,
+        pitch_rate_rad_s=result.pitch_rate_rad_s,
+        burn_time_s=result.flown.burn_duration_s,
+        problem=problem,
+        result=result,
+    )
+
+
+def _scan_guesses(scenario: Scenario, budget: int) -> list[tuple[float, float]]:
+    """Guesses of the scan, best first: feasible ones ranked by their burnout miss.
+
+    Each guess is one integration; the miss is ``|r_p - r| / 10 km + |v_r| / 10 m/s`` at
+    cutoff. Guesses whose burn never reaches the cutoff (or falls) are dropped.
+    """
+    turn_time = max(fallback_burn_time_s(scenario), 1.0)
+    ranked: list[tuple[float, float, float]] = []
+    for pitch in _SCAN_PITCH_RAD:
+        for turn in _SCAN_TURN_RAD:
+            if budget <= 0:
+                break
+            budget -= 1
+            rate = -turn / turn_time
+            problem = ascent_problem(scenario, pitch, rate)
+            flown = fly(problem, problem.guess)
+            if not flown.feasible:
+                continue
+            rho = residuals(problem, problem.guess)
+            if rho is None:  # pragma: no cover - fly() was feasible a line above
+                continue
+            ranked.append((abs(rho[0]) / 1e4 + abs(rho[1]) / 10.0, pitch, rate))
+    ranked.sort()
+    return [(pitch, rate) for _, pitch, rate in ranked]
+
+
 @lru_cache(maxsize=64)
 def plan_ignition(scenario: Scenario) -> IgnitionPlan:
-    """Target the open-loop burn of ``scenario`` (cached per scenario).
+    """Target the open-loop burn of ``scenario`` (cached per scenario), or fall back.
+
+    The attempts, in order, each a MINMAX run of at most :data:`FIXED_ATTEMPT_EVALUATIONS` or
+    :data:`SCAN_ATTEMPT_EVALUATIONS` integrations, all together (scan included) at most
+    :data:`PLAN_FUNCTION_EVALUATIONS`:
+
+    1. the fixed guesses ``_GUESSES`` (the presets' plans come from these, unchanged);
+    2. a scan of 20 guesses whose turn rate is scaled by the estimated burn time
+       (:func:`fallback_burn_time_s`), and MINMAX from the :data:`SCAN_ATTEMPTS` whose
+       burnout lands nearest the target, with the rate's step scale and finite-difference
+       size scaled the same way (better conditioned on long burns).
+
+    If none converges there is no plan: the vehicle ignites at the staging state (see
+    :class:`IgnitionPlan`), an :class:`IgnitionPlanWarning` is issued (once per scenario: the
+    result is cached) and the plan's ``converged`` is False. Closed-loop policies fly such a
+    scenario as any other; open-loop playback refuses it (:func:`require_ignition_plan`).
+
+    Continuation in the target (solving for the orbit the best guess reaches, then walking the
+    burnout radius to the target's in adaptive steps) was tried on the scenarios that fall
+    back in ``experiments/benchmarks/user_scenarios.py`` and is not used: it stalls part of the
+    way (centaur 400 x 400 km at 70 %, falcon9 500 x 500 km at 55 %, after 1400-1600
+    integrations, 12-30 s), where the propellant runs out before a constant-rate attitude
+    reaches the target; a closed-loop law, steering on the actual state, still gets there.
 
     Raises
     ------
     ValueError
         If the scenario is not an ascent (e.g. the lunar insertion preset).
-    RuntimeError
-        If no starting guess converges (the message names the best residuals).
     """
     if not is_ascent(scenario):
         raise ValueError(
             f"scenario {scenario.name!r} is not an ascent (its target speed is below its "
             "initial speed); it is a targeting example, not an episode start"
         )
+    budget = PLAN_FUNCTION_EVALUATIONS
+    first: tuple[TargetingProblem, TargetingResult] | None = None
     best: TargetingResult | None = None
-    for pitch_guess, rate_guess in _GUESSES:
-        problem = ascent_problem(scenario, pitch_guess, rate_guess)
-        result = solve(problem, ASCENT_SETTINGS)
-        if result.converged:
-            ign = result.flown.ignition_state
-            r, v = np.array(ign[:3]), np.array(ign[3:6])
-            state = _planar(r, v, ign[6])
-            gamma = math.atan2(state.radial_speed_m_s, state.horizontal_speed_m_s)
-            return IgnitionPlan(
-                ignition_time_s=result.ignition_time_s,
-                ignition_state=state,
-                initial_pitch_rad=gamma + result.pitch_rad,
-                pitch_rate_rad_s=result.pitch_rate_rad_s,
-                burn_time_s=result.flown.burn_duration_s,
-                problem=problem,
-                result=result,
-            )
+
+    def attempt(
+        pitch: float, rate: float, settings: MinmaxSettings, evaluations: int
+    ) -> tuple[TargetingProblem, TargetingResult]:
+        nonlocal budget, first, best
+        problem = ascent_problem(scenario, pitch, rate)
+        cap = min(evaluations, budget)
+        result = solve(problem, replace(settings, max_function_evaluations=cap))
+        budget -= result.function_evaluations
+        if first is None:
+            first = (problem, result)
         if best is None or result.performance_index < best.performance_index:
             best = result
-    assert best is not None
-    best.require_converged()
-    raise AssertionError("unreachable")  # pragma: no cover
+        return problem, result
+
+    for pitch, rate in _GUESSES:
+        problem, result = attempt(pitch, rate, ASCENT_SETTINGS, FIXED_ATTEMPT_EVALUATIONS)
+        if result.converged:
+            return _plan_of(scenario, problem, result)
+    turn_time = max(fallback_burn_time_s(scenario), 1.0)
+    scaled = replace(
+        ASCENT_SETTINGS,
+        step_scales=(20.0, 0.1, 0.1, 0.2 / turn_time),
+        jacobian_typical=(100.0, 1.0, 1.0, 0.1 / turn_time),
+    )
+    guesses = _scan_guesses(scenario, min(budget, len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)))
+    budget -= len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)
+    for pitch, rate in guesses[:SCAN_ATTEMPTS]:
+        if budget <= 0:
+            break
+        problem, result = attempt(pitch, rate, scaled, SCAN_ATTEMPT_EVALUATIONS)
+        if result.converged:
+            return _plan_of(scenario, problem, result)
+    assert first is not None and best is not None
+    return _fallback(scenario, first[0], best)
+
+
+def _fallback(scenario: Scenario, problem: TargetingProblem, best: TargetingResult) -> IgnitionPlan:
+    """Ignite at the staging state, warn (once: the caller is cached)."""
+    coast = scenario.initial_cartesian_state()
+    state = _planar(np.array(coast[:3]), np.array(coast[3:6]), coast[6])
+    burn = fallback_burn_time_s(scenario)
+    warnings.warn(
+        f"scenario {scenario.name!r} has no open-loop ignition plan (the targeter's best "
+        f"attempt: {best.reason}); it ignites at its staging state, with a rocket-equation "
+        f"burn-time estimate of {burn:.1f} s; closed-loop policies fly it, open-loop and "
+        "optimal playback cannot",
+        IgnitionPlanWarning,
+        stacklevel=2,
+    )
+    return IgnitionPlan(
+        ignition_time_s=0.0,
+        ignition_state=state,
+        initial_pitch_rad=math.atan2(state.radial_speed_m_s, state.horizontal_speed_m_s),
+        pitch_rate_rad_s=0.0,
+        burn_time_s=burn,
+        problem=problem,
+        result=best,
+    )
+
+
+def require_ignition_plan(scenario: Scenario, policy: str) -> IgnitionPlan:
+    """The converged plan of ``scenario``, for a policy (``policy`` names it) that plays it back.
+
+    Raises
+    ------
+    NoIgnitionPlanError
+        One line naming the scenario and the policy, if the scenario has no plan.
+    """
+    plan = plan_ignition(scenario)
+    if not plan.converged:
+        raise NoIgnitionPlanError(
+            f"scenario {scenario.name!r} has no ignition plan (the open-loop targeter did not "
+            f"converge: {plan.result.reason}), so the {policy} policy cannot fly it; use a "
+            "closed-loop policy such as mass-law"
+        )
+    return plan
 
 
 def episode_start(scenario: Scenario, rng: np.random.Generator | None = None) -> EpisodeStart:
