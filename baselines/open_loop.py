@@ -6,7 +6,9 @@ once from the nominal state. Played back, it ignores everything the vehicle sens
 it is: measured from the local horizontal, the planned inertial direction gains the downrange
 angle travelled. Under dispersions it shows what closed-loop guidance buys. The environment's
 steering law in physical units (:class:`OpenLoopBurn`) and the policy on the environment's
-observations (:class:`OpenLoopPolicy`).
+observations (:class:`OpenLoopPolicy`). A scenario without a plan (the targeter fell back to
+igniting at the staging state) has nothing to play back: both refuse it with
+:class:`~ascent_gym.envs.ignition.NoIgnitionPlanError`, one line naming the scenario.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.ignition import IgnitionPlan, plan_ignition
+from ascent_gym.envs.ignition import IgnitionPlan, require_ignition_plan
 from ascent_gym.envs.scenarios import Scenario
 
 
@@ -26,10 +28,15 @@ class OpenLoopBurn:
     ----------
     scenario : Scenario
         An ascent scenario; its plan is targeted once (cached).
+
+    Raises
+    ------
+    NoIgnitionPlanError
+        If the scenario has no converged plan.
     """
 
     def __init__(self, scenario: Scenario) -> None:
-        self.plan: IgnitionPlan = plan_ignition(scenario)
+        self.plan: IgnitionPlan = require_ignition_plan(scenario, "open-loop")
 
     def pitch_rad(
         self,

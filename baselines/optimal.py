@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, least_squares, minimize
 
 from ascent_gym.envs.dynamics import PlanarState, propagate_planar
-from ascent_gym.envs.ignition import plan_ignition
+from ascent_gym.envs.ignition import plan_ignition, require_ignition_plan
 from ascent_gym.envs.scenarios import Scenario
 
 
@@ -235,9 +235,15 @@ def optimal_from_plan(scenario: Scenario, state: PlanarState | None = None) -> O
 
 
 class OptimalPlayback:
-    """The nominal optimum's pitch program played back open loop, by time since ignition."""
+    """The nominal optimum's pitch program played back open loop, by time since ignition.
+
+    The shooting starts from the ignition plan, so a scenario without one (the targeter fell
+    back to igniting at staging) is refused with
+    :class:`~ascent_gym.envs.ignition.NoIgnitionPlanError`, one line naming the scenario.
+    """
 
     def __init__(self, env: Any, *, batched: bool = False) -> None:
+        require_ignition_plan(env.config.scenario, "optimal")
         self.batched = batched
         self.codec = env.codec
         self.solution = optimal_from_plan(env.config.scenario)

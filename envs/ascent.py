@@ -101,7 +101,10 @@ class AscentEnv(gym.Env):
     ``altitude_m``, ``downrange_rad``, ``radial_speed_m_s``, ``horizontal_speed_m_s``,
     ``mass_kg``, ``pitch_rad`` (actual thrust pitch over the last interval). At reset also
     ``thrust_n`` (in-plane thrust of this episode), ``exhaust_velocity_m_s``,
-    ``pointing_error_rad``, ``ignition_time_s`` (coast from staging). At the end also
+    ``pointing_error_rad``, ``ignition_time_s`` (coast from staging), ``ignition_plan``
+    (``"converged"``, or ``"fallback"`` where the open-loop targeter found no plan and the
+    vehicle ignites at its staging state, see :func:`~ascent_gym.envs.ignition.plan_ignition`;
+    a closed-loop policy flies either). At the end also
     ``periapsis_altitude_m``, ``apoapsis_altitude_m``, ``eccentricity``, ``periapsis_error_m``,
     ``apoapsis_error_m``, ``insertion_error_km``, ``propellant_used_kg``, ``burn_time_s``,
     ``termination`` and ``reward_terms``.

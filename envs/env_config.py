@@ -30,6 +30,12 @@ OPTION_NAMES = (
     "substeps",
 )
 DEFAULT_ALTITUDE_FLOOR_M = 50e3
+#: Allowed control intervals, s. The lower end is 1 ms: below it an episode of a long burn
+#: (the ~930 s centaur-like stage) takes over a million steps, far beyond any step limit, while
+#: the physics gains nothing (the RK4 sub-steps already resolve a 1 s interval). The upper end
+#: is the scenarios' own (a minute-long hold). Construction does not depend on the interval:
+#: the ignition plan has its own step (:data:`ascent_gym.envs.ignition.PLAN_RK4_STEP_S`).
+CONTROL_INTERVAL_RANGE_S = (1e-3, 60.0)
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,12 @@ def _number(name: str, value: Any, low: float, high: float, *, low_open: bool = 
     value = float(value)
     if value < low or value > high or (low_open and value == low):
         bracket = "(" if low_open else "["
-        raise ValueError(f"option {name} = {value!r} is outside {bracket}{low:g}, {high:g}]")
+        why = (
+            " (below 1 ms an episode needs millions of steps; see CONTROL_INTERVAL_RANGE_S)"
+            if name == "control_interval_s"
+            else ""
+        )
+        raise ValueError(f"option {name} = {value!r} is outside {bracket}{low:g}, {high:g}]{why}")
     return value
 
 
@@ -79,9 +90,16 @@ def make_config(options: Mapping[str, Any]) -> AscentConfig:
     if not is_ascent(scenario):
         raise ValueError(f"option scenario: {scenario.name!r} is not an ascent scenario")
     changes: dict[str, Any] = {}
+    low, high = CONTROL_INTERVAL_RANGE_S
     if options.get("control_interval_s") is not None:
         changes["control_interval_s"] = _number(
-            "control_interval_s", options["control_interval_s"], 0.0, 60.0, low_open=True
+            "control_interval_s", options["control_interval_s"], low, high
+        )
+    elif not low <= scenario.control_interval_s <= high:
+        raise ValueError(
+            f"option scenario: {scenario.name!r} has control_interval_s = "
+            f"{scenario.control_interval_s!r}, outside [{low:g}, {high:g}] s (see "
+            "CONTROL_INTERVAL_RANGE_S: below 1 ms an episode needs millions of steps)"
         )
     if options.get("cutoff") is not None:
         if options["cutoff"] not in CUTOFF_KINDS:

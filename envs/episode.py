@@ -52,13 +52,18 @@ def initial_command(config: AscentConfig, start: EpisodeStart) -> float:
     return min(max(start.plan.initial_pitch_rad, -limit), limit)
 
 
-def reset_info(start: EpisodeStart) -> dict[str, float]:
-    """Keys reported at reset (besides the per-step ones)."""
+def reset_info(start: EpisodeStart) -> dict[str, float | str]:
+    """Keys reported at reset (besides the per-step ones).
+
+    ``ignition_plan`` is ``"converged"`` or ``"fallback"`` (no open-loop plan: ignition at the
+    staging state; :func:`ascent_gym.envs.ignition.plan_ignition`).
+    """
     return {
         "thrust_n": start.thrust_n,
         "exhaust_velocity_m_s": start.exhaust_velocity_m_s,
         "pointing_error_rad": start.pointing_error_rad,
         "ignition_time_s": start.ignition_time_s,
+        "ignition_plan": start.plan.status,
     }
 
 

@@ -56,12 +56,13 @@ MAX_COAST_S = 600.0
 #: RK4 step of the plan's burn integration, s: the targeter's own, independent of the env's
 #: control interval. It is 1 s, the presets' control interval, so their plans are the ones the
 #: leaderboard and the shipped agents were made with (pinned bit for bit in
-#: tests/envs/test_ignition.py). Why the control interval is not needed: the plan is an
-#: attitude turning at a constant rate, smooth on the scale of a second, and RK4's error per
-#: burn is O(h^4) on dynamics whose shortest time scale is the burn itself (>= ~50 s); halving
-#: the step moves the presets' plans by less than a millimetre-scale change in burnout state
-#: (tests/envs/test_ignition.py). Tying the step to the interval made ``gym.make`` cost
-#: grow as 1 / interval (41 s at 0.01 s; at 1e-6 s it never returned).
+#: tests/envs/test_ignition_plan.py). Why the control interval is not needed: the plan is an
+#: attitude turning at a constant rate, smooth on the scale of a second, and RK4's error is
+#: O(h^4) on dynamics whose shortest time scale is the burn itself (>= ~50 s). Measured:
+#: flying the presets' plans at a quarter of the step moves their burnout by < 0.4 m in radius
+#: and < 0.7 cm/s in radial speed, inside the constraint tolerances (10 m, 1 cm/s). Tying the
+#: step to the interval made ``gym.make`` cost grow as 1 / interval (41 s at 0.01 s; at 1e-6 s
+#: it never returned).
 PLAN_RK4_STEP_S = 1.0
 #: Step scales of the ascent iteration: t0 may move tens of seconds per step here.
 ASCENT_SETTINGS = MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3), max_function_evaluations=150)

@@ -166,6 +166,7 @@ def _measure(scenario: Scenario, folder: Path) -> dict[str, Any]:
         "planned_burn_s": env.unwrapped.plan.burn_time_s,
         "build_s": build_s,
         "termination": end["termination"],
+        "flown_burn_s": end["burn_time_s"],
         "pe_m": end["periapsis_error_m"],
         "ap_m": end["apoapsis_error_m"],
     }
@@ -175,13 +176,14 @@ def table(rows: list[dict[str, Any]]) -> str:
     """The Markdown table of :func:`_measure` rows."""
     lines = [
         "| scenario | T/W | full burn s | plan | planned burn s | gym.make s | mass-law end "
-        "| periapsis err m | apoapsis err m |",
-        "|---|---:|---:|---|---:|---:|---|---:|---:|",
+        "| mass-law burn s | periapsis err m | apoapsis err m |",
+        "|---|---:|---:|---|---:|---:|---|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['name']} | {r['tw']:.2f} | {r['burn_s']:.0f} | {r['plan']} | "
             f"{r['planned_burn_s']:.1f} | {r['build_s']:.2f} | {r['termination']} | "
+            f"{r['flown_burn_s']:.1f} | "
             f"{r['pe_m']:+.1f} | {r['ap_m']:+.1f} |"
         )
     return "\n".join(lines)
