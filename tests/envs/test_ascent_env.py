@@ -97,6 +97,8 @@ def _walk_finite(info: dict, where: str = "info") -> None:
     for key, value in info.items():
         if key == "termination":
             assert value in TERMINATIONS, value
+        elif key == "ignition_plan":
+            assert value in ("converged", "fallback"), value
         elif isinstance(value, dict):
             _walk_finite(value, f"{where}[{key!r}]")
         else:
