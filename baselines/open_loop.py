@@ -36,7 +36,7 @@ class OpenLoopBurn:
     """
 
     def __init__(self, scenario: Scenario) -> None:
-        self.plan: IgnitionPlan = require_ignition_plan(scenario, "open-loop")
+        self.plan: IgnitionPlan = require_ignition_plan(scenario, "the open-loop policy")
 
     def pitch_rad(
         self,

@@ -243,7 +243,7 @@ class OptimalPlayback:
     """
 
     def __init__(self, env: Any, *, batched: bool = False) -> None:
-        require_ignition_plan(env.config.scenario, "optimal")
+        require_ignition_plan(env.config.scenario, "the optimal policy")
         self.batched = batched
         self.codec = env.codec
         self.solution = optimal_from_plan(env.config.scenario)

@@ -230,9 +230,11 @@ def fallback_burn_time_s(scenario: Scenario) -> float:
 
     ``t = m0 / mdot (1 - exp(-dv / c_e))`` with ``dv = v_p - v0`` (target periapsis speed minus
     the staging speed), at most the vehicle's full burn time. It ignores gravity and steering
-    losses, so it is short of the real burn (by 3-25 % on the presets, whose plans are 355,
+    losses, so it is short of the real burn (by 3, 3, 11 and 1 % on the presets' plans of 355,
     356, 750 and 128 s), which is all the codec needs of it: a time scale that keeps
-    observation 7 of order one.
+    observation 7 of order one. Where the plan falls back the real burn is longer still (the
+    mass-law's burns in the user-scenario benchmark are up to 2.3 times the estimate, on
+    near-orbital staging), so observation 7 may reach ~2.
     """
     vehicle = scenario.vehicle
     engine = vehicle.engine
@@ -376,7 +378,7 @@ def _fallback(scenario: Scenario, problem: TargetingProblem, best: TargetingResu
         f"burn-time estimate of {burn:.1f} s; closed-loop policies fly it, open-loop and "
         "optimal playback cannot",
         IgnitionPlanWarning,
-        stacklevel=2,
+        stacklevel=3,  # the caller of plan_ignition (e.g. the env's constructor)
     )
     return IgnitionPlan(
         ignition_time_s=0.0,
@@ -389,20 +391,22 @@ def _fallback(scenario: Scenario, problem: TargetingProblem, best: TargetingResu
     )
 
 
-def require_ignition_plan(scenario: Scenario, policy: str) -> IgnitionPlan:
-    """The converged plan of ``scenario``, for a policy (``policy`` names it) that plays it back.
+def require_ignition_plan(scenario: Scenario, user: str) -> IgnitionPlan:
+    """The converged plan of ``scenario``, for a ``user`` that plays it back or reports it.
+
+    ``user`` names who needs the plan in the message, e.g. ``"the open-loop policy"``.
 
     Raises
     ------
     NoIgnitionPlanError
-        One line naming the scenario and the policy, if the scenario has no plan.
+        One line naming the scenario and the user, if the scenario has no plan.
     """
     plan = plan_ignition(scenario)
     if not plan.converged:
         raise NoIgnitionPlanError(
             f"scenario {scenario.name!r} has no ignition plan (the open-loop targeter did not "
-            f"converge: {plan.result.reason}), so the {policy} policy cannot fly it; use a "
-            "closed-loop policy such as mass-law"
+            f"converge: {plan.result.reason}; it ignites at its staging state), and {user} "
+            "needs one; fly it with a closed-loop policy such as mass-law"
         )
     return plan
 

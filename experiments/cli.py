@@ -361,7 +361,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_target(args: argparse.Namespace) -> int:
-    from ascent_gym.envs.ignition import plan_ignition
+    from ascent_gym.envs.ignition import require_ignition_plan
     from ascent_gym.experiments import loi, target_report
     from ascent_gym.experiments.atomic import write_json_atomic
     from ascent_gym.experiments.plots import plot_monte_carlo
@@ -385,7 +385,7 @@ def _cmd_target(args: argparse.Namespace) -> int:
         title = f"LOI, {scenario.vehicle.burn_time_s:g} s burn"
     else:
         scenario = resolve_scenario(args.case)
-        plan = plan_ignition(scenario)
+        plan = require_ignition_plan(scenario, "'ascent target'")
         print(target_report.plan_text(scenario, plan))
         problem, solution = plan.problem, plan.result
         data = {
