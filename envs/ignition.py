@@ -47,7 +47,6 @@ from ascent_gym.envs.targeting import (
     TargetingProblem,
     TargetingResult,
     fly,
-    residuals,
     solve,
 )
 
@@ -77,6 +76,10 @@ SCAN_ATTEMPT_EVALUATIONS = 80
 PLAN_FUNCTION_EVALUATIONS = 260
 #: Attempts from the scan's best-ranked guesses, after the fixed guesses.
 SCAN_ATTEMPTS = 2
+# MINMAX checks its evaluation cap between steps, so an attempt may run past it by up to two
+# central-difference Jacobians (2 x 2 x 3 free controls); attempts are capped this much below
+# what is left, which keeps the whole plan within PLAN_FUNCTION_EVALUATIONS.
+_OVERRUN = 12
 # Fixed starting guesses (pitch from the velocity vector [rad], inertial pitch rate [rad/s]),
 # tried first and in this order: the presets converge on the first (falcon9, sivb) or the second
 # (centaur; the first falls below the surface at once), measured.
@@ -283,10 +286,11 @@ def _scan_guesses(scenario: Scenario, budget: int) -> list[tuple[float, float]]:
             flown = fly(problem, problem.guess)
             if not flown.feasible:
                 continue
-            rho = residuals(problem, problem.guess)
-            if rho is None:  # pragma: no cover - fly() was feasible a line above
-                continue
-            ranked.append((abs(rho[0]) / 1e4 + abs(rho[1]) / 10.0, pitch, rate))
+            r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+            radius, radial = (
+                c.residual(c.value(flown, r, v, problem.mu_m3_s2)) for c in problem.constraints[:2]
+            )
+            ranked.append((abs(radius) / 1e4 + abs(radial) / 10.0, pitch, rate))
     ranked.sort()
     return [(pitch, rate) for _, pitch, rate in ranked]
 
@@ -336,7 +340,7 @@ def plan_ignition(scenario: Scenario) -> IgnitionPlan:
     ) -> tuple[TargetingProblem, TargetingResult]:
         nonlocal budget, first, best
         problem = ascent_problem(scenario, pitch, rate)
-        cap = min(evaluations, budget)
+        cap = min(evaluations, budget - _OVERRUN)
         result = solve(problem, replace(settings, max_function_evaluations=cap))
         budget -= result.function_evaluations
         if first is None:
@@ -358,7 +362,7 @@ def plan_ignition(scenario: Scenario) -> IgnitionPlan:
     guesses = _scan_guesses(scenario, min(budget, len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)))
     budget -= len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)
     for pitch, rate in guesses[:SCAN_ATTEMPTS]:
-        if budget <= 0:
+        if budget - _OVERRUN < 1:
             break
         problem, result = attempt(pitch, rate, scaled, SCAN_ATTEMPT_EVALUATIONS)
         if result.converged:

@@ -167,8 +167,21 @@ def test_construction_work_is_bounded_at_the_finest_control_interval(monkeypatch
 def test_a_scenario_without_a_plan_costs_bounded_work(monkeypatch):
     calls = _count_integrations(monkeypatch)
     _quiet_plan(_small_stage("small-stage-work"))
-    # The scan's integrations count against the same budget as the attempts'.
-    assert 0 < calls["fly"] <= PLAN_FUNCTION_EVALUATIONS
+    # Every guess is infeasible at once: 3 fixed guesses and the 20-guess scan, no attempts.
+    assert calls["fly"] == 3 + 20
+
+
+def test_a_scenario_that_spends_the_whole_budget_stays_within_it(monkeypatch):
+    """The S-IVB-like stage re-aimed at 300 x 300 km: every attempt runs to its cap."""
+    calls = _count_integrations(monkeypatch)
+    sc = dataclasses.replace(
+        SCENARIOS["sivb-parking185"],
+        name="sivb-300x300-work",
+        target=TargetOrbit(periapsis_altitude_m=300e3, apoapsis_altitude_m=300e3),
+    )
+    plan = _quiet_plan(sc)
+    assert not plan.converged
+    assert PLAN_FUNCTION_EVALUATIONS - 40 < calls["fly"] <= PLAN_FUNCTION_EVALUATIONS
 
 
 @pytest.mark.parametrize("bad", [1e-6, 1e-4, 0.0, 61.0])
