@@ -320,9 +320,10 @@ def _user_scenario_file(tmp_path, name, vehicle, staging, target):
 def test_mass_law_flies_a_fallback_scenario_to_the_target(tmp_path):
     """A T/W 0.32 cryogenic stage: no constant-rate plan, but the mass-law gets there.
 
-    Measured: the least-squares minimum of the constant-rate attitude's burnout miss is
-    14 km / -22 m/s off (t0, pitch and rate free), so the plan falls back; the mass-law, from the
-    staging state, ends 3.5 m / 1.2 m off (experiments/benchmarks/user_scenarios.py).
+    Measured (scipy least_squares over t0, pitch and rate from five starts): the constant-rate
+    attitude's burnout misses by at least 14 km in radius and 224 m/s in radial speed, so no
+    plan exists and it falls back; the mass-law, from the staging state, ends 3.5 m / 1.2 m off
+    (experiments/benchmarks/user_scenarios.py).
     """
     _, path = _user_scenario_file(
         tmp_path,
