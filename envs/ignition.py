@@ -125,6 +125,10 @@ class IgnitionPlan:
         The problem solved (3-D).
     result : TargetingResult
         The converged targeter output; without a plan, the best attempt (``converged`` False).
+    integrations : int
+        Trajectory integrations spent finding the plan, every attempt and the scan included
+        (at most :data:`PLAN_FUNCTION_EVALUATIONS`): the construction work, independent of the
+        machine's speed.
 
     Without a plan the vehicle ignites at the staging state (``ignition_time_s`` 0,
     ``pitch_rate_rad_s`` 0, ``initial_pitch_rad`` the flight-path angle: thrust along the
@@ -140,6 +144,7 @@ class IgnitionPlan:
     burn_time_s: float
     problem: TargetingProblem
     result: TargetingResult
+    integrations: int
 
     @property
     def converged(self) -> bool:
@@ -251,7 +256,7 @@ def fallback_burn_time_s(scenario: Scenario) -> float:
 
 
 def _plan_of(
-    scenario: Scenario, problem: TargetingProblem, result: TargetingResult
+    scenario: Scenario, problem: TargetingProblem, result: TargetingResult, integrations: int
 ) -> IgnitionPlan:
     ign = result.flown.ignition_state
     r, v = np.array(ign[:3]), np.array(ign[3:6])
@@ -265,6 +270,7 @@ def _plan_of(
         burn_time_s=result.flown.burn_duration_s,
         problem=problem,
         result=result,
+        integrations=integrations,
     )
 
 
@@ -352,26 +358,29 @@ def plan_ignition(scenario: Scenario) -> IgnitionPlan:
     for pitch, rate in _GUESSES:
         problem, result = attempt(pitch, rate, ASCENT_SETTINGS, FIXED_ATTEMPT_EVALUATIONS)
         if result.converged:
-            return _plan_of(scenario, problem, result)
+            return _plan_of(scenario, problem, result, PLAN_FUNCTION_EVALUATIONS - budget)
     turn_time = max(fallback_burn_time_s(scenario), 1.0)
     scaled = replace(
         ASCENT_SETTINGS,
         step_scales=(20.0, 0.1, 0.1, 0.2 / turn_time),
         jacobian_typical=(100.0, 1.0, 1.0, 0.1 / turn_time),
     )
-    guesses = _scan_guesses(scenario, min(budget, len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)))
-    budget -= len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD)
+    scan = min(budget, len(_SCAN_PITCH_RAD) * len(_SCAN_TURN_RAD))
+    guesses = _scan_guesses(scenario, scan)
+    budget -= scan
     for pitch, rate in guesses[:SCAN_ATTEMPTS]:
         if budget - _OVERRUN < 1:
             break
         problem, result = attempt(pitch, rate, scaled, SCAN_ATTEMPT_EVALUATIONS)
         if result.converged:
-            return _plan_of(scenario, problem, result)
+            return _plan_of(scenario, problem, result, PLAN_FUNCTION_EVALUATIONS - budget)
     assert first is not None and best is not None
-    return _fallback(scenario, first[0], best)
+    return _fallback(scenario, first[0], best, PLAN_FUNCTION_EVALUATIONS - budget)
 
 
-def _fallback(scenario: Scenario, problem: TargetingProblem, best: TargetingResult) -> IgnitionPlan:
+def _fallback(
+    scenario: Scenario, problem: TargetingProblem, best: TargetingResult, integrations: int
+) -> IgnitionPlan:
     """Ignite at the staging state, warn (once: the caller is cached)."""
     coast = scenario.initial_cartesian_state()
     state = _planar(np.array(coast[:3]), np.array(coast[3:6]), coast[6])
@@ -392,6 +401,7 @@ def _fallback(scenario: Scenario, problem: TargetingProblem, best: TargetingResu
         burn_time_s=burn,
         problem=problem,
         result=best,
+        integrations=integrations,
     )
 
 

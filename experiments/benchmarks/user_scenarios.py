@@ -7,8 +7,10 @@ scenario this script measures, in this run:
 * whether the open-loop ignition plan (:func:`ascent_gym.envs.ignition.plan_ignition`)
   converged, was continued from a solved neighbour, or fell back to igniting at the staging
   state (``info["ignition_plan"]``);
-* the construction time of ``gym.make("AscentEnv-v0", scenario=...)``, plan included (a fresh
-  plan: the cache is cleared first);
+* the construction work, as the trajectory integrations the plan spent
+  (``IgnitionPlan.integrations``, at most ``PLAN_FUNCTION_EVALUATIONS``), and the wall time of
+  ``gym.make("AscentEnv-v0", scenario=...)``, plan included (a fresh plan: the cache is cleared
+  first; the time depends on the machine and its load, the integrations do not);
 * the mass-law guidance's nominal periapsis and apoapsis height errors, flown through the
   protocol's :func:`~ascent_gym.experiments.protocol.fly_episode` (one undispersed episode).
 
@@ -34,7 +36,7 @@ import gymnasium as gym
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
 from ascent_gym.envs.bodies import EARTH
-from ascent_gym.envs.ignition import plan_ignition
+from ascent_gym.envs.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
 from ascent_gym.envs.scenario_files import dumps_scenario
 from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
 from ascent_gym.envs.vehicles import Engine, Vehicle
@@ -165,6 +167,7 @@ def _measure(scenario: Scenario, folder: Path) -> dict[str, Any]:
         "plan": info["ignition_plan"],
         "planned_burn_s": env.unwrapped.plan.burn_time_s,
         "build_s": build_s,
+        "integrations": env.unwrapped.plan.integrations,
         "termination": end["termination"],
         "flown_burn_s": end["burn_time_s"],
         "pe_m": end["periapsis_error_m"],
@@ -175,14 +178,15 @@ def _measure(scenario: Scenario, folder: Path) -> dict[str, Any]:
 def table(rows: list[dict[str, Any]]) -> str:
     """The Markdown table of :func:`_measure` rows."""
     lines = [
-        "| scenario | T/W | full burn s | plan | planned burn s | gym.make s | mass-law end "
-        "| mass-law burn s | periapsis err m | apoapsis err m |",
-        "|---|---:|---:|---|---:|---:|---|---:|---:|---:|",
+        "| scenario | T/W | full burn s | plan | planned burn s | integrations | gym.make s "
+        "| mass-law end | mass-law burn s | periapsis err m | apoapsis err m |",
+        "|---|---:|---:|---|---:|---:|---:|---|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['name']} | {r['tw']:.2f} | {r['burn_s']:.0f} | {r['plan']} | "
-            f"{r['planned_burn_s']:.1f} | {r['build_s']:.2f} | {r['termination']} | "
+            f"{r['planned_burn_s']:.1f} | {r['integrations']} | {r['build_s']:.2f} | "
+            f"{r['termination']} | "
             f"{r['flown_burn_s']:.1f} | "
             f"{r['pe_m']:+.1f} | {r['ap_m']:+.1f} |"
         )
@@ -209,7 +213,9 @@ def main(argv: list[str] | None = None) -> None:
     fell_back = sum(r["plan"] == "fallback" for r in rows)
     text = (
         f"{len(rows)} scenarios; plan converged on {len(rows) - fell_back}, fell back on "
-        f"{fell_back}; slowest gym.make {max(r['build_s'] for r in rows):.2f} s.\n\n" + table(rows)
+        f"{fell_back}; most plan integrations {max(r['integrations'] for r in rows)} (bound "
+        f"{PLAN_FUNCTION_EVALUATIONS}); slowest gym.make {max(r['build_s'] for r in rows):.2f} s."
+        "\n\n" + table(rows)
     )
     print(text)
     if not args.no_docs:

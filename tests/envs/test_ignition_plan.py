@@ -158,6 +158,7 @@ def test_construction_work_is_bounded_at_the_finest_control_interval(monkeypatch
         SCENARIOS["falcon9-leo200"], name="f9-fine", control_interval_s=CONTROL_INTERVAL_RANGE_S[0]
     )
     env = gym.make("AscentEnv-v0", scenario=sc)
+    assert env.unwrapped.plan.integrations == calls["fly"]
     env.close()
     burn_steps = math.ceil(sc.vehicle.burn_time_s / PLAN_RK4_STEP_S)
     assert 0 < calls["fly"] <= PLAN_FUNCTION_EVALUATIONS
@@ -166,9 +167,9 @@ def test_construction_work_is_bounded_at_the_finest_control_interval(monkeypatch
 
 def test_a_scenario_without_a_plan_costs_bounded_work(monkeypatch):
     calls = _count_integrations(monkeypatch)
-    _quiet_plan(_small_stage("small-stage-work"))
+    plan = _quiet_plan(_small_stage("small-stage-work"))
     # Every guess is infeasible at once: 3 fixed guesses and the 20-guess scan, no attempts.
-    assert calls["fly"] == 3 + 20
+    assert calls["fly"] == plan.integrations == 3 + 20
 
 
 def test_a_scenario_that_spends_the_whole_budget_stays_within_it(monkeypatch):
@@ -182,6 +183,7 @@ def test_a_scenario_that_spends_the_whole_budget_stays_within_it(monkeypatch):
     plan = _quiet_plan(sc)
     assert not plan.converged
     assert PLAN_FUNCTION_EVALUATIONS - 40 < calls["fly"] <= PLAN_FUNCTION_EVALUATIONS
+    assert plan.integrations == calls["fly"]
 
 
 @pytest.mark.parametrize("bad", [1e-6, 1e-4, 0.0, 61.0])
