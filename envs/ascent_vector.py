@@ -13,8 +13,6 @@ convention (``info[key]`` an array, ``info["_" + key]`` the mask of sub-environm
 it); ``reset(seed=[s0, s1, ...])`` seeds sub-environment ``i`` with ``s_i`` and
 ``reset(seed=s)`` with ``s + i``, as ``SyncVectorEnv`` does; truncation after
 ``max_episode_steps`` (the registration's 1500). Rendering is not supported in the batch.
-The reset keys are ``AscentEnv``'s, ``info["ignition_plan"]`` (``"converged"`` or
-``"fallback"``) included, as an object array.
 """
 
 from __future__ import annotations
