@@ -89,6 +89,13 @@ GRAVITY_RADII = ("periapsis", "current")
 TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
     {"gravity_radius": "current", "terminal_switch_s": 5.0}
 )
+#: The two readings of which burn time enters [5] and [6]. The Implementation section iterates
+#: "[1] and [2]" three times: each pass computes t_b by [1] from the previous thbar, then thbar by
+#: [2]. Read literally ("third-pass", the default), [5] and [6] use the third pass's t_b, which
+#: came from the second thbar, with the third thbar; recomputing [1] once more with the final
+#: thbar ("final-pitch") makes t_b, thbar and dv_h consistent, so [5] satisfies [3] exactly.
+#: Measured on the presets: see the module docstring.
+BURN_TIME_READINGS = ("third-pass", "final-pitch")
 _COS_FLOOR = 1e-6
 
 _FLOAT = SimpleNamespace(
@@ -166,6 +173,7 @@ def mass_law_update(
     quadrature_points: int = 3,
     xp: SimpleNamespace = _FLOAT,
     gravity_radius: str = "periapsis",
+    burn_time: str = "third-pass",
 ) -> tuple[Any, Any, Any, Any]:
     """One inner-loop update: ``(t_b, thbar, theta0, theta1)`` from the current state.
 
@@ -176,6 +184,8 @@ def mass_law_update(
     """
     if gravity_radius not in GRAVITY_RADII:
         raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
+    if burn_time not in BURN_TIME_READINGS:
+        raise ValueError(f"burn_time = {burn_time!r} must be one of {BURN_TIME_READINGS}")
     nodes, weights = gauss_legendre(quadrature_points)
     m0, mdot, ce = mass, mass_flow, exhaust_velocity
     periapsis_radius = radius + periapsis_altitude
@@ -201,6 +211,9 @@ def mass_law_update(
         # [2] (A1): dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int v_h^2/(R+h_pe)
         thbar = xp.atan((t_b * g_pe - radial_speed - integral) / xp.maximum(dvh, 1e-9))
     c = xp.maximum(xp.cos(thbar), _COS_FLOOR)
+    if burn_time == "final-pitch":
+        # The other reading: [1] once more with the final thbar (see BURN_TIME_READINGS).
+        t_b = burn_limit * (1.0 - xp.exp(-dvh / (ce * c)))
     s = xp.sin(thbar)
     tan = s / c
     double = _double(lambda t: vh_squared(t, c), t_b, nodes, weights)
@@ -227,17 +240,44 @@ def mass_law_update(
 class _Memory:
     """Guidance state between calls (arrays of one entry per environment)."""
 
-    last_update: np.ndarray
+    calls: np.ndarray
+    next_update: np.ndarray
     last_time: np.ndarray
     thbar: np.ndarray
     theta0: np.ndarray
     theta1: np.ndarray
     terminal: np.ndarray
     t_b: np.ndarray
+    updates: np.ndarray
+
+
+_ROW_FIELDS = (
+    "calls",
+    "next_update",
+    "last_time",
+    "thbar",
+    "theta0",
+    "theta1",
+    "terminal",
+    "t_b",
+    "updates",
+)
+#: Slack of the inner-loop clock against the policy's own time ``calls * dt``: far below any
+#: control interval, far above the rounding of that product (1e-13 s at 1000 s).
+_CLOCK_SLACK_S = 1e-9
 
 
 class MassLawGuidance:
     """The mass-law guidance as a policy (see the module docstring).
+
+    The inner loop runs on the policy's own clock: per row, the time since that row's reset is
+    ``calls * control_interval_s`` (the environment holds each action for one interval), and an
+    update runs at the first call at or after each tick ``0, 1, 2, ... s`` (``update_interval_s``)
+    until terminal guidance. The time decoded from the float32 observation is used only to
+    detect a new episode (a vector env's autoreset): a row restarts when its decoded time is 0
+    or has gone back by more than half an interval. (Until this fix the tick was read from the
+    decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 82 of the 346
+    updates of falcon9-leo200 were skipped.)
 
     Parameters
     ----------
@@ -247,13 +287,16 @@ class MassLawGuidance:
     batched : bool
         Take ``(N, 8)`` observations (vector env) instead of one ``(8,)``.
     terminal_switch_s : float
-        Switch to terminal guidance when an update finds ``t_b`` below this (seed: 10 s).
+        Switch to terminal guidance when an update finds ``t_b`` below this (document: 10 s).
     update_interval_s : float
-        Inner-loop period (seed: 1 s, 1 Hz), independent of the control interval.
+        Inner-loop period (document: 1 s, 1 Hz), independent of the control interval.
     quadrature_points : int
-        Gauss-Legendre points (seed: 3).
+        Gauss-Legendre points (document: 3).
     gravity_radius : {"periapsis", "current"}
-        Where the centrifugal and gravity terms are evaluated (seed: ``"periapsis"``, A1).
+        Where the centrifugal and gravity terms are evaluated (document: ``"periapsis"``, A1).
+    burn_time : {"third-pass", "final-pitch"}
+        Which ``t_b`` enters [5] and [6] (see :data:`BURN_TIME_READINGS`; default the
+        document's literal three passes of [1]-[2]).
     """
 
     def __init__(
@@ -265,13 +308,28 @@ class MassLawGuidance:
         update_interval_s: float = UPDATE_INTERVAL_S,
         quadrature_points: int = 3,
         gravity_radius: str = "periapsis",
+        burn_time: str = "third-pass",
     ) -> None:
-        if not terminal_switch_s >= 0.0 or not update_interval_s > 0.0:
-            raise ValueError("terminal_switch_s must be >= 0 and update_interval_s > 0")
-        if not isinstance(quadrature_points, int) or quadrature_points < 1:
-            raise ValueError(f"quadrature_points = {quadrature_points!r} must be >= 1")
+        for field, value in (
+            ("terminal_switch_s", terminal_switch_s),
+            ("update_interval_s", update_interval_s),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{field} = {value!r} must be a number")
+        if not 0.0 <= terminal_switch_s < math.inf:
+            raise ValueError(f"terminal_switch_s = {terminal_switch_s!r} must be finite and >= 0")
+        if not 0.0 < update_interval_s < math.inf:
+            raise ValueError(f"update_interval_s = {update_interval_s!r} must be finite and > 0")
+        if (
+            isinstance(quadrature_points, bool)
+            or not isinstance(quadrature_points, int)
+            or quadrature_points < 1
+        ):
+            raise ValueError(f"quadrature_points = {quadrature_points!r} must be an integer >= 1")
         if gravity_radius not in GRAVITY_RADII:
             raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
+        if burn_time not in BURN_TIME_READINGS:
+            raise ValueError(f"burn_time = {burn_time!r} must be one of {BURN_TIME_READINGS}")
         self.batched = batched
         self.codec: ObservationCodec = env.codec
         sc = env.config.scenario
@@ -281,10 +339,11 @@ class MassLawGuidance:
         engine = sc.vehicle.engine
         self.mass_flow = engine.mass_flow_kg_s
         self.exhaust_velocity = engine.exhaust_velocity_m_s
-        self.terminal_switch_s = terminal_switch_s
-        self.update_interval_s = update_interval_s
+        self.terminal_switch_s = float(terminal_switch_s)
+        self.update_interval_s = float(update_interval_s)
         self.quadrature_points = quadrature_points
         self.gravity_radius = gravity_radius
+        self.burn_time = burn_time
         self._memory: _Memory | None = None
 
     def reset(self, seed: int | None = None) -> None:
@@ -293,13 +352,15 @@ class MassLawGuidance:
 
     def _fresh(self, n: int) -> _Memory:
         return _Memory(
-            last_update=np.full(n, -np.inf),
+            calls=np.zeros(n, dtype=np.int64),
+            next_update=np.zeros(n),
             last_time=np.full(n, np.inf),
             thbar=np.zeros(n),
             theta0=np.zeros(n),
             theta1=np.zeros(n),
             terminal=np.zeros(n, dtype=bool),
             t_b=np.full(n, np.inf),
+            updates=np.zeros(n, dtype=np.int64),
         )
 
     def pitch(self, observation: np.ndarray) -> np.ndarray:
@@ -308,17 +369,19 @@ class MassLawGuidance:
         n = obs.shape[0]
         phys = self.codec.decode(obs)
         t = phys.time_since_ignition_s
+        dt = self.control_interval_s
         mem = self._memory
         if mem is None or mem.thbar.shape[0] != n:
             mem = self._memory = self._fresh(n)
-        # A sub-environment whose clock went back has started a new episode (vector autoreset).
-        restarted = t < mem.last_time
+        # A row whose clock reads 0 again, or went back, has started a new episode (autoreset).
+        restarted = (mem.calls > 0) & ((t == 0.0) | (t < mem.last_time - 0.5 * dt))
         if np.any(restarted):
             fresh = self._fresh(n)
-            for f in ("last_update", "thbar", "theta0", "theta1", "terminal", "t_b"):
+            for f in _ROW_FIELDS:
                 getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
         mem.last_time = t.copy()
-        due = ~mem.terminal & (t >= mem.last_update + self.update_interval_s - 1e-6)
+        owned = mem.calls * dt  # the row's time since its reset, counted by the policy
+        due = ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
         if np.any(due):
             sc = self.scenario
             i = np.flatnonzero(due)
@@ -340,6 +403,7 @@ class MassLawGuidance:
                 self.quadrature_points,
                 _FLOAT if one else _ARRAY,
                 self.gravity_radius,
+                self.burn_time,
             )
             terminal = t_b < self.terminal_switch_s
             keep = ~terminal | (t_b > 0.0)  # dv_h <= 0 gives t_b = 0: keep the previous thbar
@@ -348,12 +412,24 @@ class MassLawGuidance:
             mem.theta1[i] = th1
             mem.terminal[i] = terminal
             mem.t_b[i] = t_b
-            mem.last_update[i] = t[i]
+            mem.updates[i] += 1
+            # The next tick of the 1 Hz clock after this call's time (one update per tick even
+            # when the control interval is longer than the inner-loop period).
+            ticks = np.floor((owned[i] + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
+            mem.next_update[i] = ticks * self.update_interval_s
+        mem.calls += 1
         # Outer loop: the pitch law at the interval's mid-point mass (the action is held over
         # the interval); terminal guidance holds thbar.
-        m_mid = phys.mass_kg - 0.5 * self.mass_flow * self.control_interval_s
+        m_mid = phys.mass_kg - 0.5 * self.mass_flow * dt
         law = mem.thbar + mem.theta0 + mem.theta1 * m_mid
         return np.where(mem.terminal, mem.thbar, law)
+
+    @property
+    def update_count(self) -> np.ndarray:
+        """Inner-loop updates per row since its last reset (the one that switched included)."""
+        if self._memory is None:
+            return np.zeros(1, dtype=np.int64)
+        return self._memory.updates.copy()
 
     @classmethod
     def tuned(cls, env: Any, *, batched: bool = False) -> MassLawGuidance:
