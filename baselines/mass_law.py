@@ -173,7 +173,7 @@ def mass_law_update(
     quadrature_points: int = 3,
     xp: SimpleNamespace = _FLOAT,
     gravity_radius: str = "periapsis",
-    burn_time: str = "third-pass",
+    burn_time: str = "final-pitch",
 ) -> tuple[Any, Any, Any, Any]:
     """One inner-loop update: ``(t_b, thbar, theta0, theta1)`` from the current state.
 
@@ -308,7 +308,7 @@ class MassLawGuidance:
         update_interval_s: float = UPDATE_INTERVAL_S,
         quadrature_points: int = 3,
         gravity_radius: str = "periapsis",
-        burn_time: str = "third-pass",
+        burn_time: str = "final-pitch",
     ) -> None:
         for field, value in (
             ("terminal_switch_s", terminal_switch_s),

@@ -1,0 +1,209 @@
+"""The mass-law policy, flown through the environment, against the test-only oracle.
+
+The oracle (``mass_law_oracle.py``) implements the mass-law ascent guidance document apart from
+``ascent_gym.baselines.mass_law``: DOP853 at rtol 1e-12, exact state, pitch law evaluated
+continuously, 1 Hz updates at whole seconds. Both fly from the environment's nominal ignition
+state. Measured differences (env - oracle) are at most 0.26 m in either height error over the
+presets and the vehicles below; the tests allow 1 m.
+"""
+
+import dataclasses
+import math
+
+import gymnasium as gym
+import pytest
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.baselines import mass_law as ml
+from ascent_gym.envs.bodies import EARTH
+from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
+from ascent_gym.envs.vehicles import Engine, Vehicle
+
+from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
+
+ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
+G0 = 9.80665
+
+
+def _vehicle_scenario(
+    name: str,
+    thrust_to_weight: float,
+    gross_kg: float,
+    propellant_kg: float,
+    isp_s: float,
+    staging: tuple[float, float, float],
+    target_km: tuple[float, float],
+) -> Scenario:
+    """A user-built scenario: stage sized by T/W, staging ``(altitude m, speed m/s, fpa deg)``."""
+    engine = Engine.from_specific_impulse(thrust_to_weight * G0 * gross_kg, isp_s)
+    alt, speed, fpa = staging
+    return Scenario(
+        name=name,
+        description="test vehicle",
+        body=EARTH,
+        vehicle=Vehicle(name, gross_kg, gross_kg - propellant_kg, engine),
+        initial_state=InitialState(alt, speed, math.radians(fpa)),
+        target=TargetOrbit(target_km[0] * 1e3, target_km[1] * 1e3),
+        dispersions=SCENARIOS["falcon9-leo200"].dispersions,
+    )
+
+
+#: Our own vehicles, strongly different (nominal burn in the comment): kick stages of T/W 0.10
+#: and 0.12 (720 to 870 s, high staging, circular and elliptic targets), a lofted T/W 0.12 kick
+#: stage, a T/W 1.5 stage (138 s, 200 km and 200 x 400 km), a T/W 0.8 stage from low staging
+#: (328 s, 70 km, 3 km/s) and a cryogenic T/W 0.3 stage to 250 x 1000 km (714 s).
+VEHICLES = {
+    "kick-tw0.12-250": _vehicle_scenario(
+        "kick-tw0.12-250", 0.12, 10e3, 6e3, 320.0, (150e3, 7000.0, 3.0), (250, 250)
+    ),
+    "kick-tw0.12-250x1000": _vehicle_scenario(
+        "kick-tw0.12-250x1000", 0.12, 10e3, 6e3, 320.0, (150e3, 7000.0, 3.0), (250, 1000)
+    ),
+    "kick-tw0.10-250": _vehicle_scenario(
+        "kick-tw0.10-250", 0.10, 10e3, 6e3, 320.0, (150e3, 7100.0, 4.0), (250, 250)
+    ),
+    "kick-tw0.12-lofted": _vehicle_scenario(
+        "kick-tw0.12-lofted", 0.12, 10e3, 6e3, 320.0, (180e3, 7100.0, 4.0), (250, 250)
+    ),
+    "stage-tw1.5-200": _vehicle_scenario(
+        "stage-tw1.5-200", 1.5, 66.7e3, 45e3, 348.0, (160e3, 4600.0, 12.0), (200, 200)
+    ),
+    "stage-tw1.5-200x400": _vehicle_scenario(
+        "stage-tw1.5-200x400", 1.5, 66.7e3, 45e3, 348.0, (160e3, 4600.0, 12.0), (200, 400)
+    ),
+    "stage-tw0.8-low": _vehicle_scenario(
+        "stage-tw0.8-low", 0.8, 50e3, 40e3, 345.0, (70e3, 3000.0, 20.0), (180, 180)
+    ),
+    "cryo-tw0.3-250x1000": _vehicle_scenario(
+        "cryo-tw0.3-250x1000", 0.3, 30e3, 24e3, 450.0, (150e3, 5500.0, 8.0), (250, 1000)
+    ),
+}
+#: The low-T/W ones, which must also meet 0.1 km nominal.
+LOW_TW = ("kick-tw0.12-250", "kick-tw0.12-250x1000", "kick-tw0.10-250", "kick-tw0.12-lofted")
+
+
+def _scenario(name: str) -> Scenario:
+    return SCENARIOS[name] if name in SCENARIOS else VEHICLES[name]
+
+
+def _fly_env(scenario: Scenario, dt: float = 1.0, **guidance):
+    """Nominal episode through the env: (ignition state, last info, update count)."""
+    env = gym.make(
+        "AscentEnv-v0",
+        scenario=scenario,
+        dispersions=False,
+        control_interval_s=dt,
+        max_episode_steps=100_000,
+    )
+    policy = ml.MassLawGuidance(env.unwrapped, **guidance)
+    obs, info = env.reset(seed=0)
+    policy.reset()
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    return tuple(env.unwrapped.plan.ignition_state), info, int(policy.update_count[0])
+
+
+def test_oracle_update_equals_the_policys_update_function():
+    """Two implementations of [1]-[6] written apart agree to rounding on one state."""
+    args = (60_000.0, 287.0, 3413.0, 5_000.0, 120.0, 190e3, 200e3, 400e3, 6.371e6, 3.986004418e14)
+    for reading in ml.BURN_TIME_READINGS:
+        ours = ml.mass_law_update(*args, burn_time=reading)
+        oracle = document_update(*args, burn_time=reading)
+        assert oracle == pytest.approx(ours, rel=1e-11, abs=1e-12)
+    assert document_update(*args[:3], 8_000.0, *args[4:]) is None
+
+
+def _check_agreement(name: str) -> None:
+    sc = _scenario(name)
+    state, info, updates = _fly_env(sc)
+    oracle = fly_document(sc, state)
+    assert info["termination"] == oracle.termination == "cutoff"
+    assert updates == oracle.updates
+    assert abs(info["periapsis_error_m"] - oracle.periapsis_error_m) < 1.0
+    assert abs(info["apoapsis_error_m"] - oracle.apoapsis_error_m) < 1.0
+
+
+@pytest.mark.parametrize("name", ASCENT)
+def test_env_flight_agrees_with_the_oracle_within_1_m_on_every_preset(name):
+    _check_agreement(name)
+
+
+@pytest.mark.parametrize("name", sorted(VEHICLES))
+def test_env_flight_agrees_with_the_oracle_within_1_m_on_our_vehicles(name):
+    _check_agreement(name)
+
+
+@pytest.mark.parametrize("name", LOW_TW)
+def test_low_thrust_to_weight_stages_meet_0_1_km_nominal(name):
+    """T/W 0.10-0.12, 720-870 s burns: the terminal hold engages and the errors stay small.
+
+    With the other reading of the burn time (``burn_time="third-pass"``) the lofted kick stage
+    misses by 0.16 km; on stages like it that start higher or steeper, by tens of km (see the
+    module docstring of ``ascent_gym.baselines.mass_law``).
+    """
+    _, info, _ = _fly_env(_scenario(name))
+    assert info["termination"] == "cutoff"
+    assert abs(info["periapsis_error_m"]) < 100.0 and abs(info["apoapsis_error_m"]) < 100.0
+
+
+@pytest.mark.parametrize("name", ASCENT)
+@pytest.mark.parametrize("dt", [1.0, 0.5, pytest.param(0.1, marks=pytest.mark.slow)])
+def test_inner_loop_runs_once_per_second_at_any_control_interval(name, dt):
+    """One update per whole second of flight until the switch, as the oracle's 1 Hz clock.
+
+    Measured before the fix (the tick read from the float32 time, 1e-6 s tolerance), updates
+    at 1 / 0.5 / 0.1 s: falcon9-leo200 266 / 306 / 340 of 347, falcon9-200x400 238 / 271 / 330
+    of 348, centaur-leo185 693 / 719 / 732 of 743, sivb-parking185 98 / 98 / 114 of 119.
+    """
+    sc = SCENARIOS[name]
+    state, info, updates = _fly_env(sc, dt)
+    oracle = fly_document(sc, state)
+    assert updates == oracle.updates
+    # the switching update is the one at the last whole second with t_b >= 10 s plus one
+    assert oracle.time_s - 11.0 < updates - 1 <= oracle.time_s - 9.0
+
+
+def test_vector_autoreset_restarts_the_inner_loop_per_row():
+    """A row that autoresets gets a fresh clock; the others keep theirs (vector env)."""
+    envs = gym.make_vec(
+        "AscentEnv-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        scenario="sivb-parking185",
+        dispersions=False,
+    )
+    policy = ml.MassLawGuidance(envs, batched=True)
+    single = ml.MassLawGuidance(envs, batched=False)
+    obs, _ = envs.reset(seed=[1, 2])
+    counts = []
+    for step in range(140):
+        action = policy(obs)
+        counts.append(policy.update_count.copy())
+        if step < 125:  # until the first episode ends, row 0 is the single env's path
+            assert single(obs[0])[0] == action[0, 0]
+        obs, *_ = envs.step(action)
+    drop = next(i for i in range(1, len(counts)) if counts[i][0] < counts[i - 1][0])
+    # both rows end together (same nominal start): 119 updates, then a fresh count of 1
+    assert list(counts[drop - 1]) == [119, 119]
+    assert list(counts[drop]) == [1, 1]
+
+
+def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
+    """The two readings of the t_b entering [5] and [6] (see ``BURN_TIME_READINGS``)."""
+    env = gym.make("AscentEnv-v0")
+    with pytest.raises(ValueError, match="burn_time"):
+        ml.MassLawGuidance(env.unwrapped, burn_time="second-pass")
+    assert ml.MassLawGuidance(env.unwrapped).burn_time == "final-pitch"
+    sc = SCENARIOS["centaur-leo185"]
+    _, final, _ = _fly_env(sc)
+    _, third, _ = _fly_env(sc, burn_time="third-pass")
+    # measured: 8.9 kg and 58 m (periapsis) / 93 m (apoapsis) in favour of "final-pitch"
+    assert 5.0 < third["propellant_used_kg"] - final["propellant_used_kg"] < 15.0
+    assert 0.03e3 < abs(third["periapsis_error_m"]) - abs(final["periapsis_error_m"]) < 0.1e3
+    third_oracle = fly_document(sc, _fly_env(sc)[0], burn_time="third-pass")
+    assert abs(third["periapsis_error_m"] - third_oracle.periapsis_error_m) < 1.0
+    flat = dataclasses.replace(SCENARIOS["falcon9-leo200"])
+    a, b = _fly_env(flat)[1], _fly_env(flat, burn_time="third-pass")[1]
+    assert abs(a["periapsis_error_m"] - b["periapsis_error_m"]) < 0.1
