@@ -1,4 +1,4 @@
-"""Mass-law ascent guidance, exactly as the seed (``mass-law-ascent-guidance.md``) gives it.
+"""Mass-law ascent guidance, exactly as the mass-law ascent guidance document gives it.
 
 The guidance steers the thrust pitch ``theta = thbar + theta0 + theta1 m`` (above the local
 horizontal, linear in the current mass ``m``) so that at burn end ``h = h_pe``, ``v_v = 0`` and
@@ -8,26 +8,61 @@ periapsis). The inner loop (its own 1 Hz clock) recomputes, from the current sta
 * ``t_b = m0/mdot (1 - exp(-dv_h / (c_e cos thbar)))`` [1] and
   ``dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int_0^t_b v_h^2/(R+h_pe) dt`` [2], iterated
   three times from ``thbar = 0`` (each pass: [1] with the previous ``thbar``, then [2] with
-  ``v_h(t) = v_h0 + c_e cos thbar ln(m0/(m0 - mdot t))`` at that same ``thbar``);
+  ``v_h(t) = v_h0 + c_e cos thbar ln(m0/(m0 - mdot t))`` at that same ``thbar``), then, by
+  default, [1] once more with the final ``thbar`` (``burn_time``, below);
 * ``theta1 = -theta0 dv_h / (mdot c_e t_b cos thbar)`` [5] and ``theta0`` from [6]:
   ``theta0 (t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot) = h_pe - h0 - t_b (v_v0 + c_e sin
   thbar) + t_b^2 mu / (2 (R+h_pe)^2) - dv_h tan thbar (t_b - m0/mdot) - IInt v_h^2/(R+h_pe)``.
 
-The integrals use 3-point Gauss-Legendre exactly as the seed's Implementation section writes
+The integrals use 3-point Gauss-Legendre exactly as the document's Implementation section writes
 them, the double integral through the three sub-integrals with weights 2, 13/9, 5/9; an
 ``n``-point rule is offered (``quadrature_points=``) to measure what the 3-point rule costs.
 Between updates the outer loop applies the pitch law with the current mass. When an update
 finds ``t_b < 10 s`` (``terminal_switch_s``), terminal guidance holds ``thbar`` until cutoff
-(the environment's default cutoff rule is the seed's: ``v_h`` reaches ``sqrt(mu k)``).
+(the environment's default cutoff rule is the document's: ``v_h`` reaches ``sqrt(mu k)``).
 
-Approximations of the seed, each named where it is used below:
+**The 1 Hz clock.** The inner loop runs at the first call at or after each whole second of
+the row's flight, counted by the policy itself (calls since the row's reset times the control
+interval), so it runs once per second at any control interval and the terminal switch falls on
+the same second as in ``tests/baselines/mass_law_oracle.py``. It used to read the second from
+the time decoded out of the float32 observation with a 1e-6 s tolerance, below that value's
+~1e-5 s error: on falcon9-leo200 (nominal, 1 s interval) 81 of 347 updates were skipped (after
+~180 s it ran every other second), the nominal periapsis error was -10.1 m instead of -14.2 m
+and the dispersed median insertion error 0.134 km instead of 0.144 km.
+
+**Which t_b enters [5] and [6]** (``burn_time``, :data:`BURN_TIME_READINGS`). The
+Implementation section iterates "[1] and [2]" three times, so after the third pass ``t_b`` is
+the one [1] gave with the *second* ``thbar`` ("third-pass"). [5] and [6] are derived with
+``ln(m0/(m0 - mdot t_b)) = dv_h/(c_e cos thbar)``, i.e. with [1] holding at the ``thbar`` they
+use; recomputing [1] with the final ``thbar`` ("final-pitch", the default) is the reading in
+which that holds. On the flat presets the two agree to 0.01 m (``thbar`` has converged after
+two passes); on centaur-leo185 "final-pitch" uses 8.9 kg less propellant and misses by -0.17 /
++0.18 km instead of -0.23 / +0.28 km. On a low thrust-to-weight stage the choice decides
+whether the guidance works at all, which is why it is the default:
+
+**Why the terminal hold did not engage on a low-T/W stage.** The bracket of [6],
+``t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot``, is a near-cancellation: with [1] exact it
+equals ``-c_e t_b cos thbar x^2/12 + O(x^3)``, ``x = mdot t_b/m0``. With the third-pass
+``t_b`` it carries an extra ``~ -c_e t_b sin thbar dthbar`` from the last change ``dthbar`` of
+``thbar``, and where ``x`` is small (low T/W: ``x = 0.006`` at 10 s on a T/W 0.12 stage against
+0.14 on falcon9) that term dominates: ``theta0`` grows to thousands of degrees in the last
+minute, the law's pitch swings through the +-90 deg limit, ``thbar`` runs towards 90 deg,
+which inflates [1]'s ``t_b`` (``cos thbar`` in it) so that it never falls below the 10 s
+switch, and cutoff comes in the middle of a swing. Measured on our T/W 0.12 kick stages (650-
+800 s burns to 250 km; ``tests/baselines/test_mass_law_oracle.py``): "third-pass" misses by
+0.16, 34 and 76 km on three lofted or descending ones where "final-pitch" gives 0.02, 0.12 and
+0.12 km; the flat ones meet 0.01 km either way. The test-only oracle (an independent
+implementation, DOP853) reproduces both readings to a metre, so this is the document's
+arithmetic, not our numerics.
+
+Approximations of the document, each named where it is used below:
 
 * **A1 (R + h ~ R + h_pe)**: the centrifugal and gravity terms are evaluated at the target
   periapsis radius ([2], [4]), "to make the calculations as precise as possible when
-  t_b -> 0". ``gravity_radius="current"`` (not the seed) evaluates them at the current radius
+  t_b -> 0". ``gravity_radius="current"`` (not the document) evaluates them at the current radius
   instead: on a lofted ascent (centaur-leo185 climbs 100 km above ``h_pe`` before it descends
   to insertion) A1 over-states the net downward acceleration ``mu/r^2 - v_h^2/r`` while the
-  vehicle is high, and the seed's law burns 0.27 % more propellant than the optimum; at the
+  vehicle is high, and the document's law burns 0.27 % more propellant than the optimum; at the
   current radius it burns 0.035 % more. On the flat ascents it changes nothing that matters.
 * **A2 (angular-momentum term neglected)**: ``-v_h v_v / (R + h)`` is dropped from
   ``dv_h/dt`` in [1] ("very small compared to thrust acceleration at ascent").
@@ -43,16 +78,16 @@ errors of the hold (A1, A2) become ``v_r = -0.30 m/s`` at cutoff (-0.23 / +0.28 
 :data:`TUNED_SETTINGS` (spec ``mass-law-tuned``) changes exactly those two things and meets
 every target on every ascent preset. A shorter switch is not free: with A1 a 2 s switch lets a
 low dispersed case run ``thbar`` towards 90 deg in the last seconds (``v_h`` arrives before
-``v_r`` can be cancelled), the "oscillations near burn end" the seed's switch is there to
+``v_r`` can be cancelled), the "oscillations near burn end" the document's switch is there to
 avoid: the dispersed p95 on centaur-leo185 becomes 14 km.
 
-Checked against the seed's algebra: the derivation of [4] to [6] is right (re-derived in
+Checked against the document's algebra: the derivation of [4] to [6] is right (re-derived in
 ``tests/baselines/test_mass_law.py``, which compares [6]'s closed forms against quadrature of
-the pitch law). Two slips of the seed, neither in the algorithm: the nomenclature gives mass
+the pitch law). Two slips of the document, neither in the algorithm: the nomenclature gives mass
 and ``theta1`` the dimension ``M^-1`` (mass is ``M``; ``theta1`` is ``M^-1``), and [2]'s first
 line writes ``R + h`` where the next line already uses A1.
 
-The guidance uses only what the seed lists: ``m, mdot, c_e, v_h, v_v, h`` (the current mass,
+The guidance uses only what the document lists: ``m, mdot, c_e, v_h, v_v, h`` (the current mass,
 speeds and altitude decoded from the observation; ``mdot`` and ``c_e`` the vehicle's nominal
 values, never the episode's dispersed engine), ``h_pe, h_ap`` and ``R, mu``.
 
@@ -77,15 +112,15 @@ import numpy as np
 
 from ascent_gym.envs.codec import ObservationCodec
 
-#: The seed's inner-loop rate and terminal switch.
+#: The document's inner-loop rate and terminal switch.
 UPDATE_INTERVAL_S = 1.0
 TERMINAL_SWITCH_S = 10.0
-#: Where the centrifugal and gravity terms are evaluated: the seed's A1, or the current radius.
+#: Where the centrifugal and gravity terms are evaluated: the document's A1, or the current radius.
 GRAVITY_RADII = ("periapsis", "current")
-#: Two documented departures from the seed, the only ones that meet the nominal and dispersed
+#: Two documented departures from the document, the only ones that meet the nominal and dispersed
 #: targets on every ascent preset including the lofted centaur-leo185 (measured, see the module
 #: docstring and ``experiments/benchmarks/guidance.py``): A1 at the current radius and a 5 s
-#: terminal switch. The guidance's defaults stay the seed's.
+#: terminal switch. The guidance's defaults stay the document's.
 TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
     {"gravity_radius": "current", "terminal_switch_s": 5.0}
 )
@@ -114,7 +149,7 @@ _ARRAY = SimpleNamespace(
 
 @lru_cache(maxsize=16)
 def gauss_legendre(points: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Nodes and weights on [-1, 1]; the 3-point rule in the seed's exact closed form."""
+    """Nodes and weights on [-1, 1]; the 3-point rule in the document's exact closed form."""
     if points == 3:
         r = math.sqrt(3.0 / 5.0)
         return (-r, 0.0, r), (5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0)
@@ -145,7 +180,7 @@ def _double(f: Any, b: Any, nodes: tuple[float, ...], weights: tuple[float, ...]
     """``int_0^b int_0^s f dt ds``: the outer rule applied to the inner integral at its nodes.
 
     ``b/2 sum_i w_i F(s_i)`` with ``F(s_i) = F(s_{i-1}) + int_{s_{i-1}}^{s_i} f``, each piece by
-    the same rule; for 3 points this is the seed's ``b/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)``.
+    the same rule; for 3 points this is the document's ``b/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)``.
     """
     half = 0.5 * b
     stations = [half * (x + 1.0) for x in nodes]
@@ -180,7 +215,7 @@ def mass_law_update(
     Works on floats (``xp`` the math module namespace, default) or numpy arrays (``xp`` numpy).
     ``dv_h <= 0`` gives ``t_b = 0`` and zero angles (the caller holds its last ``thbar``).
     ``gravity_radius`` is where the centrifugal and gravity terms are evaluated: ``"periapsis"``
-    (the seed's A1, ``R + h_pe``) or ``"current"`` (``R + h``; see the module docstring).
+    (the document's A1, ``R + h_pe``) or ``"current"`` (``R + h``; see the module docstring).
     """
     if gravity_radius not in GRAVITY_RADII:
         raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
@@ -191,7 +226,7 @@ def mass_law_update(
     periapsis_radius = radius + periapsis_altitude
     k = 2.0 / periapsis_radius - 2.0 / (2.0 * radius + periapsis_altitude + apoapsis_altitude)
     target_speed = math.sqrt(mu * k)
-    # A1: R + h ~ R + h_pe in every centrifugal/gravity term (the seed), or the current R + h.
+    # A1: R + h ~ R + h_pe in every centrifugal/gravity term (the document), or the current R + h.
     rp = periapsis_radius if gravity_radius == "periapsis" else radius + altitude
     dvh = xp.maximum(target_speed - horizontal_speed, 0.0)
     g_pe = mu / (rp * rp)
@@ -433,7 +468,7 @@ class MassLawGuidance:
 
     @classmethod
     def tuned(cls, env: Any, *, batched: bool = False) -> MassLawGuidance:
-        """The seed's law with the departures of :data:`TUNED_SETTINGS` (``mass-law-tuned``)."""
+        """The document's law with the departures of :data:`TUNED_SETTINGS` (``mass-law-tuned``)."""
         return cls(env, batched=batched, **TUNED_SETTINGS)
 
     @property

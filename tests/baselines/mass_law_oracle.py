@@ -36,8 +36,10 @@ def _gl3(f, a: float, b: float) -> float:
 def _gl3_double(f, a: float) -> float:
     """``int_0^a int_0^s f dt ds`` by the document's formula: a/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)."""
     s1, s2, s3 = (0.5 * a * (x + 1.0) for x in _X)
-    return 0.5 * a * (
-        2.0 * _gl3(f, 0.0, s1) + 13.0 / 9.0 * _gl3(f, s1, s2) + 5.0 / 9.0 * _gl3(f, s2, s3)
+    return (
+        0.5
+        * a
+        * (2.0 * _gl3(f, 0.0, s1) + 13.0 / 9.0 * _gl3(f, s1, s2) + 5.0 / 9.0 * _gl3(f, s2, s3))
     )
 
 

@@ -1,3 +1,4 @@
+import functools
 import math
 
 import gymnasium as gym
@@ -102,31 +103,38 @@ def test_nominal_insertion_within_0_1_km(name):
     assert abs(info["apoapsis_error_m"]) < 100.0
 
 
+@functools.lru_cache(maxsize=8)
+def _optimal_propellant(name):
+    optimal = evaluate("optimal", Suite(name, episodes=1, nominal=True), batched=False)
+    return optimal.episodes[0]["propellant_used_kg"]
+
+
 def _excess(name, info):
     """Propellant used over the optimal playback's, as a fraction."""
-    optimal = evaluate("optimal", Suite(name, episodes=1, nominal=True), batched=False)
-    return info["propellant_used_kg"] / optimal.episodes[0]["propellant_used_kg"] - 1.0
+    return info["propellant_used_kg"] / _optimal_propellant(name) - 1.0
 
 
-def test_seed_law_misses_the_lofted_centaur_for_two_measured_reasons():
-    """The issue says a faithful implementation meets its targets; on centaur-leo185 it does not.
+@pytest.mark.slow
+def test_document_law_misses_the_lofted_centaur_for_two_measured_reasons():
+    """On centaur-leo185 the document's law misses the 0.1 km and 0.05 % nominal targets.
 
     That ascent climbs 100 km above h_pe before it descends to insertion (T/W 0.35 from a
-    4.6 km/s, 12 deg staging state). Measured: periapsis -0.23 km, apoapsis +0.28 km, 0.27 %
-    more propellant than the optimum. Two of the seed's approximations, one cause each:
+    4.6 km/s, 12 deg staging state). Measured (default burn-time reading "final-pitch"):
+    periapsis -0.17 km, apoapsis +0.18 km, 0.22 % more propellant than the optimum ("third-pass":
+    -0.23 / +0.28 km, 0.27 %). Two of the document's approximations, one cause each:
 
     * the propellant excess is A1 (R + h ~ R + h_pe): no switch time, quadrature or control
-      interval moves it, and the current radius takes it to 0.035 %;
-    * the height errors are the 10 s terminal hold: it starts at v_r = -55 m/s and a 44 deg
-      pitch, open loop, and leaves v_r = -0.30 m/s at cutoff; 5 s of hold leave 0.08 km.
+      interval moves it, and the current radius takes it to ~0.03 %;
+    * the height errors are the 10 s terminal hold, open loop from a steep pitch and a
+      descending v_r; 5 s of hold leave less than 0.1 km.
     """
-    seed = _fly("centaur-leo185")
-    assert 0.1 < abs(seed["periapsis_error_m"]) / 1e3 < 0.4
-    assert 0.1 < abs(seed["apoapsis_error_m"]) / 1e3 < 0.4
-    assert 0.002 < _excess("centaur-leo185", seed) < 0.004
+    law = _fly("centaur-leo185")
+    assert 0.1 < abs(law["periapsis_error_m"]) / 1e3 < 0.4
+    assert 0.1 < abs(law["apoapsis_error_m"]) / 1e3 < 0.4
+    assert 0.0015 < _excess("centaur-leo185", law) < 0.004
     for knobs in ({"terminal_switch_s": 2.0}, {"quadrature_points": 8}):
-        assert 0.002 < _excess("centaur-leo185", _fly("centaur-leo185", **knobs)) < 0.004
-    assert 0.002 < _excess("centaur-leo185", _fly("centaur-leo185", 0.5)) < 0.004
+        assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", **knobs)) < 0.004
+    assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", 0.5)) < 0.004
     current = _fly("centaur-leo185", gravity_radius="current")
     assert 0.0 < _excess("centaur-leo185", current) < 5e-4
     assert abs(current["periapsis_error_m"]) > 100.0  # the hold's error is still there
@@ -136,7 +144,7 @@ def test_seed_law_misses_the_lofted_centaur_for_two_measured_reasons():
 
 @pytest.mark.parametrize("name", ASCENT)
 def test_tuned_law_meets_the_nominal_targets_on_every_ascent_preset(name):
-    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 37 m and +0.036 %."""
+    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 31 m and +0.026 %."""
     info = _fly(name, **ml.TUNED_SETTINGS)
     assert info["termination"] == "cutoff"
     assert abs(info["periapsis_error_m"]) < 100.0 and abs(info["apoapsis_error_m"]) < 100.0
@@ -155,17 +163,13 @@ def _p95(spec, name):
 def test_dispersed_95th_percentile_of_each_height_error_under_0_5_km(name):
     """200 dispersed episodes, guidance knowing the true mass but only the nominal engine.
 
-    Measured p95 (seed law / tuned): falcon9-leo200 0.34 / 0.17 km, falcon9-200x400 0.03 /
-    0.005 km, centaur-leo185 0.69 / 0.12 km (the seed law's miss), sivb-parking185 0.06 /
-    0.03 km.
+    Measured p95 of the larger height error (document's law / tuned): falcon9-leo200 0.37 /
+    0.18 km, falcon9-200x400 0.03 / 0.005 km, centaur-leo185 0.41 / 0.09 km (0.69 km with the
+    "third-pass" burn time), sivb-parking185 0.07 / 0.03 km. One-sided: better passes.
     """
     tuned = _p95("mass-law-tuned", name)
-    assert tuned < 0.5
-    seed = _p95("mass-law", name)
-    if name == "centaur-leo185":
-        assert 0.5 < seed < 1.0
-    else:
-        assert tuned <= seed < 0.5
+    law = _p95("mass-law", name)
+    assert tuned <= law < 0.5
 
 
 @pytest.mark.parametrize("gravity_radius", ml.GRAVITY_RADII)
@@ -176,9 +180,7 @@ def test_array_update_equals_the_float_update_row_by_row(gravity_radius):
     m, vh = rng.uniform(40e3, 120e3, n), rng.uniform(2e3, 7.7e3, n)
     vv, h = rng.uniform(-300.0, 900.0, n), rng.uniform(80e3, 290e3, n)
     fixed = (200e3, 200e3, R, MU, 3)
-    arrays = ml.mass_law_update(
-        m, 287.0, 3413.0, vh, vv, h, *fixed, ml._ARRAY, gravity_radius
-    )
+    arrays = ml.mass_law_update(m, 287.0, 3413.0, vh, vv, h, *fixed, ml._ARRAY, gravity_radius)
     for i in range(n):
         row = ml.mass_law_update(
             m[i], 287.0, 3413.0, vh[i], vv[i], h[i], *fixed, ml._FLOAT, gravity_radius

@@ -12,14 +12,13 @@ import math
 
 import gymnasium as gym
 import pytest
+from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.bodies import EARTH
 from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
 from ascent_gym.envs.vehicles import Engine, Vehicle
-
-from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
 G0 = 9.80665
@@ -48,10 +47,11 @@ def _vehicle_scenario(
     )
 
 
-#: Our own vehicles, strongly different (nominal burn in the comment): kick stages of T/W 0.10
-#: and 0.12 (720 to 870 s, high staging, circular and elliptic targets), a lofted T/W 0.12 kick
-#: stage, a T/W 1.5 stage (138 s, 200 km and 200 x 400 km), a T/W 0.8 stage from low staging
-#: (328 s, 70 km, 3 km/s) and a cryogenic T/W 0.3 stage to 250 x 1000 km (714 s).
+#: Our own vehicles, strongly different (nominal burns): kick stages of T/W 0.10 and 0.12 (720
+#: to 870 s, high staging, circular and elliptic targets), a lofted T/W 0.12 kick stage, a T/W
+#: 0.12 cryogenic kick stage (864 s), a T/W 1.5 stage (138 s, 200 km and 200 x 400 km), a T/W
+#: 0.8 stage from low staging (328 s, 70 km, 3 km/s) and a cryogenic T/W 0.3 stage to 250 x
+#: 1000 km (714 s).
 VEHICLES = {
     "kick-tw0.12-250": _vehicle_scenario(
         "kick-tw0.12-250", 0.12, 10e3, 6e3, 320.0, (150e3, 7000.0, 3.0), (250, 250)
@@ -64,6 +64,9 @@ VEHICLES = {
     ),
     "kick-tw0.12-lofted": _vehicle_scenario(
         "kick-tw0.12-lofted", 0.12, 10e3, 6e3, 320.0, (180e3, 7100.0, 4.0), (250, 250)
+    ),
+    "kick-tw0.12-isp450": _vehicle_scenario(
+        "kick-tw0.12-isp450", 0.12, 10e3, 6e3, 450.0, (150e3, 6850.0, 4.5), (250, 250)
     ),
     "stage-tw1.5-200": _vehicle_scenario(
         "stage-tw1.5-200", 1.5, 66.7e3, 45e3, 348.0, (160e3, 4600.0, 12.0), (200, 200)
@@ -79,7 +82,13 @@ VEHICLES = {
     ),
 }
 #: The low-T/W ones, which must also meet 0.1 km nominal.
-LOW_TW = ("kick-tw0.12-250", "kick-tw0.12-250x1000", "kick-tw0.10-250", "kick-tw0.12-lofted")
+LOW_TW = (
+    "kick-tw0.12-250",
+    "kick-tw0.12-250x1000",
+    "kick-tw0.10-250",
+    "kick-tw0.12-lofted",
+    "kick-tw0.12-isp450",
+)
 
 
 def _scenario(name: str) -> Scenario:
@@ -158,7 +167,7 @@ def test_inner_loop_runs_once_per_second_at_any_control_interval(name, dt):
     of 348, centaur-leo185 693 / 719 / 732 of 743, sivb-parking185 98 / 98 / 114 of 119.
     """
     sc = SCENARIOS[name]
-    state, info, updates = _fly_env(sc, dt)
+    state, _, updates = _fly_env(sc, dt)
     oracle = fly_document(sc, state)
     assert updates == oracle.updates
     # the switching update is the one at the last whole second with t_b >= 10 s plus one
