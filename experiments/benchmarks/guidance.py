@@ -2,7 +2,7 @@
 
 Prints, measured in this run:
 
-1. Nominal insertion on every ascent preset for the mass-law guidance (the seed's, and
+1. Nominal insertion on every ascent preset for the mass-law guidance (the document's, and
    ``mass-law-tuned``: A1 at the current radius and a 5 s terminal switch), the open-loop
    targeted burn and the optimal playback: height errors, final radial speed, burn time,
    propellant and the excess over the optimum.
@@ -11,7 +11,8 @@ Prints, measured in this run:
    height error over ``--episodes`` episodes of the protocol's suite (seed 0).
 3. Which inputs the error comes from: the control interval (1, 0.5, 0.1 s), the terminal
    switch time (2, 3, 5, 10, 20 s), the inner-loop period (0.5, 1, 2 s), the quadrature rule
-   (3 vs 8 points) and the radius of A1 (target periapsis vs current), nominal and dispersed,
+   (3 vs 8 points), the radius of A1 (target periapsis vs current) and the burn-time reading of
+   [5]/[6] (final pitch vs third pass), nominal and dispersed,
    on the default scenario and on the lofted centaur-leo185, with the propellant excess.
 4. Guidance cost: microseconds per inner-loop update and per outer-loop call on one state, and
    a batch of 4096 updates.
@@ -127,6 +128,8 @@ def cost() -> None:
     env = gym.make("AscentEnv-v0")
     policy = MassLawGuidance(env.unwrapped, update_interval_s=1e9)  # outer loop only
     obs, _ = env.reset(seed=0)
+    for _ in range(10):  # a mid-flight observation: one that reads t = 0 again is a restart
+        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
     policy(obs)
     t0 = time.perf_counter()
     for _ in range(n):
@@ -142,7 +145,7 @@ def knobs(name: str, episodes: int) -> None:
     best = nominal(name, "optimal")["propellant_used_kg"]
     print(f"\n3. Knobs on {name}: nominal errors (km), propellant excess | dispersed statistics")
     studies: list[tuple[str, dict[str, Any], float]] = [
-        ("seed defaults (1 s interval, 10 s switch, 1 Hz, 3-point)", {}, 1.0),
+        ("document defaults (1 s interval, 10 s switch, 1 Hz, 3-point)", {}, 1.0),
         ("control interval 0.5 s", {}, 0.5),
         ("control interval 0.1 s", {}, 0.1),
         ("terminal switch 2 s", {"terminal_switch_s": 2.0}, 1.0),
@@ -153,6 +156,7 @@ def knobs(name: str, episodes: int) -> None:
         ("inner loop 0.5 Hz", {"update_interval_s": 2.0}, 1.0),
         ("8-point quadrature", {"quadrature_points": 8}, 1.0),
         ("A1 at the current radius", {"gravity_radius": "current"}, 1.0),
+        ("burn time of [5]/[6] from the third pass", {"burn_time": "third-pass"}, 1.0),
         ("tuned: current radius and 5 s switch", dict(TUNED_SETTINGS), 1.0),
     ]
     for label, kwargs, dt in studies:
