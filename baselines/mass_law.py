@@ -62,8 +62,9 @@ Approximations of the document, each named where it is used below:
   t_b -> 0". ``gravity_radius="current"`` (not the document) evaluates them at the current radius
   instead: on a lofted ascent (centaur-leo185 climbs 100 km above ``h_pe`` before it descends
   to insertion) A1 over-states the net downward acceleration ``mu/r^2 - v_h^2/r`` while the
-  vehicle is high, and the document's law burns 0.27 % more propellant than the optimum; at the
-  current radius it burns 0.035 % more. On the flat ascents it changes nothing that matters.
+  vehicle is high, and the document's law burns 0.22 % more propellant than the optimum (0.27 %
+  with the third-pass burn time); at the current radius it burns 0.025 % more. On the flat
+  ascents it changes nothing that matters.
 * **A2 (angular-momentum term neglected)**: ``-v_h v_v / (R + h)`` is dropped from
   ``dv_h/dt`` in [1] ("very small compared to thrust acceleration at ascent").
 * **A3 (small delta theta)**: ``sin(thbar + dtheta) ~ sin thbar + cos thbar dtheta`` and the
@@ -71,15 +72,17 @@ Approximations of the document, each named where it is used below:
 
 Where the faithful law falls short (measured in ``experiments/benchmarks/guidance.py``, tested
 in ``tests/baselines/test_mass_law.py``): on centaur-leo185 (T/W 0.35, lofted) it misses the
-0.1 km and 0.05 % targets that it meets on the other presets, for two reasons. A1 costs 0.27 %
-propellant there (above). The 10 s terminal hold starts at ``v_r = -55 m/s`` and a 44 deg
-pitch; held open loop, with ``dv_v/dt = a sin thbar ~ 8 m/s^2`` at cutoff, the small model
-errors of the hold (A1, A2) become ``v_r = -0.30 m/s`` at cutoff (-0.23 / +0.28 km).
+0.1 km and 0.05 % nominal targets that it meets on the other presets, for two reasons. A1 costs
+0.22 % propellant there (above). The 10 s terminal hold starts from a steep pitch and a
+descending ``v_r``; held open loop, the small model errors of the hold (A1, A2) leave ``v_r =
+-0.21 m/s`` at cutoff (-0.17 / +0.18 km; 5 s of hold: -0.04 / +0.04 km, 2 s: 4 m). Dispersed
+(200 episodes) its p95 height error is 0.41 km there, inside the 0.5 km target.
 :data:`TUNED_SETTINGS` (spec ``mass-law-tuned``) changes exactly those two things and meets
-every target on every ascent preset. A shorter switch is not free: with A1 a 2 s switch lets a
-low dispersed case run ``thbar`` towards 90 deg in the last seconds (``v_h`` arrives before
-``v_r`` can be cancelled), the "oscillations near burn end" the document's switch is there to
-avoid: the dispersed p95 on centaur-leo185 becomes 14 km.
+every nominal target on every ascent preset (centaur-leo185: -29 / +31 m, +0.026 %, dispersed
+p95 0.09 km). Before the burn time was recomputed with the final ``thbar`` a 2 s switch was
+unusable (dispersed p95 14 km on centaur-leo185: ``thbar`` ran towards 90 deg in the last
+seconds, the mechanism described above); with it, 2 s gives a p95 of 0.03 km. The tuned
+settings keep the 5 s switch they were chosen with.
 
 Checked against the document's algebra: the derivation of [4] to [6] is right (re-derived in
 ``tests/baselines/test_mass_law.py``, which compares [6]'s closed forms against quadrature of
@@ -117,10 +120,10 @@ UPDATE_INTERVAL_S = 1.0
 TERMINAL_SWITCH_S = 10.0
 #: Where the centrifugal and gravity terms are evaluated: the document's A1, or the current radius.
 GRAVITY_RADII = ("periapsis", "current")
-#: Two documented departures from the document, the only ones that meet the nominal and dispersed
-#: targets on every ascent preset including the lofted centaur-leo185 (measured, see the module
-#: docstring and ``experiments/benchmarks/guidance.py``): A1 at the current radius and a 5 s
-#: terminal switch. The guidance's defaults stay the document's.
+#: Two documented departures from the document that meet the nominal (0.1 km, 0.05 %) and
+#: dispersed (p95 0.5 km) targets on every ascent preset including the lofted centaur-leo185
+#: (measured, see the module docstring and ``experiments/benchmarks/guidance.py``): A1 at the
+#: current radius and a 5 s terminal switch. The guidance's defaults stay the document's.
 TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
     {"gravity_radius": "current", "terminal_switch_s": 5.0}
 )

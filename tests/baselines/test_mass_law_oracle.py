@@ -216,3 +216,32 @@ def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
     flat = dataclasses.replace(SCENARIOS["falcon9-leo200"])
     a, b = _fly_env(flat)[1], _fly_env(flat, burn_time="third-pass")[1]
     assert abs(a["periapsis_error_m"] - b["periapsis_error_m"]) < 0.1
+
+
+@pytest.mark.slow
+def test_third_pass_burn_time_keeps_the_terminal_hold_from_engaging_on_a_low_tw_stage():
+    """The cause of the low-T/W failure (module docstring of ``ascent_gym.baselines.mass_law``).
+
+    A T/W 0.12 kick stage from a steep staging state (150 km, 7.05 km/s, 6 deg; 680 s burn to
+    250 km) arrives descending. With the third-pass burn time the bracket of [6] is dominated by
+    the last change of thbar, theta0 runs to thousands of degrees, thbar towards 90 deg and
+    [1]'s t_b (measured 52 s at cutoff) never falls below 10 s: the pitch swings between
+    -47 and +78 deg in the last 15 s and the orbit is 66 x 76 km off. With [1] recomputed at
+    the final thbar the hold engages and the miss is 0.12 km.
+    """
+    sc = _vehicle_scenario("kick-steep", 0.12, 10e3, 6e3, 320.0, (150e3, 7050.0, 6.0), (250, 250))
+    results = {}
+    for reading in ml.BURN_TIME_READINGS:
+        env = gym.make("AscentEnv-v0", scenario=sc, dispersions=False, max_episode_steps=10_000)
+        policy = ml.MassLawGuidance(env.unwrapped, burn_time=reading)
+        obs, info = env.reset(seed=0)
+        policy.reset()
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            if terminated or truncated:
+                break
+        error = max(abs(info["periapsis_error_m"]), abs(info["apoapsis_error_m"]))
+        results[reading] = (error, float(policy.time_to_go_s[0]))
+    third, final = results["third-pass"], results["final-pitch"]
+    assert third[0] > 10e3 and third[1] > 10.0  # never switched: t_b stayed above 10 s
+    assert final[0] < 0.2e3 and final[1] < 10.0
