@@ -314,8 +314,11 @@ class MassLawGuidance:
     until terminal guidance. The time decoded from the float32 observation is used only to
     detect a new episode (a vector env's autoreset): a row restarts when its decoded time is 0
     or has gone back by more than half an interval. (Until this fix the tick was read from the
-    decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 82 of the 346
-    updates of falcon9-leo200 were skipped.)
+    decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 81 of the 347
+    updates of falcon9-leo200 were skipped.) Call the policy once per environment step, and
+    :meth:`reset` it at each single-env reset: with ``observation_noise`` on, the time component
+    is noisy (sigma times the planned burn) and a row's restart can be mistaken or missed, so
+    the vector env's autoreset detection is only reliable without observation noise.
 
     Parameters
     ----------
