@@ -105,6 +105,7 @@ exhaustion.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -355,7 +356,7 @@ class MassLawGuidance:
             ("terminal_switch_s", terminal_switch_s),
             ("update_interval_s", update_interval_s),
         ):
-            if isinstance(value, bool) or not isinstance(value, int | float):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{field} = {value!r} must be a number")
         if not 0.0 <= terminal_switch_s < math.inf:
             raise ValueError(f"terminal_switch_s = {terminal_switch_s!r} must be finite and >= 0")
@@ -363,7 +364,7 @@ class MassLawGuidance:
             raise ValueError(f"update_interval_s = {update_interval_s!r} must be finite and > 0")
         if (
             isinstance(quadrature_points, bool)
-            or not isinstance(quadrature_points, int)
+            or not isinstance(quadrature_points, numbers.Integral)
             or quadrature_points < 1
         ):
             raise ValueError(f"quadrature_points = {quadrature_points!r} must be an integer >= 1")
@@ -382,7 +383,7 @@ class MassLawGuidance:
         self.exhaust_velocity = engine.exhaust_velocity_m_s
         self.terminal_switch_s = float(terminal_switch_s)
         self.update_interval_s = float(update_interval_s)
-        self.quadrature_points = quadrature_points
+        self.quadrature_points = int(quadrature_points)
         self.gravity_radius = gravity_radius
         self.burn_time = burn_time
         self._memory: _Memory | None = None

@@ -245,3 +245,23 @@ def test_third_pass_burn_time_keeps_the_terminal_hold_from_engaging_on_a_low_tw_
     third, final = results["third-pass"], results["final-pitch"]
     assert third[0] > 10e3 and third[1] > 10.0  # never switched: t_b stayed above 10 s
     assert final[0] < 0.2e3 and final[1] < 10.0
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [
+        ("terminal_switch_s", -1.0),
+        ("terminal_switch_s", math.inf),
+        ("terminal_switch_s", "10"),
+        ("update_interval_s", 0.0),
+        ("update_interval_s", math.nan),
+        ("update_interval_s", True),
+        ("quadrature_points", 0),
+        ("quadrature_points", 3.0),
+        ("burn_time", None),
+    ],
+)
+def test_bad_options_are_refused_with_their_name(option, value):
+    env = gym.make("AscentEnv-v0")
+    with pytest.raises(ValueError, match=option):
+        ml.MassLawGuidance(env.unwrapped, **{option: value})
