@@ -455,8 +455,8 @@ class MassLawGuidance:
             mem.terminal[i] = terminal
             mem.t_b[i] = t_b
             mem.updates[i] += 1
-            # The next tick of the 1 Hz clock after this call's time (one update per tick even
-            # when the control interval is longer than the inner-loop period).
+            # The next tick of the 1 Hz clock after this call's time: one update per tick, or
+            # one per call where the control interval is longer than the inner-loop period.
             ticks = np.floor((owned[i] + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
             mem.next_update[i] = ticks * self.update_interval_s
         mem.calls += 1
