@@ -23,17 +23,17 @@ def test_gauss_legendre_single_and_double_integrals_are_exact_for_polynomials(po
     b = 7.3
     single = ml._single(lambda t: t**degree, b, nodes, weights)
     assert single == pytest.approx(b ** (degree + 1) / (degree + 1), rel=1e-12)
-    # the nested (seed) rule for the double integral is exact one degree lower
+    # the nested (document's) rule for the double integral is exact one degree lower
     double = ml._double(lambda t: t ** (degree - 1), b, nodes, weights)
     assert double == pytest.approx(b ** (degree + 1) / (degree * (degree + 1)), rel=1e-12)
 
 
-def test_double_integral_uses_the_seeds_weights():
+def test_double_integral_uses_the_documents_weights():
     nodes, weights = ml.gauss_legendre(3)
     f = math.exp
     b = 2.0
     s = [0.5 * b * (x + 1.0) for x in nodes]
-    seed = (
+    document = (
         0.5
         * b
         * (
@@ -42,19 +42,30 @@ def test_double_integral_uses_the_seeds_weights():
             + 5.0 / 9.0 * ml._segment(f, s[1], s[2], nodes, weights)
         )
     )
-    assert ml._double(f, b, nodes, weights) == pytest.approx(seed, rel=1e-15)
+    assert ml._double(f, b, nodes, weights) == pytest.approx(document, rel=1e-15)
 
 
-def test_update_solves_the_seeds_own_model():
-    """[1]-[6] make the seed's simplified model (A1-A3) reach h_pe and v_v = 0 at t_b.
+@pytest.mark.parametrize(
+    ("reading", "h_tol", "vv_tol", "vh_tol"),
+    [("final-pitch", 1e-4, 5e-4, 1e-6), ("third-pass", 0.1, 2e-3, 3e-3)],
+)
+def test_update_solves_the_documents_own_model(reading, h_tol, vv_tol, vh_tol):
+    """[1]-[6] make the document's simplified model (A1-A3) reach h_pe and v_v = 0 at t_b.
 
     The model: dh/dt = v_v, dv_v/dt = a (sin thbar + cos thbar dtheta) + v_h(t)^2/(R+h_pe)
     - mu/(R+h_pe)^2 with v_h(t) from [1]'s formula and dtheta = theta0 + theta1 m(t). This
     checks the algebra of [4]-[6] (it is right) independently of the exact dynamics.
+
+    With [1] recomputed at the final thbar ("final-pitch") the model is met exactly: measured
+    2e-8 m in h and 0 in v_h; what is left in v_v (0.12 mm/s) is [2]'s three fixed passes.
+    With the third pass's t_b (from the second thbar): 4 cm, 0.3 mm/s and 1.1 mm/s. A slip in
+    the algebra (e.g. a sign error in one term of [6]) moves h(t_b) by kilometres.
     """
     m0, mdot, ce = 60_000.0, 287.0, 3413.0
     vh0, vv0, h0, hpe, hap = 5_000.0, 120.0, 190e3, 200e3, 200e3
-    t_b, thbar, th0, th1 = ml.mass_law_update(m0, mdot, ce, vh0, vv0, h0, hpe, hap, R, MU, 16)
+    t_b, thbar, th0, th1 = ml.mass_law_update(
+        m0, mdot, ce, vh0, vv0, h0, hpe, hap, R, MU, 16, burn_time=reading
+    )
     rp = R + hpe
 
     def rhs(t, y):
@@ -65,14 +76,11 @@ def test_update_solves_the_seeds_own_model():
         return [y[1], a * (math.sin(thbar) + math.cos(thbar) * dtheta) + vh * vh / rp - MU / rp**2]
 
     sol = solve_ivp(rhs, (0.0, t_b), [h0, vv0], method="DOP853", rtol=1e-12, atol=1e-9)
-    # What is left is the seed's fixed three iterations of [1]/[2] (t_b comes from the second
-    # thbar, [5]/[6] use the third): 4 cm, 0.3 mm/s and 1.1 mm/s here, against metres for a slip in
-    # the algebra (e.g. a sign error in one term of [6] moves h(t_b) by kilometres).
-    assert sol.y[0, -1] == pytest.approx(hpe, abs=0.1)
-    assert sol.y[1, -1] == pytest.approx(0.0, abs=2e-3)
-    # [1]: at t_b the model's v_h reaches the vis-viva target (to the same iteration residual)
+    assert sol.y[0, -1] == pytest.approx(hpe, abs=h_tol)
+    assert sol.y[1, -1] == pytest.approx(0.0, abs=vv_tol)
+    # [1]: at t_b the model's v_h reaches the vis-viva target
     vh_end = vh0 + ce * math.cos(thbar) * math.log(m0 / (m0 - mdot * t_b))
-    assert vh_end == pytest.approx(math.sqrt(MU * (2 / rp - 2 / (2 * R + hpe + hap))), abs=3e-3)
+    assert vh_end == pytest.approx(math.sqrt(MU * (2 / rp - 2 / (2 * R + hpe + hap))), abs=vh_tol)
 
 
 @pytest.mark.parametrize(
@@ -219,7 +227,7 @@ def test_guidance_uses_nominal_engine_data_only():
 
 
 def test_what_the_3_point_rule_costs():
-    """Measured: the seed's 3-point rule and an 8-point rule give the same insertion to 0.1 m
+    """Measured: the document's 3-point rule and an 8-point rule give the same insertion to 0.1 m
     on the default scenario (the integrands are smooth over each inner-loop horizon)."""
     three = _fly("falcon9-leo200")
     eight = _fly("falcon9-leo200", quadrature_points=8)
