@@ -421,7 +421,7 @@ class MassLawGuidance:
             fresh = self._fresh(n)
             for f in _ROW_FIELDS:
                 getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
-        mem.last_time = t.copy()
+        mem.last_time = t  # decode made a fresh array
         owned = mem.calls * dt  # the row's time since its reset, counted by the policy
         due = ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
         if np.any(due):
