@@ -1,4 +1,4 @@
-"""Mass-law ascent guidance, exactly as the seed (``mass-law-ascent-guidance.md``) gives it.
+"""Mass-law ascent guidance, exactly as the mass-law ascent guidance document gives it.
 
 The guidance steers the thrust pitch ``theta = thbar + theta0 + theta1 m`` (above the local
 horizontal, linear in the current mass ``m``) so that at burn end ``h = h_pe``, ``v_v = 0`` and
@@ -8,27 +8,63 @@ periapsis). The inner loop (its own 1 Hz clock) recomputes, from the current sta
 * ``t_b = m0/mdot (1 - exp(-dv_h / (c_e cos thbar)))`` [1] and
   ``dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int_0^t_b v_h^2/(R+h_pe) dt`` [2], iterated
   three times from ``thbar = 0`` (each pass: [1] with the previous ``thbar``, then [2] with
-  ``v_h(t) = v_h0 + c_e cos thbar ln(m0/(m0 - mdot t))`` at that same ``thbar``);
+  ``v_h(t) = v_h0 + c_e cos thbar ln(m0/(m0 - mdot t))`` at that same ``thbar``), then, by
+  default, [1] once more with the final ``thbar`` (``burn_time``, below);
 * ``theta1 = -theta0 dv_h / (mdot c_e t_b cos thbar)`` [5] and ``theta0`` from [6]:
   ``theta0 (t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot) = h_pe - h0 - t_b (v_v0 + c_e sin
   thbar) + t_b^2 mu / (2 (R+h_pe)^2) - dv_h tan thbar (t_b - m0/mdot) - IInt v_h^2/(R+h_pe)``.
 
-The integrals use 3-point Gauss-Legendre exactly as the seed's Implementation section writes
+The integrals use 3-point Gauss-Legendre exactly as the document's Implementation section writes
 them, the double integral through the three sub-integrals with weights 2, 13/9, 5/9; an
 ``n``-point rule is offered (``quadrature_points=``) to measure what the 3-point rule costs.
 Between updates the outer loop applies the pitch law with the current mass. When an update
 finds ``t_b < 10 s`` (``terminal_switch_s``), terminal guidance holds ``thbar`` until cutoff
-(the environment's default cutoff rule is the seed's: ``v_h`` reaches ``sqrt(mu k)``).
+(the environment's default cutoff rule is the document's: ``v_h`` reaches ``sqrt(mu k)``).
 
-Approximations of the seed, each named where it is used below:
+**The 1 Hz clock.** The inner loop runs at the first call at or after each whole second of
+the row's flight, counted by the policy itself (calls since the row's reset times the control
+interval), so it runs once per second at any control interval and the terminal switch falls on
+the same second as in ``tests/baselines/mass_law_oracle.py``. It used to read the second from
+the time decoded out of the float32 observation with a 1e-6 s tolerance, below that value's
+~1e-5 s error: on falcon9-leo200 (nominal, 1 s interval) 81 of 347 updates were skipped (after
+~180 s it ran every other second), the nominal periapsis error was -10.1 m instead of -14.2 m
+and the dispersed median insertion error 0.134 km instead of 0.144 km.
+
+**Which t_b enters [5] and [6]** (``burn_time``, :data:`BURN_TIME_READINGS`). The
+Implementation section iterates "[1] and [2]" three times, so after the third pass ``t_b`` is
+the one [1] gave with the *second* ``thbar`` ("third-pass"). [5] and [6] are derived with
+``ln(m0/(m0 - mdot t_b)) = dv_h/(c_e cos thbar)``, i.e. with [1] holding at the ``thbar`` they
+use; recomputing [1] with the final ``thbar`` ("final-pitch", the default) is the reading in
+which that holds. On the flat presets the two agree to 0.01 m (``thbar`` has converged after
+two passes); on centaur-leo185 "final-pitch" uses 8.9 kg less propellant and misses by -0.17 /
++0.18 km instead of -0.23 / +0.28 km. On a low thrust-to-weight stage the choice decides
+whether the guidance works at all, which is why it is the default:
+
+**Why the terminal hold did not engage on a low-T/W stage.** The bracket of [6],
+``t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot``, is a near-cancellation: with [1] exact it
+equals ``-c_e t_b cos thbar x^2/12 + O(x^3)``, ``x = mdot t_b/m0``. With the third-pass
+``t_b`` it carries an extra ``~ -c_e t_b sin thbar dthbar`` from the last change ``dthbar`` of
+``thbar``, and where ``x`` is small (low T/W: ``x = 0.006`` at 10 s on a T/W 0.12 stage against
+0.14 on falcon9) that term dominates: ``theta0`` grows to thousands of degrees in the last
+minute, the law's pitch swings through the +-90 deg limit, ``thbar`` runs towards 90 deg,
+which inflates [1]'s ``t_b`` (``cos thbar`` in it) so that it never falls below the 10 s
+switch, and cutoff comes in the middle of a swing. Measured on our T/W 0.12 kick stages (650-
+800 s burns to 250 km; ``tests/baselines/test_mass_law_oracle.py``): "third-pass" misses by
+0.16, 34 and 76 km on three lofted or descending ones where "final-pitch" gives 0.02, 0.12 and
+0.12 km; the flat ones meet 0.01 km either way. The test-only oracle (an independent
+implementation, DOP853) reproduces both readings to a metre, so this is the document's
+arithmetic, not our numerics.
+
+Approximations of the document, each named where it is used below:
 
 * **A1 (R + h ~ R + h_pe)**: the centrifugal and gravity terms are evaluated at the target
   periapsis radius ([2], [4]), "to make the calculations as precise as possible when
-  t_b -> 0". ``gravity_radius="current"`` (not the seed) evaluates them at the current radius
+  t_b -> 0". ``gravity_radius="current"`` (not the document) evaluates them at the current radius
   instead: on a lofted ascent (centaur-leo185 climbs 100 km above ``h_pe`` before it descends
   to insertion) A1 over-states the net downward acceleration ``mu/r^2 - v_h^2/r`` while the
-  vehicle is high, and the seed's law burns 0.27 % more propellant than the optimum; at the
-  current radius it burns 0.035 % more. On the flat ascents it changes nothing that matters.
+  vehicle is high, and the document's law burns 0.22 % more propellant than the optimum (0.27 %
+  with the third-pass burn time); at the current radius it burns 0.025 % more. On the flat
+  ascents it changes nothing that matters.
 * **A2 (angular-momentum term neglected)**: ``-v_h v_v / (R + h)`` is dropped from
   ``dv_h/dt`` in [1] ("very small compared to thrust acceleration at ascent").
 * **A3 (small delta theta)**: ``sin(thbar + dtheta) ~ sin thbar + cos thbar dtheta`` and the
@@ -36,23 +72,25 @@ Approximations of the seed, each named where it is used below:
 
 Where the faithful law falls short (measured in ``experiments/benchmarks/guidance.py``, tested
 in ``tests/baselines/test_mass_law.py``): on centaur-leo185 (T/W 0.35, lofted) it misses the
-0.1 km and 0.05 % targets that it meets on the other presets, for two reasons. A1 costs 0.27 %
-propellant there (above). The 10 s terminal hold starts at ``v_r = -55 m/s`` and a 44 deg
-pitch; held open loop, with ``dv_v/dt = a sin thbar ~ 8 m/s^2`` at cutoff, the small model
-errors of the hold (A1, A2) become ``v_r = -0.30 m/s`` at cutoff (-0.23 / +0.28 km).
+0.1 km and 0.05 % nominal targets that it meets on the other presets, for two reasons. A1 costs
+0.22 % propellant there (above). The 10 s terminal hold starts from a steep pitch and a
+descending ``v_r``; held open loop, the small model errors of the hold (A1, A2) leave ``v_r =
+-0.21 m/s`` at cutoff (-0.17 / +0.18 km; 5 s of hold: -0.04 / +0.04 km, 2 s: 4 m). Dispersed
+(200 episodes) its p95 height error is 0.41 km there, inside the 0.5 km target.
 :data:`TUNED_SETTINGS` (spec ``mass-law-tuned``) changes exactly those two things and meets
-every target on every ascent preset. A shorter switch is not free: with A1 a 2 s switch lets a
-low dispersed case run ``thbar`` towards 90 deg in the last seconds (``v_h`` arrives before
-``v_r`` can be cancelled), the "oscillations near burn end" the seed's switch is there to
-avoid: the dispersed p95 on centaur-leo185 becomes 14 km.
+every nominal target on every ascent preset (centaur-leo185: -29 / +31 m, +0.026 %, dispersed
+p95 0.09 km). Before the burn time was recomputed with the final ``thbar`` a 2 s switch was
+unusable (dispersed p95 14 km on centaur-leo185: ``thbar`` ran towards 90 deg in the last
+seconds, the mechanism described above); with it, 2 s gives a p95 of 0.03 km. The tuned
+settings keep the 5 s switch they were chosen with.
 
-Checked against the seed's algebra: the derivation of [4] to [6] is right (re-derived in
+Checked against the document's algebra: the derivation of [4] to [6] is right (re-derived in
 ``tests/baselines/test_mass_law.py``, which compares [6]'s closed forms against quadrature of
-the pitch law). Two slips of the seed, neither in the algorithm: the nomenclature gives mass
+the pitch law). Two slips of the document, neither in the algorithm: the nomenclature gives mass
 and ``theta1`` the dimension ``M^-1`` (mass is ``M``; ``theta1`` is ``M^-1``), and [2]'s first
 line writes ``R + h`` where the next line already uses A1.
 
-The guidance uses only what the seed lists: ``m, mdot, c_e, v_h, v_v, h`` (the current mass,
+The guidance uses only what the document lists: ``m, mdot, c_e, v_h, v_v, h`` (the current mass,
 speeds and altitude decoded from the observation; ``mdot`` and ``c_e`` the vehicle's nominal
 values, never the episode's dispersed engine), ``h_pe, h_ap`` and ``R, mu``.
 
@@ -67,6 +105,7 @@ exhaustion.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
@@ -77,18 +116,25 @@ import numpy as np
 
 from ascent_gym.envs.codec import ObservationCodec
 
-#: The seed's inner-loop rate and terminal switch.
+#: The document's inner-loop rate and terminal switch.
 UPDATE_INTERVAL_S = 1.0
 TERMINAL_SWITCH_S = 10.0
-#: Where the centrifugal and gravity terms are evaluated: the seed's A1, or the current radius.
+#: Where the centrifugal and gravity terms are evaluated: the document's A1, or the current radius.
 GRAVITY_RADII = ("periapsis", "current")
-#: Two documented departures from the seed, the only ones that meet the nominal and dispersed
-#: targets on every ascent preset including the lofted centaur-leo185 (measured, see the module
-#: docstring and ``experiments/benchmarks/guidance.py``): A1 at the current radius and a 5 s
-#: terminal switch. The guidance's defaults stay the seed's.
+#: Two documented departures from the document that meet the nominal (0.1 km, 0.05 %) and
+#: dispersed (p95 0.5 km) targets on every ascent preset including the lofted centaur-leo185
+#: (measured, see the module docstring and ``experiments/benchmarks/guidance.py``): A1 at the
+#: current radius and a 5 s terminal switch. The guidance's defaults stay the document's.
 TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
     {"gravity_radius": "current", "terminal_switch_s": 5.0}
 )
+#: The two readings of which burn time enters [5] and [6]. The Implementation section iterates
+#: "[1] and [2]" three times: each pass computes t_b by [1] from the previous thbar, then thbar by
+#: [2]. Read literally ("third-pass", the default), [5] and [6] use the third pass's t_b, which
+#: came from the second thbar, with the third thbar; recomputing [1] once more with the final
+#: thbar ("final-pitch") makes t_b, thbar and dv_h consistent, so [5] satisfies [3] exactly.
+#: Measured on the presets: see the module docstring.
+BURN_TIME_READINGS = ("third-pass", "final-pitch")
 _COS_FLOOR = 1e-6
 
 _FLOAT = SimpleNamespace(
@@ -107,7 +153,7 @@ _ARRAY = SimpleNamespace(
 
 @lru_cache(maxsize=16)
 def gauss_legendre(points: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Nodes and weights on [-1, 1]; the 3-point rule in the seed's exact closed form."""
+    """Nodes and weights on [-1, 1]; the 3-point rule in the document's exact closed form."""
     if points == 3:
         r = math.sqrt(3.0 / 5.0)
         return (-r, 0.0, r), (5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0)
@@ -138,7 +184,7 @@ def _double(f: Any, b: Any, nodes: tuple[float, ...], weights: tuple[float, ...]
     """``int_0^b int_0^s f dt ds``: the outer rule applied to the inner integral at its nodes.
 
     ``b/2 sum_i w_i F(s_i)`` with ``F(s_i) = F(s_{i-1}) + int_{s_{i-1}}^{s_i} f``, each piece by
-    the same rule; for 3 points this is the seed's ``b/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)``.
+    the same rule; for 3 points this is the document's ``b/2 (2 I_1 + 13/9 I_2 + 5/9 I_3)``.
     """
     half = 0.5 * b
     stations = [half * (x + 1.0) for x in nodes]
@@ -166,22 +212,25 @@ def mass_law_update(
     quadrature_points: int = 3,
     xp: SimpleNamespace = _FLOAT,
     gravity_radius: str = "periapsis",
+    burn_time: str = "final-pitch",
 ) -> tuple[Any, Any, Any, Any]:
     """One inner-loop update: ``(t_b, thbar, theta0, theta1)`` from the current state.
 
     Works on floats (``xp`` the math module namespace, default) or numpy arrays (``xp`` numpy).
     ``dv_h <= 0`` gives ``t_b = 0`` and zero angles (the caller holds its last ``thbar``).
     ``gravity_radius`` is where the centrifugal and gravity terms are evaluated: ``"periapsis"``
-    (the seed's A1, ``R + h_pe``) or ``"current"`` (``R + h``; see the module docstring).
+    (the document's A1, ``R + h_pe``) or ``"current"`` (``R + h``; see the module docstring).
     """
     if gravity_radius not in GRAVITY_RADII:
         raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
+    if burn_time not in BURN_TIME_READINGS:
+        raise ValueError(f"burn_time = {burn_time!r} must be one of {BURN_TIME_READINGS}")
     nodes, weights = gauss_legendre(quadrature_points)
     m0, mdot, ce = mass, mass_flow, exhaust_velocity
     periapsis_radius = radius + periapsis_altitude
     k = 2.0 / periapsis_radius - 2.0 / (2.0 * radius + periapsis_altitude + apoapsis_altitude)
     target_speed = math.sqrt(mu * k)
-    # A1: R + h ~ R + h_pe in every centrifugal/gravity term (the seed), or the current R + h.
+    # A1: R + h ~ R + h_pe in every centrifugal/gravity term (the document), or the current R + h.
     rp = periapsis_radius if gravity_radius == "periapsis" else radius + altitude
     dvh = xp.maximum(target_speed - horizontal_speed, 0.0)
     g_pe = mu / (rp * rp)
@@ -201,6 +250,9 @@ def mass_law_update(
         # [2] (A1): dv_h tan thbar = t_b mu/(R+h_pe)^2 - v_v0 - int v_h^2/(R+h_pe)
         thbar = xp.atan((t_b * g_pe - radial_speed - integral) / xp.maximum(dvh, 1e-9))
     c = xp.maximum(xp.cos(thbar), _COS_FLOOR)
+    if burn_time == "final-pitch":
+        # The other reading: [1] once more with the final thbar (see BURN_TIME_READINGS).
+        t_b = burn_limit * (1.0 - xp.exp(-dvh / (ce * c)))
     s = xp.sin(thbar)
     tan = s / c
     double = _double(lambda t: vh_squared(t, c), t_b, nodes, weights)
@@ -227,17 +279,47 @@ def mass_law_update(
 class _Memory:
     """Guidance state between calls (arrays of one entry per environment)."""
 
-    last_update: np.ndarray
+    calls: np.ndarray
+    next_update: np.ndarray
     last_time: np.ndarray
     thbar: np.ndarray
     theta0: np.ndarray
     theta1: np.ndarray
     terminal: np.ndarray
     t_b: np.ndarray
+    updates: np.ndarray
+
+
+_ROW_FIELDS = (
+    "calls",
+    "next_update",
+    "last_time",
+    "thbar",
+    "theta0",
+    "theta1",
+    "terminal",
+    "t_b",
+    "updates",
+)
+#: Slack of the inner-loop clock against the policy's own time ``calls * dt``: far below any
+#: control interval, far above the rounding of that product (1e-13 s at 1000 s).
+_CLOCK_SLACK_S = 1e-9
 
 
 class MassLawGuidance:
     """The mass-law guidance as a policy (see the module docstring).
+
+    The inner loop runs on the policy's own clock: per row, the time since that row's reset is
+    ``calls * control_interval_s`` (the environment holds each action for one interval), and an
+    update runs at the first call at or after each tick ``0, 1, 2, ... s`` (``update_interval_s``)
+    until terminal guidance. The time decoded from the float32 observation is used only to
+    detect a new episode (a vector env's autoreset): a row restarts when its decoded time is 0
+    or has gone back by more than half an interval. (Until this fix the tick was read from the
+    decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 81 of the 347
+    updates of falcon9-leo200 were skipped.) Call the policy once per environment step, and
+    :meth:`reset` it at each single-env reset: with ``observation_noise`` on, the time component
+    is noisy (sigma times the planned burn) and a row's restart can be mistaken or missed, so
+    the vector env's autoreset detection is only reliable without observation noise.
 
     Parameters
     ----------
@@ -247,13 +329,16 @@ class MassLawGuidance:
     batched : bool
         Take ``(N, 8)`` observations (vector env) instead of one ``(8,)``.
     terminal_switch_s : float
-        Switch to terminal guidance when an update finds ``t_b`` below this (seed: 10 s).
+        Switch to terminal guidance when an update finds ``t_b`` below this (document: 10 s).
     update_interval_s : float
-        Inner-loop period (seed: 1 s, 1 Hz), independent of the control interval.
+        Inner-loop period (document: 1 s, 1 Hz), independent of the control interval.
     quadrature_points : int
-        Gauss-Legendre points (seed: 3).
+        Gauss-Legendre points (document: 3).
     gravity_radius : {"periapsis", "current"}
-        Where the centrifugal and gravity terms are evaluated (seed: ``"periapsis"``, A1).
+        Where the centrifugal and gravity terms are evaluated (document: ``"periapsis"``, A1).
+    burn_time : {"third-pass", "final-pitch"}
+        Which ``t_b`` enters [5] and [6] (see :data:`BURN_TIME_READINGS`; default the
+        document's literal three passes of [1]-[2]).
     """
 
     def __init__(
@@ -265,13 +350,28 @@ class MassLawGuidance:
         update_interval_s: float = UPDATE_INTERVAL_S,
         quadrature_points: int = 3,
         gravity_radius: str = "periapsis",
+        burn_time: str = "final-pitch",
     ) -> None:
-        if not terminal_switch_s >= 0.0 or not update_interval_s > 0.0:
-            raise ValueError("terminal_switch_s must be >= 0 and update_interval_s > 0")
-        if not isinstance(quadrature_points, int) or quadrature_points < 1:
-            raise ValueError(f"quadrature_points = {quadrature_points!r} must be >= 1")
+        for field, value in (
+            ("terminal_switch_s", terminal_switch_s),
+            ("update_interval_s", update_interval_s),
+        ):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"{field} = {value!r} must be a number")
+        if not 0.0 <= terminal_switch_s < math.inf:
+            raise ValueError(f"terminal_switch_s = {terminal_switch_s!r} must be finite and >= 0")
+        if not 0.0 < update_interval_s < math.inf:
+            raise ValueError(f"update_interval_s = {update_interval_s!r} must be finite and > 0")
+        if (
+            isinstance(quadrature_points, bool)
+            or not isinstance(quadrature_points, numbers.Integral)
+            or quadrature_points < 1
+        ):
+            raise ValueError(f"quadrature_points = {quadrature_points!r} must be an integer >= 1")
         if gravity_radius not in GRAVITY_RADII:
             raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
+        if burn_time not in BURN_TIME_READINGS:
+            raise ValueError(f"burn_time = {burn_time!r} must be one of {BURN_TIME_READINGS}")
         self.batched = batched
         self.codec: ObservationCodec = env.codec
         sc = env.config.scenario
@@ -281,10 +381,11 @@ class MassLawGuidance:
         engine = sc.vehicle.engine
         self.mass_flow = engine.mass_flow_kg_s
         self.exhaust_velocity = engine.exhaust_velocity_m_s
-        self.terminal_switch_s = terminal_switch_s
-        self.update_interval_s = update_interval_s
-        self.quadrature_points = quadrature_points
+        self.terminal_switch_s = float(terminal_switch_s)
+        self.update_interval_s = float(update_interval_s)
+        self.quadrature_points = int(quadrature_points)
         self.gravity_radius = gravity_radius
+        self.burn_time = burn_time
         self._memory: _Memory | None = None
 
     def reset(self, seed: int | None = None) -> None:
@@ -293,13 +394,15 @@ class MassLawGuidance:
 
     def _fresh(self, n: int) -> _Memory:
         return _Memory(
-            last_update=np.full(n, -np.inf),
+            calls=np.zeros(n, dtype=np.int64),
+            next_update=np.zeros(n),
             last_time=np.full(n, np.inf),
             thbar=np.zeros(n),
             theta0=np.zeros(n),
             theta1=np.zeros(n),
             terminal=np.zeros(n, dtype=bool),
             t_b=np.full(n, np.inf),
+            updates=np.zeros(n, dtype=np.int64),
         )
 
     def pitch(self, observation: np.ndarray) -> np.ndarray:
@@ -308,17 +411,19 @@ class MassLawGuidance:
         n = obs.shape[0]
         phys = self.codec.decode(obs)
         t = phys.time_since_ignition_s
+        dt = self.control_interval_s
         mem = self._memory
         if mem is None or mem.thbar.shape[0] != n:
             mem = self._memory = self._fresh(n)
-        # A sub-environment whose clock went back has started a new episode (vector autoreset).
-        restarted = t < mem.last_time
+        # A row whose clock reads 0 again, or went back, has started a new episode (autoreset).
+        restarted = (mem.calls > 0) & ((t == 0.0) | (t < mem.last_time - 0.5 * dt))
         if np.any(restarted):
             fresh = self._fresh(n)
-            for f in ("last_update", "thbar", "theta0", "theta1", "terminal", "t_b"):
+            for f in _ROW_FIELDS:
                 getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
-        mem.last_time = t.copy()
-        due = ~mem.terminal & (t >= mem.last_update + self.update_interval_s - 1e-6)
+        mem.last_time = t  # decode made a fresh array
+        owned = mem.calls * dt  # the row's time since its reset, counted by the policy
+        due = ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
         if np.any(due):
             sc = self.scenario
             i = np.flatnonzero(due)
@@ -340,6 +445,7 @@ class MassLawGuidance:
                 self.quadrature_points,
                 _FLOAT if one else _ARRAY,
                 self.gravity_radius,
+                self.burn_time,
             )
             terminal = t_b < self.terminal_switch_s
             keep = ~terminal | (t_b > 0.0)  # dv_h <= 0 gives t_b = 0: keep the previous thbar
@@ -348,16 +454,28 @@ class MassLawGuidance:
             mem.theta1[i] = th1
             mem.terminal[i] = terminal
             mem.t_b[i] = t_b
-            mem.last_update[i] = t[i]
+            mem.updates[i] += 1
+            # The next tick of the 1 Hz clock after this call's time: one update per tick, or
+            # one per call where the control interval is longer than the inner-loop period.
+            ticks = np.floor((owned[i] + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
+            mem.next_update[i] = ticks * self.update_interval_s
+        mem.calls += 1
         # Outer loop: the pitch law at the interval's mid-point mass (the action is held over
         # the interval); terminal guidance holds thbar.
-        m_mid = phys.mass_kg - 0.5 * self.mass_flow * self.control_interval_s
+        m_mid = phys.mass_kg - 0.5 * self.mass_flow * dt
         law = mem.thbar + mem.theta0 + mem.theta1 * m_mid
         return np.where(mem.terminal, mem.thbar, law)
 
+    @property
+    def update_count(self) -> np.ndarray:
+        """Inner-loop updates per row since its last reset (the one that switched included)."""
+        if self._memory is None:
+            return np.zeros(1, dtype=np.int64)
+        return self._memory.updates.copy()
+
     @classmethod
     def tuned(cls, env: Any, *, batched: bool = False) -> MassLawGuidance:
-        """The seed's law with the departures of :data:`TUNED_SETTINGS` (``mass-law-tuned``)."""
+        """The document's law with the departures of :data:`TUNED_SETTINGS` (``mass-law-tuned``)."""
         return cls(env, batched=batched, **TUNED_SETTINGS)
 
     @property

@@ -1,3 +1,4 @@
+import functools
 import math
 
 import gymnasium as gym
@@ -22,17 +23,17 @@ def test_gauss_legendre_single_and_double_integrals_are_exact_for_polynomials(po
     b = 7.3
     single = ml._single(lambda t: t**degree, b, nodes, weights)
     assert single == pytest.approx(b ** (degree + 1) / (degree + 1), rel=1e-12)
-    # the nested (seed) rule for the double integral is exact one degree lower
+    # the nested (document's) rule for the double integral is exact one degree lower
     double = ml._double(lambda t: t ** (degree - 1), b, nodes, weights)
     assert double == pytest.approx(b ** (degree + 1) / (degree * (degree + 1)), rel=1e-12)
 
 
-def test_double_integral_uses_the_seeds_weights():
+def test_double_integral_uses_the_documents_weights():
     nodes, weights = ml.gauss_legendre(3)
     f = math.exp
     b = 2.0
     s = [0.5 * b * (x + 1.0) for x in nodes]
-    seed = (
+    document = (
         0.5
         * b
         * (
@@ -41,19 +42,30 @@ def test_double_integral_uses_the_seeds_weights():
             + 5.0 / 9.0 * ml._segment(f, s[1], s[2], nodes, weights)
         )
     )
-    assert ml._double(f, b, nodes, weights) == pytest.approx(seed, rel=1e-15)
+    assert ml._double(f, b, nodes, weights) == pytest.approx(document, rel=1e-15)
 
 
-def test_update_solves_the_seeds_own_model():
-    """[1]-[6] make the seed's simplified model (A1-A3) reach h_pe and v_v = 0 at t_b.
+@pytest.mark.parametrize(
+    ("reading", "h_tol", "vv_tol", "vh_tol"),
+    [("final-pitch", 1e-4, 5e-4, 1e-6), ("third-pass", 0.1, 2e-3, 3e-3)],
+)
+def test_update_solves_the_documents_own_model(reading, h_tol, vv_tol, vh_tol):
+    """[1]-[6] make the document's simplified model (A1-A3) reach h_pe and v_v = 0 at t_b.
 
     The model: dh/dt = v_v, dv_v/dt = a (sin thbar + cos thbar dtheta) + v_h(t)^2/(R+h_pe)
     - mu/(R+h_pe)^2 with v_h(t) from [1]'s formula and dtheta = theta0 + theta1 m(t). This
     checks the algebra of [4]-[6] (it is right) independently of the exact dynamics.
+
+    With [1] recomputed at the final thbar ("final-pitch") the model is met exactly: measured
+    2e-8 m in h and 0 in v_h; what is left in v_v (0.12 mm/s) is [2]'s three fixed passes.
+    With the third pass's t_b (from the second thbar): 4 cm, 0.3 mm/s and 1.1 mm/s. A slip in
+    the algebra (e.g. a sign error in one term of [6]) moves h(t_b) by kilometres.
     """
     m0, mdot, ce = 60_000.0, 287.0, 3413.0
     vh0, vv0, h0, hpe, hap = 5_000.0, 120.0, 190e3, 200e3, 200e3
-    t_b, thbar, th0, th1 = ml.mass_law_update(m0, mdot, ce, vh0, vv0, h0, hpe, hap, R, MU, 16)
+    t_b, thbar, th0, th1 = ml.mass_law_update(
+        m0, mdot, ce, vh0, vv0, h0, hpe, hap, R, MU, 16, burn_time=reading
+    )
     rp = R + hpe
 
     def rhs(t, y):
@@ -64,14 +76,11 @@ def test_update_solves_the_seeds_own_model():
         return [y[1], a * (math.sin(thbar) + math.cos(thbar) * dtheta) + vh * vh / rp - MU / rp**2]
 
     sol = solve_ivp(rhs, (0.0, t_b), [h0, vv0], method="DOP853", rtol=1e-12, atol=1e-9)
-    # What is left is the seed's fixed three iterations of [1]/[2] (t_b comes from the second
-    # thbar, [5]/[6] use the third): 4 cm, 0.3 mm/s and 1.1 mm/s here, against metres for a slip in
-    # the algebra (e.g. a sign error in one term of [6] moves h(t_b) by kilometres).
-    assert sol.y[0, -1] == pytest.approx(hpe, abs=0.1)
-    assert sol.y[1, -1] == pytest.approx(0.0, abs=2e-3)
-    # [1]: at t_b the model's v_h reaches the vis-viva target (to the same iteration residual)
+    assert sol.y[0, -1] == pytest.approx(hpe, abs=h_tol)
+    assert sol.y[1, -1] == pytest.approx(0.0, abs=vv_tol)
+    # [1]: at t_b the model's v_h reaches the vis-viva target
     vh_end = vh0 + ce * math.cos(thbar) * math.log(m0 / (m0 - mdot * t_b))
-    assert vh_end == pytest.approx(math.sqrt(MU * (2 / rp - 2 / (2 * R + hpe + hap))), abs=3e-3)
+    assert vh_end == pytest.approx(math.sqrt(MU * (2 / rp - 2 / (2 * R + hpe + hap))), abs=vh_tol)
 
 
 @pytest.mark.parametrize(
@@ -102,31 +111,38 @@ def test_nominal_insertion_within_0_1_km(name):
     assert abs(info["apoapsis_error_m"]) < 100.0
 
 
+@functools.lru_cache(maxsize=8)
+def _optimal_propellant(name):
+    optimal = evaluate("optimal", Suite(name, episodes=1, nominal=True), batched=False)
+    return optimal.episodes[0]["propellant_used_kg"]
+
+
 def _excess(name, info):
     """Propellant used over the optimal playback's, as a fraction."""
-    optimal = evaluate("optimal", Suite(name, episodes=1, nominal=True), batched=False)
-    return info["propellant_used_kg"] / optimal.episodes[0]["propellant_used_kg"] - 1.0
+    return info["propellant_used_kg"] / _optimal_propellant(name) - 1.0
 
 
-def test_seed_law_misses_the_lofted_centaur_for_two_measured_reasons():
-    """The issue says a faithful implementation meets its targets; on centaur-leo185 it does not.
+@pytest.mark.slow
+def test_document_law_misses_the_lofted_centaur_for_two_measured_reasons():
+    """On centaur-leo185 the document's law misses the 0.1 km and 0.05 % nominal targets.
 
     That ascent climbs 100 km above h_pe before it descends to insertion (T/W 0.35 from a
-    4.6 km/s, 12 deg staging state). Measured: periapsis -0.23 km, apoapsis +0.28 km, 0.27 %
-    more propellant than the optimum. Two of the seed's approximations, one cause each:
+    4.6 km/s, 12 deg staging state). Measured (default burn-time reading "final-pitch"):
+    periapsis -0.17 km, apoapsis +0.18 km, 0.22 % more propellant than the optimum ("third-pass":
+    -0.23 / +0.28 km, 0.27 %). Two of the document's approximations, one cause each:
 
     * the propellant excess is A1 (R + h ~ R + h_pe): no switch time, quadrature or control
-      interval moves it, and the current radius takes it to 0.035 %;
-    * the height errors are the 10 s terminal hold: it starts at v_r = -55 m/s and a 44 deg
-      pitch, open loop, and leaves v_r = -0.30 m/s at cutoff; 5 s of hold leave 0.08 km.
+      interval moves it, and the current radius takes it to ~0.03 %;
+    * the height errors are the 10 s terminal hold, open loop from a steep pitch and a
+      descending v_r; 5 s of hold leave less than 0.1 km.
     """
-    seed = _fly("centaur-leo185")
-    assert 0.1 < abs(seed["periapsis_error_m"]) / 1e3 < 0.4
-    assert 0.1 < abs(seed["apoapsis_error_m"]) / 1e3 < 0.4
-    assert 0.002 < _excess("centaur-leo185", seed) < 0.004
+    law = _fly("centaur-leo185")
+    assert 0.1 < abs(law["periapsis_error_m"]) / 1e3 < 0.4
+    assert 0.1 < abs(law["apoapsis_error_m"]) / 1e3 < 0.4
+    assert 0.0015 < _excess("centaur-leo185", law) < 0.004
     for knobs in ({"terminal_switch_s": 2.0}, {"quadrature_points": 8}):
-        assert 0.002 < _excess("centaur-leo185", _fly("centaur-leo185", **knobs)) < 0.004
-    assert 0.002 < _excess("centaur-leo185", _fly("centaur-leo185", 0.5)) < 0.004
+        assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", **knobs)) < 0.004
+    assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", 0.5)) < 0.004
     current = _fly("centaur-leo185", gravity_radius="current")
     assert 0.0 < _excess("centaur-leo185", current) < 5e-4
     assert abs(current["periapsis_error_m"]) > 100.0  # the hold's error is still there
@@ -136,7 +152,7 @@ def test_seed_law_misses_the_lofted_centaur_for_two_measured_reasons():
 
 @pytest.mark.parametrize("name", ASCENT)
 def test_tuned_law_meets_the_nominal_targets_on_every_ascent_preset(name):
-    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 37 m and +0.036 %."""
+    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 31 m and +0.026 %."""
     info = _fly(name, **ml.TUNED_SETTINGS)
     assert info["termination"] == "cutoff"
     assert abs(info["periapsis_error_m"]) < 100.0 and abs(info["apoapsis_error_m"]) < 100.0
@@ -155,17 +171,13 @@ def _p95(spec, name):
 def test_dispersed_95th_percentile_of_each_height_error_under_0_5_km(name):
     """200 dispersed episodes, guidance knowing the true mass but only the nominal engine.
 
-    Measured p95 (seed law / tuned): falcon9-leo200 0.34 / 0.17 km, falcon9-200x400 0.03 /
-    0.005 km, centaur-leo185 0.69 / 0.12 km (the seed law's miss), sivb-parking185 0.06 /
-    0.03 km.
+    Measured p95 of the larger height error (document's law / tuned): falcon9-leo200 0.37 /
+    0.18 km, falcon9-200x400 0.03 / 0.005 km, centaur-leo185 0.41 / 0.09 km (0.69 km with the
+    "third-pass" burn time), sivb-parking185 0.07 / 0.03 km. One-sided: better passes.
     """
     tuned = _p95("mass-law-tuned", name)
-    assert tuned < 0.5
-    seed = _p95("mass-law", name)
-    if name == "centaur-leo185":
-        assert 0.5 < seed < 1.0
-    else:
-        assert tuned <= seed < 0.5
+    law = _p95("mass-law", name)
+    assert tuned <= law < 0.5
 
 
 @pytest.mark.parametrize("gravity_radius", ml.GRAVITY_RADII)
@@ -176,9 +188,7 @@ def test_array_update_equals_the_float_update_row_by_row(gravity_radius):
     m, vh = rng.uniform(40e3, 120e3, n), rng.uniform(2e3, 7.7e3, n)
     vv, h = rng.uniform(-300.0, 900.0, n), rng.uniform(80e3, 290e3, n)
     fixed = (200e3, 200e3, R, MU, 3)
-    arrays = ml.mass_law_update(
-        m, 287.0, 3413.0, vh, vv, h, *fixed, ml._ARRAY, gravity_radius
-    )
+    arrays = ml.mass_law_update(m, 287.0, 3413.0, vh, vv, h, *fixed, ml._ARRAY, gravity_radius)
     for i in range(n):
         row = ml.mass_law_update(
             m[i], 287.0, 3413.0, vh[i], vv[i], h[i], *fixed, ml._FLOAT, gravity_radius
@@ -217,7 +227,7 @@ def test_guidance_uses_nominal_engine_data_only():
 
 
 def test_what_the_3_point_rule_costs():
-    """Measured: the seed's 3-point rule and an 8-point rule give the same insertion to 0.1 m
+    """Measured: the document's 3-point rule and an 8-point rule give the same insertion to 0.1 m
     on the default scenario (the integrands are smooth over each inner-loop horizon)."""
     three = _fly("falcon9-leo200")
     eight = _fly("falcon9-leo200", quadrature_points=8)
