@@ -2,7 +2,7 @@
 
 ``theta(t) = theta_0 + theta_dot t`` (pitch above the local horizontal), held over each control
 interval at the interval's mid-point, flown until the scenario's cutoff rule. The two parameters
-are found by Newton shooting (``scipy.optimize.fsolve``) on the two conditions the mass-law seed
+are found by Newton shooting (``scipy.optimize.fsolve``) on the two conditions the mass-law document
 imposes at burn end besides the cutoff speed: ``r = R + h_pe`` and ``v_r = 0``. It is the nominal
 reference of the foundation (feasibility of every preset, the quick-start demo) until the
 mass-law guidance and the finite-burn targeter take over.

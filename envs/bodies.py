@@ -38,7 +38,7 @@ class Body:
 
 
 # GM: IERS Conventions (2010), Table 1.1, GM_earth = 3.986004418e14 m^3/s^2 (also WGS 84).
-# Radius: IUGG mean radius R1 = 6371.0088 km, rounded to 6371 km as the mass-law seed uses.
+# Radius: IUGG mean radius R1 = 6371.0088 km, rounded to 6371 km as the mass-law document uses.
 EARTH = Body(name="earth", mu_m3_s2=3.986004418e14, radius_m=6.371e6)
 
 # GM: JPL DE421 lunar GM = 4902.800066 km^3/s^2 (Folkner et al. 2008), rounded to 4.9028e12.

@@ -4,7 +4,7 @@ Two forms of the same equations of motion, each integrated by classical fixed-st
 sub-steps under a control held constant over an interval:
 
 * **planar polar** ``(r, phi, v_r, v_h, m)``: radius, downrange angle, radial ("vertical") speed,
-  horizontal speed and mass. The exact equations (the mass-law seed's "Powered orbital motion"
+  horizontal speed and mass. The exact equations (the mass-law document's "Powered orbital motion"
   section, without its flat-Earth simplifications)::
 
       dr/dt   = v_r
@@ -112,7 +112,7 @@ class Cutoff:
     Parameters
     ----------
     kind : str
-        ``"horizontal_speed"``: ``g = v_h - target`` (m/s), the mass-law seed's terminal rule;
+        ``"horizontal_speed"``: ``g = v_h - target`` (m/s), the mass-law document's terminal rule;
         ``"energy"``: ``g = v^2/2 - mu/r - target`` (J/kg);
         ``"angular_momentum"``: ``g = r v_h - target`` (m^2/s), the rule PEGAS and MechJeb use.
     target : float
@@ -133,7 +133,7 @@ class Cutoff:
     ) -> Cutoff:
         """Cutoff at the target orbit's value of ``kind``, for insertion at its periapsis.
 
-        The horizontal speed target is the periapsis speed ``sqrt(mu k)`` with the seed's
+        The horizontal speed target is the periapsis speed ``sqrt(mu k)`` with the document's
         ``k = 2/r_p - 2/(r_p + r_a)`` (vis-viva).
         """
         k = 2.0 / periapsis_radius_m - 2.0 / (periapsis_radius_m + apoapsis_radius_m)

@@ -119,7 +119,7 @@ class TargetOrbit:
         return body.radius_m + self.apoapsis_altitude_m
 
     def periapsis_speed_m_s(self, body: Body) -> float:
-        """Speed at periapsis, ``sqrt(mu k)`` with the mass-law seed's vis-viva ``k``."""
+        """Speed at periapsis, ``sqrt(mu k)`` with the mass-law document's vis-viva ``k``."""
         rp, ra = self.periapsis_radius_m(body), self.apoapsis_radius_m(body)
         return math.sqrt(body.mu_m3_s2 * (2.0 / rp - 2.0 / (rp + ra)))
 
@@ -152,7 +152,7 @@ class Scenario:
     control_interval_s : float
         Interval over which a pitch command is held, s, in (0, 60].
     cutoff : str
-        Engine cutoff rule, one of ``CUTOFF_KINDS``: ``"horizontal_speed"`` (the mass-law seed's
+        Engine cutoff rule, one of ``CUTOFF_KINDS``: ``"horizontal_speed"`` (the mass-law document's
         terminal rule, default), ``"energy"`` or ``"angular_momentum"``.
     """
 

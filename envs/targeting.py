@@ -259,6 +259,10 @@ class Burn:
             raise ValueError(f"Burn.max_duration_s = {self.max_duration_s!r} must be > 0")
 
 
+#: Jacobian refresh between finite-difference evaluations: a Broyden rank-one update, or none.
+JACOBIAN_UPDATES = ("broyden", "none")
+
+
 @dataclass(frozen=True)
 class MinmaxSettings:
     """Knobs of the MINMAX iteration (see the module docstring).
@@ -282,6 +286,48 @@ class MinmaxSettings:
     stationary_rtol: float = 1e-3
     stationary_atol: float = 1e-4
     jacobian_typical: tuple[float, float, float, float] = (100.0, 1.0, 1.0, 1e-3)
+
+    def __post_init__(self) -> None:
+        """Refuse settings the iteration cannot use (one value per free variable, positive)."""
+        for name in ("step_scales", "jacobian_typical"):
+            values = getattr(self, name)
+            if isinstance(values, str | bytes) or not hasattr(values, "__len__"):
+                raise ValueError(f"MinmaxSettings.{name} must be 4 numbers, got {values!r}")
+            if len(values) != 4:
+                raise ValueError(
+                    f"MinmaxSettings.{name} needs 4 values (ignition time, pitch, yaw, pitch "
+                    f"rate), got {len(values)}"
+                )
+            checked = tuple(
+                require_range("MinmaxSettings", f"{name}[{i}]", v, 0.0, low_inclusive=False)
+                for i, v in enumerate(values)
+            )
+            object.__setattr__(self, name, checked)
+        require_range("MinmaxSettings", "bound", self.bound, 0.0, low_inclusive=False)
+        require_range(
+            "MinmaxSettings", "initial_lambda", self.initial_lambda, 0.0, low_inclusive=False
+        )
+        require_range("MinmaxSettings", "lambda_up", self.lambda_up, 1.0, low_inclusive=False)
+        require_range(
+            "MinmaxSettings",
+            "lambda_down",
+            self.lambda_down,
+            0.0,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+        )
+        for name in ("max_iterations", "max_function_evaluations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"MinmaxSettings.{name} must be a positive integer, got {value!r}")
+        if self.jacobian_update not in JACOBIAN_UPDATES:
+            raise ValueError(
+                f"MinmaxSettings.jacobian_update = {self.jacobian_update!r} is not one of "
+                f"{JACOBIAN_UPDATES}"
+            )
+        require_range("MinmaxSettings", "stationary_rtol", self.stationary_rtol, 0.0)
+        require_range("MinmaxSettings", "stationary_atol", self.stationary_atol, 0.0)
 
 
 @dataclass(frozen=True)

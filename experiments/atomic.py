@@ -121,3 +121,23 @@ def write_json_atomic(path: str | Path, data: Any) -> Path:
     """Serialize ``data`` as indented JSON (NaN/inf rejected) and write it atomically."""
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
     return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def replace_section(path: str | Path, begin: str, end: str, text: str) -> Path:
+    """Replace what stands between the markers ``begin`` and ``end`` of ``path`` (atomic).
+
+    Generated tables live between such markers in the README and the docs pages, so a command,
+    never a hand edit, writes them; the rest of the page is kept as it is.
+
+    Raises
+    ------
+    ValueError
+        If either marker is missing or they are out of order.
+    """
+    page = Path(path)
+    content = page.read_text(encoding="utf-8")
+    start, stop = content.find(begin), content.find(end)
+    if start < 0 or stop < start + len(begin):
+        raise ValueError(f"{page}: needs the markers {begin} ... {end}, in that order")
+    new = content[: start + len(begin)] + "\n" + text + "\n" + content[stop:]
+    return write_bytes_atomic(page, new.encode("utf-8"))

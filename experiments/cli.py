@@ -219,10 +219,11 @@ def _results_in(folder: str) -> list[Any]:
     from ascent_gym.experiments.results_files import find_results
 
     files, partial = find_results(folder)
+    if not files:
+        skipped = f" (only partial campaigns, never ranked: {len(partial)})" if partial else ""
+        raise ValueError(f"no complete results files in {folder!r}{skipped}; run 'ascent evaluate'")
     for p in partial:
         print(f"ascent: note: skipped {p} (a partial campaign, never ranked)", file=sys.stderr)
-    if not files:
-        raise ValueError(f"no results files in {folder!r}; run 'ascent evaluate' first")
     return files
 
 

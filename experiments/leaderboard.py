@@ -20,7 +20,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from ascent_gym.experiments.atomic import write_bytes_atomic
+from ascent_gym.experiments.atomic import replace_section
 from ascent_gym.experiments.identity import fingerprint, short
 from ascent_gym.experiments.metrics import (
     BOOTSTRAP_RESAMPLES,
@@ -327,10 +327,4 @@ def update_readme(readme: str | Path, table: str) -> None:
     ValueError
         If the markers are missing or out of order.
     """
-    path = Path(readme)
-    text = path.read_text(encoding="utf-8")
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"{path}: needs the markers {BEGIN} ... {END}")
-    new = text[: start + len(BEGIN)] + "\n" + table + "\n" + text[end:]
-    write_bytes_atomic(path, new.encode("utf-8"))
+    replace_section(readme, BEGIN, END, table)

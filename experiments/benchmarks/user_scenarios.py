@@ -40,6 +40,7 @@ from ascent_gym.envs.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
 from ascent_gym.envs.scenario_files import dumps_scenario
 from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
 from ascent_gym.envs.vehicles import Engine, Vehicle
+from ascent_gym.experiments.atomic import replace_section
 from ascent_gym.experiments.protocol import Suite, fly_episode
 
 _KM = 1000.0
@@ -195,12 +196,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 def write_docs(text: str, page: Path = DOCS_PAGE) -> None:
     """Replace the generated section of ``page`` (between the markers) with ``text``."""
-    doc = page.read_text()
-    head, found, rest = doc.partition(BEGIN)
-    _, found_end, tail = rest.partition(END)
-    if not (found and found_end):
-        raise ValueError(f"{page} has no generated-table markers ({BEGIN!r} ... {END!r})")
-    page.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+    replace_section(page, BEGIN, END, text)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -829,3 +829,24 @@ def test_results_compare_with_equals():
     assert a == b
     assert a.flown == b.flown
     assert tg.solve(replace(problem, pitch_guess_rad=0.2)) != a
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("step_scales", (1.0,), "needs 4 values"),
+        ("step_scales", (10.0, 0.0, 0.1, 1e-3), r"step_scales\[1\]"),
+        ("jacobian_typical", "abcd", "must be 4 numbers"),
+        ("bound", float("nan"), "bound must be finite"),
+        ("lambda_down", 1.5, "lambda_down"),
+        ("max_iterations", 0, "positive integer"),
+        ("max_function_evaluations", 2.5, "positive integer"),
+        ("jacobian_update", "bogus", "jacobian_update"),
+    ],
+)
+def test_minmax_settings_refuse_what_the_iteration_cannot_use(field, value, message):
+    from ascent_gym.envs.targeting import MinmaxSettings
+
+    with pytest.raises(ValueError, match=message):
+        MinmaxSettings(**{field: value})
+    assert MinmaxSettings(step_scales=[10.0, 0.1, 0.1, 1e-3]).step_scales == (10.0, 0.1, 0.1, 1e-3)

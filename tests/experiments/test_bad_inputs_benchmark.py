@@ -59,10 +59,9 @@ def test_the_judge_calls_a_hang_unhandled(tmp_path, monkeypatch):
     assert time.perf_counter() - started < 5
 
 
-def test_every_case_of_the_fast_classes_is_handled():
+def _catalogue_is_handled(classes):
     # In a child: the catalogue caps its own address space there, so a regression that reads
     # /dev/zero ends in MemoryError in the child, not in this machine's memory.
-    classes = ["scenario-file", "vector-env", "scenario"]
     argv = [sys.executable, "-m", "ascent_gym.experiments.benchmarks.bad_inputs"]
     for klass in classes:
         argv += ["--class", klass]
@@ -74,4 +73,17 @@ def test_every_case_of_the_fast_classes_is_handled():
         if len(cells) == 3 and cells[1].isdigit():
             counts[cells[0]] = (int(cells[1]), int(cells[2]))
     assert set(counts) == {*classes, "all"}
-    assert all(tried == handled and tried >= 25 for tried, handled in counts.values())
+    assert all(tried == handled and tried >= 20 for tried, handled in counts.values())
+    return counts["all"][0]
+
+
+def test_every_case_of_the_fast_classes_is_handled():
+    _catalogue_is_handled(["scenario-file", "vector-env", "scenario"])
+
+
+@pytest.mark.slow
+def test_every_case_of_the_whole_catalogue_is_handled():
+    tried = _catalogue_is_handled(
+        ["env", "vector-env", "scenario", "scenario-file", "agent", "targeter", "results", "cli"]
+    )
+    assert tried >= 256

@@ -28,7 +28,7 @@ def test_write_docs_replaces_only_the_generated_section(tmp_path):
     us.write_docs("new table", page)
     assert page.read_text() == f"head\n{us.BEGIN}\nnew table\n{us.END}\ntail\n"
     page.write_text("no markers\n")
-    with pytest.raises(ValueError, match="no generated-table markers"):
+    with pytest.raises(ValueError, match="needs the markers"):
         us.write_docs("x", page)
 
 
