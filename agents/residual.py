@@ -8,7 +8,7 @@ Why a window. The mass-law's inner loop re-targets every second, so a correction
 in the burn is undone by the next update; what the guidance cannot correct is the end: when
 ``t_b < 10 s`` it holds its mean pitch open-loop to cutoff, and a pointing bias or thrust error
 over the hold is the dominant insertion error (measured on falcon9-leo200, 300 dispersed
-episodes: median 0.134 km with the document's 10 s hold, 0.012 km if the guidance kept updating to
+episodes: median 0.140 km with the document's 10 s hold, 0.022 km if the guidance kept updating to
 2 s). A residual acting over the whole burn gives PPO one informative decision in ~35 and its
 corrections drift at random (measured: 2 M steps left it no better than the guidance); acting
 only in the window, every decision matters. The same rule applies at evaluation
