@@ -43,7 +43,7 @@ from ascent_gym.experiments.metrics import (
     summarize,
 )
 
-PROTOCOL_VERSION = "2"
+PROTOCOL_VERSION = "3"
 #: Largest batch the vector env flies at once.
 MAX_BATCH = 512
 #: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
@@ -55,6 +55,11 @@ MAX_SINGLE_CHUNK = 256
 #: disk; 4000 mass-law episodes, Python 3.11), rounded up.
 BYTES_PER_EPISODE = 4096
 _M_PER_KM = 1000.0
+
+
+def episode_seed(suite_seed: int, index: int) -> int:
+    """The reset seed of episode ``index`` of a suite seeded ``suite_seed`` (the one scheme)."""
+    return int(np.random.SeedSequence(suite_seed, spawn_key=(index,)).generate_state(1)[0])
 
 
 @dataclass(frozen=True)
@@ -84,7 +89,7 @@ class Suite:
 
     def episode_seed(self, index: int) -> int:
         """The reset seed of episode ``index``."""
-        return int(np.random.SeedSequence(self.seed, spawn_key=(index,)).generate_state(1)[0])
+        return episode_seed(self.seed, index)
 
     def to_json(self) -> dict[str, Any]:
         """The suite as the results file stores it."""
@@ -101,6 +106,8 @@ class Results:
     summary: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, Any] = field(default_factory=dict)
     errors: list[dict[str, Any]] = field(default_factory=list)
+    #: The suite's identity as it was flown (:func:`suite_identity`); ``None``: resolve it now.
+    identity: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The public results document (schema: ``docs/results.md``).
@@ -109,7 +116,8 @@ class Results:
         env options and protocol settings, :func:`suite_identity`) and the ignition plan's
         status, so files of different content are never ranked or paired together.
         """
-        identity, plan = suite_identity(self.suite)
+        identity = self.identity if self.identity is not None else suite_identity(self.suite)[0]
+        plan = identity["plan"]["status"]
         doc = {
             "policy": self.policy,
             "suite": {
@@ -313,20 +321,23 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
     success tolerance, bootstrap settings). Its fingerprint
     (:func:`~ascent_gym.experiments.identity.fingerprint`) is what the leaderboard groups by.
 
+    A fourth block, ``plan``, is the ignition plan the episodes start from (its status, coast
+    time, ignition state, initial pitch and rate, planned burn and the targeter's RK4 step): the
+    plan follows from the scenario, but a targeter change or a borderline convergence elsewhere
+    would move every episode's start without touching the other blocks.
+
     The status is ``"converged"`` when the env's open-loop ignition plan converged and
-    ``"fallback"`` when the env ignites at the staging state instead (a plan whose
-    ``converged`` is false, or a targeter that raises; an ``IgnitionPlan`` without a
-    ``converged`` attribute is one that converged).
+    ``"fallback"`` when the env ignites at the staging state instead.
     """
     from ascent_gym.envs.env_config import make_config
-    from ascent_gym.envs.ignition import plan_ignition
-    from ascent_gym.envs.targeting import TargetingError
+    from ascent_gym.envs.ignition import PLAN_RK4_STEP_S, plan_ignition
 
     options = {k: v for k, v in _env_options(suite).items() if k != "max_episode_steps"}
     config = make_config(options)
     environment = {
         f.name: to_plain(getattr(config, f.name)) for f in fields(config) if f.name != "scenario"
     }
+    plan = plan_ignition(config.scenario)
     identity = {
         "scenario": to_plain(config.scenario),
         "environment": environment,
@@ -342,12 +353,22 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
             "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
             "bootstrap_seed": BOOTSTRAP_SEED,
         },
+        "plan": {
+            "status": plan.status,
+            "ignition_time_s": plan.ignition_time_s,
+            "ignition_state": list(plan.ignition_state),
+            "initial_pitch_rad": plan.initial_pitch_rad,
+            "pitch_rate_rad_s": plan.pitch_rate_rad_s,
+            "burn_time_s": plan.burn_time_s,
+            "rk4_step_s": PLAN_RK4_STEP_S,
+        },
     }
-    try:
-        plan = plan_ignition(config.scenario)
-    except TargetingError:  # no plan: the env ignites at the staging state
-        return identity, "fallback"
-    return identity, "converged" if getattr(plan, "converged", True) else "fallback"
+    return identity, plan.status
+
+
+def scenario_fingerprint(scenario: Any) -> str:
+    """Fingerprint of a resolved scenario alone (what a chunk flew, checked by :func:`evaluate`)."""
+    return fingerprint(to_plain(scenario))
 
 
 @dataclass
@@ -357,6 +378,8 @@ class _Flown:
     records: list[dict[str, Any]] = field(default_factory=list)
     decision_us: list[float] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
+    #: :func:`scenario_fingerprint` of the scenario the episodes flew ("" before any env).
+    scenario: str = ""
 
 
 def _fly_single(
@@ -372,8 +395,8 @@ def _fly_single(
     the next one is flown.
     """
     env = gym.make("AscentEnv-v0", **_env_options(suite))
+    flown = _Flown(scenario=scenario_fingerprint(env.unwrapped.config.scenario))
     policy = resolve_policy(spec, env.unwrapped, batched=False)
-    flown = _Flown()
     for i in indices:
         seed = suite.episode_seed(i)
         try:
@@ -433,8 +456,8 @@ def _fly_batched(spec: PolicySpec, suite: Suite, indices: list[int]) -> _Flown:
     env = gym.make_vec(
         "AscentEnv-v0", num_envs=n, vectorization_mode="vector_entry_point", **_env_options(suite)
     )
+    flown = _Flown(scenario=scenario_fingerprint(env.config.scenario))
     policy = resolve_policy(spec, env, batched=True)
-    flown = _Flown()
     for start in range(0, len(indices), n):
         wave = indices[start : start + n]
         count = len(wave)
@@ -623,6 +646,8 @@ def evaluate(
     """
     check_executor(executor, workers)
     check_episode_memory(suite.episodes)
+    identity, _ = suite_identity(suite)  # what the episodes must fly, fixed before they do
+    expected_scenario = fingerprint(identity["scenario"])
     if batched is None:
         batched = _default_batched(spec)
     if callable(spec):
@@ -663,6 +688,12 @@ def evaluate(
     flown = _Flown()
     for chunk, outcome in zip(chunks, outcomes, strict=True):
         if isinstance(outcome, _Flown):
+            if outcome.scenario and outcome.scenario != expected_scenario:
+                raise ValueError(
+                    f"scenario {suite.scenario!r} changed while the suite was flown (episodes "
+                    f"{chunk[0]}-{chunk[-1]} flew another version of it); nothing was written, "
+                    "run it again"
+                )
             flown.records += outcome.records
             flown.decision_us += outcome.decision_us
             flown.errors += outcome.errors
@@ -687,7 +718,7 @@ def evaluate(
     if all(isinstance(o, ChunkFailure) for o in outcomes):  # nothing flew: a bad spec
         raise ValueError(f"policy {label!r}: {outcomes[0].error}")
     summary = summarize_records(records) if records else {}
-    results = Results(label, suite, records, summary, timing, errors)
+    results = Results(label, suite, records, summary, timing, errors, identity)
     if errors:
         raise EvaluationError(results)
     return results

@@ -37,12 +37,15 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
-import numpy as np
-
 from ascent_gym.experiments.atomic import write_json_atomic
 from ascent_gym.experiments.identity import fingerprint, short
 from ascent_gym.experiments.metrics import success
-from ascent_gym.experiments.protocol import PROTOCOL_VERSION, Results, suite_identity
+from ascent_gym.experiments.protocol import (
+    PROTOCOL_VERSION,
+    Results,
+    episode_seed,
+    suite_identity,
+)
 
 REQUIRED = ("policy", "suite", "identity", "summary", "episodes", "timing", "provenance")
 #: A results file larger than this is refused before it is read (a 1705-episode campaign is
@@ -378,10 +381,6 @@ _EPISODE_OPTIONAL: dict[str, tuple[bool, float | None]] = {
 }
 
 
-def _episode_seed(seed: int, index: int) -> int:
-    return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0])
-
-
 def _close(a: float, b: float) -> bool:
     if math.isinf(a) or math.isinf(b):
         return a == b
@@ -400,6 +399,13 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
         One line naming ``source`` and the first fault found.
     """
     c = _Checker(source)
+    if isinstance(doc, Mapping) and isinstance(doc.get("suite"), Mapping):
+        version = doc["suite"].get("protocol_version")
+        if version != PROTOCOL_VERSION:
+            c.fail(
+                f"protocol version {_brief(version)}, this package evaluates with "
+                f"{PROTOCOL_VERSION!r}; re-run it rather than mix versions"
+            )
     c.obj(doc, "the document", REQUIRED)
     c.string(doc["policy"], "policy")
     suite = c.obj(
@@ -434,7 +440,13 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     if not isinstance(fp, str) or not _HEX64.fullmatch(fp):
         c.fail(f"suite.fingerprint must be 64 lowercase hex digits, got {_brief(fp)}")
 
-    identity = c.obj(doc["identity"], "identity", ("scenario", "environment", "protocol"))
+    identity = c.obj(doc["identity"], "identity", ("scenario", "environment", "protocol", "plan"))
+    plan = c.obj(identity["plan"], "identity.plan", ("status",))
+    if plan["status"] != suite["ignition_plan"]:
+        c.fail(
+            f"suite.ignition_plan = {_brief(suite['ignition_plan'])} but identity.plan.status = "
+            f"{_brief(plan['status'])}"
+        )
     c.obj(identity["scenario"], "identity.scenario")
     c.obj(identity["environment"], "identity.environment")
     proto = c.obj(
@@ -510,7 +522,7 @@ def _check_episode(c: _Checker, e: Any, k: int, suite_seed: int) -> dict[str, An
     index = c.integer(e["index"], f"{where}.index", 0)
     where = f"episode {index}"
     seed = c.integer(e["seed"], f"{where}.seed", 0)
-    if seed != _episode_seed(suite_seed, index):
+    if seed != episode_seed(suite_seed, index):
         c.fail(f"{where}.seed = {seed} is not the suite's seed for index {index}")
     record = {"index": index, "seed": seed}
     for key, (infinite, low) in _EPISODE_NUMBERS.items():

@@ -385,30 +385,70 @@ def test_figure_titles_and_legends_use_names_people_read(runs):
     assert policy_label("python:mypol:policy") == "policy (mypol)"
 
 
-def test_a_fallback_ignition_plan_is_recorded_in_the_header(monkeypatch, tmp_path, runs):
+def test_a_fallback_ignition_plan_is_recorded_in_the_header_and_hashed(tmp_path):
+    import warnings
+
+    from ascent_gym.envs.scenario_files import dumps_scenario
+    from ascent_gym.experiments.benchmarks.user_scenarios import user_scenarios
+
+    kick = next(s for s in user_scenarios() if s.name == "kick-250x250")  # no plan exists
+    scenario = tmp_path / "kick.toml"
+    scenario.write_text(dumps_scenario(kick))
+    suite = Suite(str(scenario), episodes=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        identity, status = suite_identity(suite)
+        results = evaluate("mass-law", suite, executor="serial")
+    assert status == identity["plan"]["status"] == "fallback"
+    assert identity["plan"]["ignition_time_s"] == 0.0
+    doc = results.to_json()
+    assert doc["suite"]["ignition_plan"] == "fallback"
+    path = write_results(results, tmp_path / "f.json")
+    assert read_results(path)["suite"]["ignition_plan"] == "fallback"
+    assert "no open-loop plan" in leaderboard.render([read_results(path)])
+    # the header's status must be the hashed plan's: an edit of either is refused
+    forged = _doc(path)
+    forged["suite"]["ignition_plan"] = "converged"
+    bad = tmp_path / "forged.json"
+    bad.write_text(json.dumps(forged))
+    with pytest.raises(ResultsFileError, match="ignition_plan"):
+        read_results(bad)
+    assert suite_identity(SMALL)[0]["plan"]["status"] == "converged"
+
+
+def test_the_plan_is_part_of_the_fingerprint(monkeypatch):
     import dataclasses
 
     import ascent_gym.envs.ignition as ignition
 
+    before = fingerprint(suite_identity(SMALL)[0])
     real = ignition.plan_ignition
+    moved = lambda sc: dataclasses.replace(real(sc), ignition_time_s=real(sc).ignition_time_s + 1)  # noqa: E731
+    monkeypatch.setattr(ignition, "plan_ignition", moved)
+    assert fingerprint(suite_identity(SMALL)[0]) != before
 
-    @dataclasses.dataclass(frozen=True)
-    class Fallback:
-        plan: object
-        converged: bool = False
 
-        def __getattr__(self, name):
-            return getattr(self.plan, name)
+def test_an_edit_of_the_scenario_file_during_the_run_is_refused(tmp_path, monkeypatch):
+    import dataclasses
 
-    monkeypatch.setattr(ignition, "plan_ignition", lambda sc: Fallback(real(sc)))
-    assert suite_identity(SMALL)[1] == "fallback"
-    doc = runs["mass-law"].to_json()
-    assert doc["suite"]["ignition_plan"] == "fallback"
-    path = write_results(runs["mass-law"], tmp_path / "f.json")
-    assert read_results(path)["suite"]["ignition_plan"] == "fallback"
-    assert "no open-loop plan" in leaderboard.render([read_results(path)])
-    monkeypatch.undo()
-    assert suite_identity(SMALL)[1] == "converged"
+    from ascent_gym.envs.scenarios import SCENARIOS
+    from ascent_gym.experiments import protocol
+
+    path = tmp_path / "f9.toml"
+    sc = SCENARIOS["falcon9-leo200"]
+    path.write_text(dumps_scenario(sc))
+    suite = Suite(str(path), episodes=4)
+    real = protocol.suite_identity
+
+    def identity_then_edit(s):  # the file is edited right after the identity is fixed
+        out = real(s)
+        edited = dataclasses.replace(sc, description="edited: " + sc.description)
+        path.write_text(dumps_scenario(edited))
+        return out
+
+    monkeypatch.setattr(protocol, "suite_identity", identity_then_edit)
+    with pytest.raises(ValueError, match="changed while the suite was flown"):
+        evaluate("mass-law", suite, executor="serial")
 
 
 def test_vectorised_bootstrap_matches_the_row_by_row_definition():
