@@ -308,6 +308,22 @@ def map_chunks(
     return outcomes
 
 
+def _pool_context() -> Any:
+    """How the local pool starts its workers: forked, unless this process runs Ray.
+
+    A fork copies only the calling thread, so a child of a process whose Ray client threads
+    hold locks can hang in its first Ray or gRPC call (seen: a local pool after a Ray run in
+    the same process never finished). Then the workers come from a fork server started now,
+    which has no Ray in it; otherwise fork is kept, the cheapest start on Linux.
+    """
+    import multiprocessing
+
+    ray = sys.modules.get("ray")
+    if ray is not None and getattr(ray, "is_initialized", lambda: False)():
+        return multiprocessing.get_context("forkserver")
+    return None
+
+
 def _map_local(
     function: Callable[..., Any],
     args: tuple[Any, ...],
@@ -320,7 +336,12 @@ def _map_local(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     count = min(workers or os.cpu_count() or 1, len(chunks))
-    pool = ProcessPoolExecutor(max_workers=count, initializer=_worker_init, initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(
+        max_workers=count,
+        mp_context=_pool_context(),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
     try:
         with _sigterm_raises():
             futures: dict[Any, int] = {}
