@@ -20,6 +20,11 @@ import numpy as np
 SUCCESS_TOLERANCE_KM = 1.0
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 12345
+#: Bootstrap resamples drawn and reduced at a time. All of them at once would hold
+#: ``(BOOTSTRAP_RESAMPLES, n)`` index, sample and sorted arrays: about 48 kB per episode at the
+#: peak of one summary. Blocks of this many rows draw the same random stream in the same order,
+#: so the intervals are bit for bit those of the all-at-once bootstrap, for ~1/30 the memory.
+BOOTSTRAP_BLOCK = 64
 
 
 def interquartile_mean(values: np.ndarray) -> float:
@@ -84,6 +89,28 @@ _ROW_STATISTICS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 }
 
 
+def bootstrap_rows(
+    x: np.ndarray, statistics: dict[str, Callable[[np.ndarray], np.ndarray]]
+) -> dict[str, np.ndarray]:
+    """Each statistic over :data:`BOOTSTRAP_RESAMPLES` seeded resamples of ``x`` (with replacement).
+
+    The resamples are drawn :data:`BOOTSTRAP_BLOCK` rows at a time from one generator seeded
+    with :data:`BOOTSTRAP_SEED`, so the peak memory is bounded per episode while the numbers
+    equal those of drawing the ``(BOOTSTRAP_RESAMPLES, n)`` index matrix at once, which the
+    published confidence intervals were computed with. Every statistic sees the same resamples.
+    """
+    n = x.size
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    out = {name: np.empty(BOOTSTRAP_RESAMPLES) for name in statistics}
+    for start in range(0, BOOTSTRAP_RESAMPLES, BOOTSTRAP_BLOCK):
+        rows = min(BOOTSTRAP_BLOCK, BOOTSTRAP_RESAMPLES - start)
+        samples = x[rng.integers(0, n, size=(rows, n))]
+        for name, stat in statistics.items():
+            with np.errstate(invalid="ignore"):  # inf - inf in an interpolation: as row by row
+                out[name][start : start + rows] = stat(samples)
+    return out
+
+
 def summarize(values: Sequence[float]) -> dict[str, float | list[float]]:
     """Median, IQM, p95 and max of ``values`` with bootstrap 95 % CIs (``"<stat>_ci95"``).
 
@@ -93,14 +120,11 @@ def summarize(values: Sequence[float]) -> dict[str, float | list[float]]:
     x = np.asarray(values, dtype=float)
     if x.size == 0:
         raise ValueError("cannot summarize an empty set of episodes")
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    idx = rng.integers(0, x.size, size=(BOOTSTRAP_RESAMPLES, x.size))
-    samples = x[idx]
+    boots = bootstrap_rows(x, _ROW_STATISTICS)
     out: dict[str, float | list[float]] = {}
     for name, stat in _STATISTICS.items():
         out[name] = stat(x)
-        with np.errstate(invalid="ignore"):  # inf - inf in an interpolation: as row by row
-            boot = _ROW_STATISTICS[name](samples)
+        boot = boots[name]
         out[f"{name}_ci95"] = [float(percentile(boot, 2.5)), float(percentile(boot, 97.5))]
     out["ci95"] = out["median_ci95"]
     return out
@@ -135,9 +159,7 @@ def paired_comparison(errors: Sequence[float], reference: Sequence[float]) -> di
     with np.errstate(invalid="ignore"):
         d = a - b
     finite = np.where(np.isnan(d), 0.0, d)  # both infinite (two escapes): a tie
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    idx = rng.integers(0, d.size, size=(BOOTSTRAP_RESAMPLES, d.size))
-    medians = np.median(finite[idx], axis=1)
+    medians = bootstrap_rows(finite, {"median": lambda s: np.median(s, axis=1)})["median"]
     lo, hi = percentile(medians, 2.5), percentile(medians, 97.5)
     return {
         "median_difference_km": float(np.median(finite)),

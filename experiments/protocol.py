@@ -49,11 +49,17 @@ MAX_BATCH = 512
 #: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
 #: submitted; this keeps each one small however large the suite).
 MAX_SINGLE_CHUNK = 256
-#: Memory one episode costs the evaluating process at its peak, bytes: its record (measured
-#: 800 B as a Python dict) plus, while the results file is written, its share of the copies
-#: ``write_results`` makes (measured 3.3 kB peak per episode for 547 B of indented JSON on
-#: disk; 4000 mass-law episodes, Python 3.11), rounded up.
-BYTES_PER_EPISODE = 4096
+#: Memory one episode costs the evaluating process at its peak, bytes. Measured with
+#: ``tracemalloc`` (which numpy reports to) around ``evaluate("mass-law", Suite(episodes=n),
+#: executor="serial")``, ``write_results`` and ``read_results`` in one process, after a warm-up
+#: suite (Python 3.11): the peak is the write's, which holds the records (0.8 kB each), their
+#: JSON document, its text and the validator's summaries: 4.14 kB per episode at n = 4000
+#: (slope 4.03 kB from 1000 to 4000, 4.27 kB from 200 to 1000); evaluate alone peaks at 2.5 kB,
+#: a read at 2.7 kB. Rounded up to 4.5 KiB (tests/experiments/test_metrics_memory.py re-measures
+#: the slope). The bootstrap is drawn in blocks
+#: (:data:`~ascent_gym.experiments.metrics.BOOTSTRAP_BLOCK`); all at once it peaked at 34 kB
+#: per episode.
+BYTES_PER_EPISODE = 4608
 _M_PER_KM = 1000.0
 
 
@@ -572,7 +578,7 @@ def check_episode_memory(episodes: int) -> None:
     The chunks of a suite stream (:class:`~ascent_gym.experiments.executors.Chunks`: nothing is
     built up front), but every episode's record is kept until the results file is written, at
     about :data:`BYTES_PER_EPISODE` each. A suite that would need more than the physical memory
-    here (10^9 episodes: about 4 TB) fails now with one line rather than after days of flying.
+    here (10^9 episodes: about 4.6 TB) fails now with one line rather than after days of flying.
 
     Raises
     ------
