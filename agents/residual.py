@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.envs.validation import require_actions
 
 #: Default window: the mass-law document's 10 s hold and 10 s of closed-loop flight before it.
 DEFAULT_WINDOW_S = 20.0
@@ -68,11 +69,21 @@ class ResidualWindowEnv(gym.Wrapper):
                     break
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Step with the guidance's action plus the scaled residual."""
+        """Step with the guidance's action plus the scaled residual.
+
+        The residual is checked as the environment checks its actions
+        (:func:`~ascent_gym.envs.validation.require_actions`): a complex one would otherwise lose
+        its imaginary part in the float32 cast and fly.
+
+        Raises
+        ------
+        TypeError
+            If ``action`` does not hold real numbers (complex, string, bool, object).
+        ValueError
+            If its shape is not ``(1,)`` or it is NaN or infinite.
+        """
         assert self._base_action is not None
-        a = np.asarray(action, dtype=np.float32).reshape(1)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {action!r}")
+        a = require_actions(action, (1,)).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(
             residual_action(self._base_action, a, self.residual_scale)
         )

@@ -142,6 +142,15 @@ def test_residual_window_env_shows_the_agent_only_its_window():
     with pytest.raises(ValueError, match="finite"):
         again.reset(seed=1)
         again.step(np.array([np.nan], dtype=np.float32))
+    # a complex residual used to fly as its real part (the float32 cast drops the imaginary)
+    for bad, error in (
+        (np.array([0.5 + 0.5j]), TypeError),
+        (np.array(["0.5"]), TypeError),
+        (np.array([True]), TypeError),
+        (np.zeros(2, dtype=np.float32), ValueError),
+    ):
+        with pytest.raises(error, match="action must"):
+            again.step(bad)
     with pytest.raises(ValueError, match="residual_scale"):
         ResidualWindowEnv(gym.make("AscentEnv-v0"), residual_scale=0.0)
 
