@@ -338,21 +338,19 @@ def plan_ignition(scenario: Scenario) -> IgnitionPlan:
             "initial speed); it is a targeting example, not an episode start"
         )
     budget = PLAN_FUNCTION_EVALUATIONS
-    first: tuple[TargetingProblem, TargetingResult] | None = None
-    best: TargetingResult | None = None
+    # the best attempt so far, with its own problem (its guess): the fallback reports the two
+    best: tuple[TargetingProblem, TargetingResult] | None = None
 
     def attempt(
         pitch: float, rate: float, settings: MinmaxSettings, evaluations: int
     ) -> tuple[TargetingProblem, TargetingResult]:
-        nonlocal budget, first, best
+        nonlocal budget, best
         problem = ascent_problem(scenario, pitch, rate)
         cap = min(evaluations, budget - _OVERRUN)
         result = solve(problem, replace(settings, max_function_evaluations=cap))
         budget -= result.function_evaluations
-        if first is None:
-            first = (problem, result)
-        if best is None or result.performance_index < best.performance_index:
-            best = result
+        if best is None or result.performance_index < best[1].performance_index:
+            best = (problem, result)
         return problem, result
 
     for pitch, rate in _GUESSES:
@@ -374,14 +372,18 @@ def plan_ignition(scenario: Scenario) -> IgnitionPlan:
         problem, result = attempt(pitch, rate, scaled, SCAN_ATTEMPT_EVALUATIONS)
         if result.converged:
             return _plan_of(scenario, problem, result, PLAN_FUNCTION_EVALUATIONS - budget)
-    assert first is not None and best is not None
-    return _fallback(scenario, first[0], best, PLAN_FUNCTION_EVALUATIONS - budget)
+    assert best is not None
+    return _fallback(scenario, *best, PLAN_FUNCTION_EVALUATIONS - budget)
 
 
 def _fallback(
     scenario: Scenario, problem: TargetingProblem, best: TargetingResult, integrations: int
 ) -> IgnitionPlan:
-    """Ignite at the staging state, warn (once: the caller is cached)."""
+    """Ignite at the staging state, warn (once: the caller is cached).
+
+    ``problem`` and ``best`` are the best attempt's own problem and result (one guess), so the
+    plan reports what was solved from where.
+    """
     coast = scenario.initial_cartesian_state()
     state = _planar(np.array(coast[:3]), np.array(coast[3:6]), coast[6])
     burn = fallback_burn_time_s(scenario)
