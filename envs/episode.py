@@ -19,12 +19,6 @@ from ascent_gym.envs.reward import energy_progress, terminal_terms, weighted_sum
 TERMINATIONS = ("cutoff", "propellant_exhausted", "reentry")
 
 
-def check_actions(actions: np.ndarray) -> None:
-    """Raise ``ValueError`` if any action component is NaN or infinite."""
-    if not np.all(np.isfinite(actions)):
-        raise ValueError(f"action must be finite, got {actions!r}")
-
-
 def pitch_command(action: float, limit_rad: float) -> float:
     """Commanded pitch: the action clipped to [-1, 1] times the pitch limit."""
     return min(max(action, -1.0), 1.0) * limit_rad

@@ -3,6 +3,7 @@
 import pytest
 
 from ascent_gym.envs.ignition import is_ascent
+from ascent_gym.envs.vehicles import STANDARD_GRAVITY_M_S2
 from ascent_gym.experiments.benchmarks import user_scenarios as us
 
 
@@ -12,7 +13,7 @@ def test_the_catalogue_has_25_distinct_ascents_of_every_kind():
     assert len({s.name for s in scenarios}) == len(scenarios)
     assert len(set(scenarios)) == len(scenarios)  # no two equal scenarios under two names
     assert all(is_ascent(s) for s in scenarios)
-    tw = [s.vehicle.thrust_to_weight(9.80665) for s in scenarios]
+    tw = [s.vehicle.thrust_to_weight(STANDARD_GRAVITY_M_S2) for s in scenarios]
     assert min(tw) < 0.2 and max(tw) > 1.5  # low and high thrust-to-weight
     elliptic = [
         s for s in scenarios if s.target.apoapsis_altitude_m > s.target.periapsis_altitude_m
