@@ -66,6 +66,9 @@ def _catalogue_is_handled(classes):
     for klass in classes:
         argv += ["--class", klass]
     out = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=True).stdout
+    if len(classes) == len(bi.CLASSES):  # the whole catalogue: the docs page shows this table
+        section = bi.DOCS_PAGE.read_text().split(bi.BEGIN)[1].split(bi.END)[0]
+        assert out.split("\n\n")[0].strip() in section, "regenerate: bad_inputs --docs"
     assert [line for line in out.splitlines() if line.startswith("BAD")] == []
     counts = {}
     for line in out.splitlines():
@@ -87,3 +90,29 @@ def test_every_case_of_the_whole_catalogue_is_handled():
         ["env", "vector-env", "scenario", "scenario-file", "agent", "targeter", "results", "cli"]
     )
     assert tried >= 256
+
+
+def _outcome(klass, name, handled, detail="ValueError: x"):
+    return bi.Outcome(bi.Case(klass, name, lambda _: None), handled, detail)
+
+
+def test_the_docs_section_lists_what_is_still_unhandled(tmp_path):
+    outcomes = [_outcome("env", "a", True), _outcome("cli", "b", False, "exit 0, no error")]
+    text = bi.docs_text(outcomes)
+    assert text.startswith("2 cases tried, 1 handled")
+    assert bi.table(outcomes) in text
+    assert "- cli `b`: exit 0, no error" in text and "env `a`" not in text
+    assert "No case is unhandled." in bi.docs_text(outcomes[:1])
+    page = tmp_path / "page.md"
+    page.write_text(f"prose\n{bi.BEGIN}\nold\n{bi.END}\nmore prose\n")
+    bi.write_docs(text, page)
+    assert page.read_text() == f"prose\n{bi.BEGIN}\n{text}\n{bi.END}\nmore prose\n"
+
+
+def test_the_docs_page_has_the_markers_and_docs_needs_the_whole_catalogue(capsys):
+    content = bi.DOCS_PAGE.read_text()
+    assert content.index(bi.BEGIN) < content.index(bi.END)
+    with pytest.raises(SystemExit) as exit_:
+        bi.main(["--docs", "--class", "env"])
+    assert exit_.value.code == 2
+    assert "leave out --class" in capsys.readouterr().err
