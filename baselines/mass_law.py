@@ -130,9 +130,10 @@ TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
 )
 #: The two readings of which burn time enters [5] and [6]. The Implementation section iterates
 #: "[1] and [2]" three times: each pass computes t_b by [1] from the previous thbar, then thbar by
-#: [2]. Read literally ("third-pass", the default), [5] and [6] use the third pass's t_b, which
-#: came from the second thbar, with the third thbar; recomputing [1] once more with the final
-#: thbar ("final-pitch") makes t_b, thbar and dv_h consistent, so [5] satisfies [3] exactly.
+#: [2]. Read literally ("third-pass"), [5] and [6] use the third pass's t_b, which came from
+#: the second thbar, with the third thbar; recomputing [1] once more with the final thbar
+#: ("final-pitch", the default) makes t_b, thbar and dv_h consistent, so [5] satisfies [3]
+#: exactly.
 #: Measured on the presets: see the module docstring.
 BURN_TIME_READINGS = ("third-pass", "final-pitch")
 _COS_FLOOR = 1e-6
@@ -281,7 +282,6 @@ class _Memory:
 
     calls: np.ndarray
     next_update: np.ndarray
-    last_time: np.ndarray
     thbar: np.ndarray
     theta0: np.ndarray
     theta1: np.ndarray
@@ -293,7 +293,6 @@ class _Memory:
 _ROW_FIELDS = (
     "calls",
     "next_update",
-    "last_time",
     "thbar",
     "theta0",
     "theta1",
@@ -304,6 +303,9 @@ _ROW_FIELDS = (
 #: Slack of the inner-loop clock against the policy's own time ``calls * dt``: far below any
 #: control interval, far above the rounding of that product (1e-13 s at 1000 s).
 _CLOCK_SLACK_S = 1e-9
+#: Standard deviations of the decoded time by which a batched row's observation must fall
+#: behind its own clock to count as an autoreset (a false restart: 1e-9 per call).
+RESTART_SIGMAS = 6.0
 
 
 class MassLawGuidance:
@@ -312,14 +314,26 @@ class MassLawGuidance:
     The inner loop runs on the policy's own clock: per row, the time since that row's reset is
     ``calls * control_interval_s`` (the environment holds each action for one interval), and an
     update runs at the first call at or after each tick ``0, 1, 2, ... s`` (``update_interval_s``)
-    until terminal guidance. The time decoded from the float32 observation is used only to
-    detect a new episode (a vector env's autoreset): a row restarts when its decoded time is 0
-    or has gone back by more than half an interval. (Until this fix the tick was read from the
-    decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 81 of the 347
-    updates of falcon9-leo200 were skipped.) Call the policy once per environment step, and
-    :meth:`reset` it at each single-env reset: with ``observation_noise`` on, the time component
-    is noisy (sigma times the planned burn) and a row's restart can be mistaken or missed, so
-    the vector env's autoreset detection is only reliable without observation noise.
+    until terminal guidance. (Until the inner loop moved to this clock the tick was read from
+    the decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 81 of the
+    347 updates of falcon9-leo200 were skipped.) Call the policy once per environment step.
+
+    A new episode: unbatched, only :meth:`reset` starts one (call it at each single-env reset;
+    the time in a noisy observation is never trusted for it). Batched, a vector env autoresets
+    its rows by itself, so a row restarts when its decoded time ``t`` reads exactly 0 (the reset
+    observation without noise) or lies far behind the row's own clock ``T = calls * dt``::
+
+        t < T - (1.5 dt + 6 sigma_t),   sigma_t = observation_noise * planned burn time
+
+    (``sigma_t`` is the standard deviation of the decoded time; 3.5 s at noise 0.01 on
+    falcon9-leo200, more than the 1 s interval.) Within an episode the true time is ``T``, or
+    ``T - dt`` to ``T`` on the final observation, whose last step ends early at cutoff: the
+    rule needs a 6-sigma negative draw to fire (1e-9 per call). After an autoreset the true time
+    is 0, so every restart of a row whose episode ran longer than ``1.5 dt + 6 sigma_t`` is
+    caught at its first observation (22.5 s at noise 0.01 on falcon9-leo200); a shorter episode
+    (an early re-entry) keeps counting on the row's old clock until the next restart is caught.
+    The old rule, "the decoded time went back by half an interval", fired on noise alone (142
+    false restarts in one noisy falcon9-leo200 episode).
 
     Parameters
     ----------
@@ -337,7 +351,8 @@ class MassLawGuidance:
     gravity_radius : {"periapsis", "current"}
         Where the centrifugal and gravity terms are evaluated (document: ``"periapsis"``, A1).
     burn_time : {"third-pass", "final-pitch"}
-        Which ``t_b`` enters [5] and [6] (see :data:`BURN_TIME_READINGS`; default the
+        Which ``t_b`` enters [5] and [6] (see :data:`BURN_TIME_READINGS`; default
+        ``"final-pitch"``, [1] recomputed with the final ``thbar``; ``"third-pass"`` is the
         document's literal three passes of [1]-[2]).
     """
 
@@ -386,6 +401,10 @@ class MassLawGuidance:
         self.quadrature_points = int(quadrature_points)
         self.gravity_radius = gravity_radius
         self.burn_time = burn_time
+        #: How far a batched row's decoded time must fall behind its own clock to count as a
+        #: restart (see the class docstring): 1.5 intervals plus 6 sigma of the decoded time.
+        sigma_t = float(env.config.observation_noise) * self.codec.planned_burn_time_s
+        self.restart_margin_s = 1.5 * self.control_interval_s + RESTART_SIGMAS * sigma_t
         self._memory: _Memory | None = None
 
     def reset(self, seed: int | None = None) -> None:
@@ -396,7 +415,6 @@ class MassLawGuidance:
         return _Memory(
             calls=np.zeros(n, dtype=np.int64),
             next_update=np.zeros(n),
-            last_time=np.full(n, np.inf),
             thbar=np.zeros(n),
             theta0=np.zeros(n),
             theta1=np.zeros(n),
@@ -415,13 +433,15 @@ class MassLawGuidance:
         mem = self._memory
         if mem is None or mem.thbar.shape[0] != n:
             mem = self._memory = self._fresh(n)
-        # A row whose clock reads 0 again, or went back, has started a new episode (autoreset).
-        restarted = (mem.calls > 0) & ((t == 0.0) | (t < mem.last_time - 0.5 * dt))
-        if np.any(restarted):
-            fresh = self._fresh(n)
-            for f in _ROW_FIELDS:
-                getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
-        mem.last_time = t  # decode made a fresh array
+        if self.batched:
+            # A row whose decoded time reads 0 again, or lies far behind its own clock, has
+            # been autoreset by the vector env (the rule: see the class docstring).
+            behind = t < mem.calls * dt - self.restart_margin_s
+            restarted = (mem.calls > 0) & ((t == 0.0) | behind)
+            if np.any(restarted):
+                fresh = self._fresh(n)
+                for f in _ROW_FIELDS:
+                    getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
         owned = mem.calls * dt  # the row's time since its reset, counted by the policy
         due = ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
         if np.any(due):

@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import gymnasium as gym
+import numpy as np
 import pytest
 from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
 
@@ -265,3 +266,68 @@ def test_bad_options_are_refused_with_their_name(option, value):
     env = gym.make("AscentEnv-v0")
     with pytest.raises(ValueError, match=option):
         ml.MassLawGuidance(env.unwrapped, **{option: value})
+
+
+def test_noisy_single_env_counts_one_update_per_second_and_never_restarts():
+    """With observation noise a single env's inner loop runs on the policy's clock only.
+
+    The decoded time of a noisy observation has sigma = noise * planned burn (3.5 s at 0.01 on
+    falcon9-leo200, above the 1 s interval). Measured before the fix (restart on a decoded time
+    half an interval behind the previous one): the count restarted 104 times in this episode
+    and ended at 1; after it, 347 updates, the noise-free count.
+    """
+    counts = {}
+    for noise in (0.0, 0.01):
+        env = gym.make(
+            "AscentEnv-v0", scenario="falcon9-leo200", dispersions=False, observation_noise=noise
+        )
+        policy = ml.MassLawGuidance(env.unwrapped)
+        obs, _ = env.reset(seed=3)
+        policy.reset()
+        seen, switch, calls, done = [], None, 0, False
+        while not done:
+            action = policy(obs)
+            seen.append(int(policy.update_count[0]))
+            if switch is None and policy.time_to_go_s[0] < ml.TERMINAL_SWITCH_S:
+                switch = calls
+            calls += 1
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+        assert seen == sorted(seen)  # never restarted
+        assert switch is not None and seen[-1] == switch + 1  # every tick updated until then
+        counts[noise] = seen[-1]
+    assert counts[0.01] == counts[0.0] == 347
+
+
+def test_noisy_vector_autoreset_restarts_each_row_once_at_its_reset_observation():
+    """Batched, with noise: a row restarts at the observation after its episode ends, only there.
+
+    Dispersions make the two rows' burns end at different steps. The rule (decoded time more
+    than 1.5 intervals plus 6 sigma behind the row's own clock) must not fire on noise (sigma of
+    the decoded time 1.2 s on sivb-parking185 at 0.01) and must fire at each autoreset.
+    """
+    envs = gym.make_vec(
+        "AscentEnv-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        scenario="sivb-parking185",
+        observation_noise=0.01,
+    )
+    policy = ml.MassLawGuidance(envs, batched=True)
+    obs, _ = envs.reset(seed=[1, 2])
+    policy.reset()
+    # NEXT_STEP autoreset: the step after a row's final observation returns its reset one
+    ended = resetting = np.zeros(2, dtype=bool)
+    previous = np.zeros(2, dtype=np.int64)
+    restarts, expected = [], []
+    for step in range(300):
+        action = policy(obs)
+        count = policy.update_count
+        restarts += [(step, int(r)) for r in np.flatnonzero(count < previous)]
+        expected += [(step, int(r)) for r in np.flatnonzero(resetting)]
+        assert np.all(count[resetting] == 1)  # a fresh clock's first update
+        previous = count
+        obs, _, terminated, truncated, _ = envs.step(action)
+        resetting, ended = ended, terminated | truncated
+    assert len({row for _, row in expected}) == 2 and len(expected) >= 3
+    assert restarts == expected
