@@ -135,24 +135,39 @@ def test_document_law_misses_the_lofted_centaur_for_two_measured_reasons():
       interval moves it, and the current radius takes it to ~0.03 %;
     * the height errors are the 10 s terminal hold, open loop from a steep pitch and a
       descending v_r; 5 s of hold leave less than 0.1 km.
+
+    This test deliberately pins a known shortfall of the document's law, so its lower bounds
+    (height errors above 0.1 km, excess above 0.15 % with the document's settings and with the
+    knobs that do not address A1, the current radius's height error above 0.1 km) prove the
+    shortfall and its two causes exist: if one fails, our implementation no longer flies the
+    document's law as measured, which is a finding to explain, not a bound to relax. Its upper
+    bounds only cap how large the shortfall may grow. The two departures that remove a cause
+    are checked one-sided: better passes.
     """
     law = _fly("centaur-leo185")
+    # the shortfall (lower bounds, kept on purpose) and a cap on it
     assert 0.1 < abs(law["periapsis_error_m"]) / 1e3 < 0.4
     assert 0.1 < abs(law["apoapsis_error_m"]) / 1e3 < 0.4
     assert 0.0015 < _excess("centaur-leo185", law) < 0.004
+    # A1 is the excess: no switch time, quadrature or control interval removes it
     for knobs in ({"terminal_switch_s": 2.0}, {"quadrature_points": 8}):
         assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", **knobs)) < 0.004
     assert 0.0015 < _excess("centaur-leo185", _fly("centaur-leo185", 0.5)) < 0.004
     current = _fly("centaur-leo185", gravity_radius="current")
-    assert 0.0 < _excess("centaur-leo185", current) < 5e-4
-    assert abs(current["periapsis_error_m"]) > 100.0  # the hold's error is still there
+    assert _excess("centaur-leo185", current) < 5e-4  # the current radius removes it
+    # the hold is the height error: the current radius leaves it (shortfall, kept on purpose)
+    assert abs(current["periapsis_error_m"]) > 100.0
     short = _fly("centaur-leo185", terminal_switch_s=5.0)
     assert abs(short["periapsis_error_m"]) < 100.0 and abs(short["apoapsis_error_m"]) < 100.0
 
 
 @pytest.mark.parametrize("name", ASCENT)
 def test_tuned_law_meets_the_nominal_targets_on_every_ascent_preset(name):
-    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 31 m and +0.026 %."""
+    """``mass-law-tuned`` (current radius, 5 s switch): measured at most 31 m and +0.026 %.
+
+    Upper bounds, better passes; the -1e-5 floor is not a band on the law but a check on the
+    yardstick: no guidance may beat the optimal playback by more than its own accuracy.
+    """
     info = _fly(name, **ml.TUNED_SETTINGS)
     assert info["termination"] == "cutoff"
     assert abs(info["periapsis_error_m"]) < 100.0 and abs(info["apoapsis_error_m"]) < 100.0
@@ -173,11 +188,11 @@ def test_dispersed_95th_percentile_of_each_height_error_under_0_5_km(name):
 
     Measured p95 of the larger height error (document's law / tuned): falcon9-leo200 0.37 /
     0.18 km, falcon9-200x400 0.03 / 0.005 km, centaur-leo185 0.41 / 0.09 km (0.69 km with the
-    "third-pass" burn time), sivb-parking185 0.07 / 0.03 km. One-sided: better passes.
+    "third-pass" burn time), sivb-parking185 0.07 / 0.03 km. One-sided for each law: better
+    passes (the tuned law need not stay behind or ahead of the document's).
     """
-    tuned = _p95("mass-law-tuned", name)
-    law = _p95("mass-law", name)
-    assert tuned <= law < 0.5
+    assert _p95("mass-law", name) < 0.5
+    assert _p95("mass-law-tuned", name) < 0.5
 
 
 @pytest.mark.parametrize("gravity_radius", ml.GRAVITY_RADII)
