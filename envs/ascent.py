@@ -286,6 +286,14 @@ def _enclosing_step_limit(env: AscentEnv) -> int | None:
     limit in a ``TimeLimit`` wrapper outside it, which the env cannot reach. The first
     ``reset`` is called through that wrapper, so the wrapper is found among the calling frames
     (at most 16 up); failing that, the env's own spec is read (an env built with a spec).
+
+    Why not a registered wrapper: ``gym.make`` applies a registration's ``additional_wrappers``
+    outside its ``TimeLimit``, where ``env.spec.max_episode_steps`` is the effective limit
+    (1500, the caller's ``max_episode_steps``, or None for -1), which would let a wrapper warn
+    at construction. But gymnasium 1.x's ``make_vec(..., vectorization_mode=
+    "vector_entry_point")`` refuses any id whose spec has ``additional_wrappers`` (checked in
+    ``tests/envs/test_single_env_step_limit.py``), so registering one would lose the native
+    vector env; it would also miss a ``TimeLimit`` wrapped by hand.
     """
     frame = sys._getframe(1)
     for _ in range(16):

@@ -44,3 +44,39 @@ def test_a_time_limit_wrapped_by_hand_is_seen_too():
     env = TimeLimit(AscentEnv(**KW), max_episode_steps=1000)
     with pytest.warns(UserWarning, match="max_episode_steps >= 1858"):
         env.reset(seed=1)
+
+
+class _Probe(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """A registered additional wrapper, the cleaner way to see the step limit (not usable)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        self.limit = env.spec.max_episode_steps
+
+
+def test_why_the_env_finds_its_time_limit_by_itself():
+    """A registered wrapper sees the limit, but the native vector env refuses such an id.
+
+    ``AscentEnv`` looks for its ``TimeLimit`` among the calling frames because gymnasium's
+    ``make_vec(..., "vector_entry_point")`` raises for a spec with ``additional_wrappers``. If
+    this test fails, gymnasium lifted that restriction and the wrapper can replace the walk.
+    """
+    from gymnasium.envs.registration import WrapperSpec
+
+    probe = "AscentProbeStepLimit-v0"
+    gym.register(
+        id=probe,
+        entry_point="ascent_gym.envs.ascent:AscentEnv",
+        vector_entry_point="ascent_gym.envs.ascent_vector:AscentVectorEnv",
+        max_episode_steps=1500,
+        additional_wrappers=(WrapperSpec("Probe", f"{__name__}:_Probe", {}),),
+    )
+    try:
+        assert gym.make(probe).limit == 1500
+        assert gym.make(probe, max_episode_steps=77).limit == 77
+        assert gym.make(probe, max_episode_steps=-1).limit is None
+        with pytest.raises(gym.error.Error, match="additional_wrappers"):
+            gym.make_vec(probe, num_envs=2, vectorization_mode="vector_entry_point")
+    finally:
+        del gym.registry[probe]
