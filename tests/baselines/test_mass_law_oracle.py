@@ -20,6 +20,7 @@ from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.bodies import EARTH
 from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
 from ascent_gym.envs.vehicles import Engine, Vehicle
+from ascent_gym.experiments.benchmarks.user_scenarios import user_scenarios
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
 G0 = 9.80665
@@ -51,8 +52,8 @@ def _vehicle_scenario(
 #: Our own vehicles, strongly different (nominal burns): kick stages of T/W 0.10 and 0.12 (720
 #: to 870 s, high staging, circular and elliptic targets), a lofted T/W 0.12 kick stage, a T/W
 #: 0.12 cryogenic kick stage (864 s), a T/W 1.5 stage (138 s, 200 km and 200 x 400 km), a T/W
-#: 0.8 stage from low staging (328 s, 70 km, 3 km/s) and a cryogenic T/W 0.3 stage to 250 x
-#: 1000 km (714 s).
+#: 0.8 stage from low staging (328 s, 70 km, 3 km/s), a cryogenic T/W 0.3 stage to 250 x
+#: 1000 km (714 s) and a T/W 0.32 one flying 920 s from its staging state (no open-loop plan).
 VEHICLES = {
     "kick-tw0.12-250": _vehicle_scenario(
         "kick-tw0.12-250", 0.12, 10e3, 6e3, 320.0, (150e3, 7000.0, 3.0), (250, 250)
@@ -81,6 +82,9 @@ VEHICLES = {
     "cryo-tw0.3-250x1000": _vehicle_scenario(
         "cryo-tw0.3-250x1000", 0.3, 30e3, 24e3, 450.0, (150e3, 5500.0, 8.0), (250, 1000)
     ),
+    # the longest: T/W 0.32, a 920 s burn to 250 x 1000 km from a staging state that has no
+    # open-loop plan (it ignites at staging, the fallback): the closed-loop law is not blocked
+    "cryo-250x1000": next(s for s in user_scenarios() if s.name == "cryo-250x1000"),
 }
 #: The low-T/W ones, which must also meet 0.1 km nominal.
 LOW_TW = (

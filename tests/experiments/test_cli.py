@@ -71,6 +71,7 @@ def test_console_script_installed():
     assert "loi-tmx66180" in res.stdout
 
 
+@pytest.mark.slow  # the whole Table I, 900 s row included (~15 s)
 def test_target_loi_json_rows(tmp_path, capsys):
     import json
 
