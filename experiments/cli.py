@@ -278,6 +278,34 @@ def _executor_options(args: argparse.Namespace) -> dict[str, object]:
     return {"executor": args.executor, "address": args.address, "workers": args.workers}
 
 
+def _add_training_arguments(p: argparse.ArgumentParser, each: str) -> None:
+    """The options ``train`` and ``sweep`` share (``each``: " per trial" for the sweep)."""
+    p.add_argument(
+        "--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file to train on"
+    )
+    p.add_argument(
+        "--timesteps",
+        type=int,
+        default=100_000,
+        help=f"environment steps{each or ' to train'}",
+    )
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        default=None,
+        help=f"parallel environments{each} (default: the hyperparameter file's)",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=50_000,
+        help="steps between evaluations on the selection suite",
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=50, help="episodes of each selection evaluation"
+    )
+
+
 def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--executor",
@@ -626,26 +654,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("ppo", "ppo-residual"),
         help="plain PPO, or PPO acting as a residual on the mass-law guidance",
     )
-    p.add_argument(
-        "--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file to train on"
-    )
-    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps to train")
+    _add_training_arguments(p, "")
     p.add_argument("--seed", type=int, default=0, help="training seed")
-    p.add_argument(
-        "--n-envs",
-        type=int,
-        default=None,
-        help="parallel environments (default: the hyperparameter file's)",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=int,
-        default=50_000,
-        help="steps between evaluations on the selection suite",
-    )
-    p.add_argument(
-        "--eval-episodes", type=int, default=50, help="episodes of each selection evaluation"
-    )
     p.add_argument("--out", help="run directory (default: runs/AGENT)")
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
@@ -672,25 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--space", metavar="FILE", help="search space (YAML; see experiments.sweep)")
     p.add_argument("--storage", default="runs/sweeps", help="where results and checkpoints go")
     p.add_argument("--name", help="experiment name (default: AGENT-sweep)")
-    p.add_argument(
-        "--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file to train on"
-    )
-    p.add_argument("--timesteps", type=int, default=100_000, help="environment steps per trial")
-    p.add_argument(
-        "--n-envs",
-        type=int,
-        default=None,
-        help="parallel environments per trial (default: the hyperparameter file's)",
-    )
-    p.add_argument(
-        "--eval-every",
-        type=int,
-        default=50_000,
-        help="steps between evaluations on the selection suite",
-    )
-    p.add_argument(
-        "--eval-episodes", type=int, default=50, help="episodes of each selection evaluation"
-    )
+    _add_training_arguments(p, " per trial")
     p.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs Ray reserves per trial")
     p.add_argument(
         "--address",

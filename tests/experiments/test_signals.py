@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import children  # tests/experiments, on sys.path
 
 from ascent_gym.experiments import cli
 from ascent_gym.experiments.atomic import (
@@ -23,20 +24,6 @@ from ascent_gym.experiments.atomic import (
 )
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
-
-
-def _children(pid):
-    """Pids whose parent is ``pid`` (from /proc)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                found.append(int(entry.name))
-    return found
 
 
 def _alive(pid):
@@ -75,8 +62,8 @@ def test_local_workers_die_with_the_evaluate_command(tmp_path, signum, code, lin
     )
     workers = []
     try:
-        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60), "no workers started"
-        workers = _children(proc.pid)
+        assert _wait_for(lambda: len(children(proc.pid)) >= 2, 60), "no workers started"
+        workers = children(proc.pid)
         time.sleep(0.5)  # let them fly
         if signum == signal.SIGINT:  # as Ctrl-C does: to the whole process group
             os.killpg(proc.pid, signum)

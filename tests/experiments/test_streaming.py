@@ -5,6 +5,7 @@ import time
 import tracemalloc
 
 import pytest
+from processes import children  # tests/experiments, on sys.path
 
 from ascent_gym.experiments.executors import Chunks, chunked, map_chunks
 from ascent_gym.experiments.protocol import BYTES_PER_EPISODE, Suite, check_episode_memory
@@ -55,7 +56,7 @@ def test_a_billion_items_start_at_once_with_flat_memory(executor):
 
 
 def test_an_interrupted_local_map_leaves_no_worker(tmp_path):
-    before = set(_children(os.getpid()))
+    before = set(children(os.getpid()))
     calls = []
 
     def progress(outcome):
@@ -65,24 +66,9 @@ def test_an_interrupted_local_map_leaves_no_worker(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         map_chunks(_count, (), Chunks(10**6, 10), executor="local", workers=2, progress=progress)
     end = time.monotonic() + 5
-    while set(_children(os.getpid())) - before and time.monotonic() < end:
+    while set(children(os.getpid())) - before and time.monotonic() < end:
         time.sleep(0.05)
-    assert not set(_children(os.getpid())) - before and len(calls) == 1
-
-
-def _children(pid):
-    from pathlib import Path
-
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                found.append(int(entry.name))
-    return found
+    assert not set(children(os.getpid())) - before and len(calls) == 1
 
 
 def test_a_suite_too_large_for_memory_is_refused_before_anything_is_built():
