@@ -6,6 +6,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
@@ -74,6 +76,7 @@ def test_physics_modules_do_not_import_gymnasium():
         assert "gymnasium" not in imported, name
 
 
+@pytest.mark.slow
 def test_registration_in_a_fresh_interpreter():
     code = (
         "import gymnasium as gym; import ascent_gym.envs; "

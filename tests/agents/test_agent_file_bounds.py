@@ -47,6 +47,7 @@ def test_the_shipped_agent_is_inside_every_bound(agent, env):
     assert len(read_agent_files(agent)[1]) < MAX_WEIGHTS_BYTES // 100
 
 
+@pytest.mark.slow
 def test_a_policy_linked_to_dev_zero_is_refused_without_reading_it(agent):
     (agent / "policy.pt").unlink()
     os.symlink("/dev/zero", agent / "policy.pt")

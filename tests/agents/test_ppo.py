@@ -208,6 +208,7 @@ def test_agent_bytes_load_in_memory_as_in_a_worker(trained, tmp_path, monkeypatc
         materialize(type(files)(files.label, "{not json", files.weights))(env, batched=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ppo", "ppo-residual"])
 def test_shipped_agents_give_the_same_records_in_any_chunking(name):
     """A matrix product's rounding depends on its shape; the agent's fixed network blocks make

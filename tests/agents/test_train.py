@@ -31,6 +31,7 @@ def _run(tmp_path, name, agent="ppo", **kwargs):
     return train(config)
 
 
+@pytest.mark.slow
 def test_same_seed_same_training_curve(tmp_path):
     a = _run(tmp_path, "a")
     b = _run(tmp_path, "b")
@@ -143,6 +144,7 @@ def test_env_wrapper_entries_name_only_the_decision_hold():
             hold_schedule(bad)
 
 
+@pytest.mark.slow
 def test_seeds_train_in_parallel_and_the_best_is_shipped(tmp_path):
     config = TrainConfig(
         agent="ppo",

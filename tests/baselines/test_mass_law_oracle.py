@@ -144,6 +144,7 @@ def test_env_flight_agrees_with_the_oracle_within_1_m_on_every_preset(name):
     _check_agreement(name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(VEHICLES))
 def test_env_flight_agrees_with_the_oracle_within_1_m_on_our_vehicles(name):
     _check_agreement(name)

@@ -76,6 +76,7 @@ def test_batched_open_loop_and_optimal_policies_match_single():
             obs, *_ = env.step(a)
 
 
+@pytest.mark.slow
 def test_direct_method_agrees_with_the_indirect_to_1e_3_s():
     from ascent_gym.baselines.optimal import solve_direct
 

@@ -51,6 +51,7 @@ def test_the_judge_counts_only_clear_errors_and_documented_behaviour(
     assert bi.judge(bi.Case("x", "y", run, accept), tmp_path).handled is handled
 
 
+@pytest.mark.slow
 def test_the_judge_calls_a_hang_unhandled(tmp_path, monkeypatch):
     monkeypatch.setattr(bi, "CASE_TIMEOUT_S", 1)
     started = time.perf_counter()
@@ -80,6 +81,7 @@ def _catalogue_is_handled(classes):
     return counts["all"][0]
 
 
+@pytest.mark.slow
 def test_every_case_of_the_fast_classes_is_handled():
     _catalogue_is_handled(["scenario-file", "vector-env", "scenario"])
 

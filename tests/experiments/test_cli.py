@@ -22,6 +22,7 @@ def test_export_round_trips(capsys, fmt):
     assert loads_scenario(capsys.readouterr().out, fmt) == SCENARIOS["centaur-leo185"]
 
 
+@pytest.mark.slow
 def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path):
     assert main(["demo", "--episodes", "10", "--results", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -34,6 +35,7 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
     assert "Training budget: `ppo`" in out
 
 
+@pytest.mark.slow
 def test_demo_from_an_exported_file(tmp_path, capsys):
     path = tmp_path / "mine.json"
     main(["scenarios", "--export", "sivb-parking185", "--format", "json"])
@@ -138,6 +140,7 @@ def test_target_rejects_bad_input(capsys):
     assert main(["target", "nope"]) == 1
 
 
+@pytest.mark.slow
 def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
     args = ["leaderboard", "--run", "--episodes", "4", "--results", str(tmp_path)]
     assert main([*args, "--executor", "serial"]) == 0

@@ -27,6 +27,7 @@ def serial():
     return evaluate("mass-law", SUITE, executor="serial", chunk_size=8)
 
 
+@pytest.mark.slow
 def test_local_processes_give_the_serial_results_bit_for_bit(serial):
     local = evaluate("mass-law", SUITE, executor="local", workers=2, chunk_size=8)
     assert local.timing["chunks"] == 4 and local.timing["executor"] == "local"
@@ -43,6 +44,7 @@ def test_a_grown_campaign_keeps_its_old_episodes(serial):
     assert grown.episodes[:32] == serial.episodes
 
 
+@pytest.mark.slow
 def test_a_failing_episode_is_reported_by_index_and_the_others_are_kept(tmp_path):
     import faulty_policy as fp
 

@@ -304,6 +304,7 @@ def test_minimum_eccentricity_of_the_60s_row_against_slsqp():
     assert minmax == pytest.approx(true_min, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_minimum_eccentricity_of_a_long_burn_is_the_minimum():
     minmax, true_min = _true_minimum_eccentricity(900.0)
     assert minmax == pytest.approx(true_min, rel=0.01)

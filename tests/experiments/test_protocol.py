@@ -143,6 +143,7 @@ def test_cli_evaluate_and_leaderboard(tmp_path, capsys):
     assert main(["leaderboard", "--results", str(tmp_path / "empty")]) == 1
 
 
+@pytest.mark.slow
 def test_progress_and_plots(tmp_path):
     from ascent_gym.experiments.plot_results import median_index, write_plots
 
@@ -162,6 +163,7 @@ def test_progress_and_plots(tmp_path):
     assert [p.read_bytes()[:4] for p in paths] == [b"\x89PNG"] * 3
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_same_records():
     suite = Suite(episodes=6, seed=2)
     spec = "python:ascent_gym.baselines.mass_law:MassLawGuidance"

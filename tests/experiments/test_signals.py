@@ -53,6 +53,7 @@ def _wait_for(condition, timeout_s):
     ],
     ids=["SIGKILL", "SIGTERM", "SIGINT"],
 )
+@pytest.mark.slow
 def test_local_workers_die_with_the_evaluate_command(tmp_path, signum, code, line):
     out = tmp_path / "out" / "x.json"
     command = [sys.executable, "-m", "ascent_gym.experiments.cli", "evaluate", "mass-law"]

@@ -31,6 +31,7 @@ def test_chunks_are_the_list_of_lists_they_stand_for():
             Chunks(*bad)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", ["serial", "local"])
 def test_a_billion_items_start_at_once_with_flat_memory(executor):
     import torch  # noqa: F401  (imported by every chunk; not part of what is measured)
@@ -55,6 +56,7 @@ def test_a_billion_items_start_at_once_with_flat_memory(executor):
     assert peak < 8 * len(chunks) + 20e6
 
 
+@pytest.mark.slow
 def test_an_interrupted_local_map_leaves_no_worker(tmp_path):
     before = set(children(os.getpid()))
     calls = []
