@@ -27,7 +27,7 @@ from ascent_gym.envs.episode import (
 )
 from ascent_gym.envs.ignition import EpisodeStart, plan_ignition
 from ascent_gym.envs.render import FrameRenderer, speed
-from ascent_gym.envs.validation import require_actions, require_seed
+from ascent_gym.envs.validation import require_action_value, require_seed
 
 
 class AscentEnv(gym.Env):
@@ -216,7 +216,7 @@ class AscentEnv(gym.Env):
         """Hold the commanded pitch for one control interval (see the class docstring)."""
         if self._done or self._start is None:
             raise RuntimeError("the episode has ended (or never started): call reset()")
-        value = float(require_actions(action, (1,))[0])
+        value = require_action_value(action)
         self._command = pitch_command(value, self.config.pitch_limit_rad)
         pitch = self._command + self._start.pointing_error_rad
         c, s = cos_sin(pitch)

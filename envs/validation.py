@@ -157,6 +157,19 @@ def require_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     return array
 
 
+def require_action_value(action: Any) -> float:
+    """The one real, finite component of a single env's action, as a float.
+
+    The same checks as :func:`require_actions` with shape ``(1,)``, with a fast path for the
+    ordinary case (a real array of one finite element) because it runs on every ``env.step``.
+    """
+    if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fi":
+        value = float(action[0])
+        if math.isfinite(value):
+            return value
+    return float(require_actions(action, (1,))[0])
+
+
 def _brief(value: Any, limit: int = 80) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters (messages stay one line)."""
     text = " ".join(repr(value).split())

@@ -855,3 +855,26 @@ def test_decode_recovers_the_physical_state_to_float32_precision():
     assert worst[1] < 1e-3 and worst[2] < 1e-3  # speeds: below 1 mm/s
     assert worst[3] < 0.05  # mass: tens of grams of 123 t
     assert worst[7] < 1e-4  # time
+
+
+def test_the_fast_action_path_accepts_exactly_what_the_full_check_accepts():
+    import numpy as np
+
+    from ascent_gym.envs.validation import require_action_value, require_actions
+
+    for good in (np.array([0.3], np.float32), np.array([-1.0]), np.array([1]), [0.5], (0.25,)):
+        assert require_action_value(good) == float(require_actions(good, (1,))[0])
+    for bad in (
+        np.array([np.nan]),
+        np.array([np.inf], np.float32),
+        np.array([1 + 0j]),
+        np.array([True]),
+        np.array(["0.5"]),
+        np.array([0.1, 0.2]),
+        np.array(0.3),
+        "0.5",
+    ):
+        with pytest.raises((TypeError, ValueError)):
+            require_actions(bad, (1,))
+        with pytest.raises((TypeError, ValueError)):
+            require_action_value(bad)
