@@ -31,6 +31,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.residual import residual_action
+from ascent_gym.envs.validation import read_bounded
 from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
 
 FORMAT = "ascent-gym-ppo-1"
@@ -48,22 +49,11 @@ MAX_PARAMETERS = 16_000_000
 
 
 def _read_bounded(path: Path, limit: int) -> bytes:
-    """The bytes of ``path``, refused (``ValueError``) unless a regular file of <= ``limit``."""
-    import stat
-
+    """:func:`~ascent_gym.envs.validation.read_bounded`, the error naming ``path``."""
     try:
-        info = path.stat()  # follows links: a link to a regular file is fine
-        if not stat.S_ISREG(info.st_mode):
-            raise ValueError(f"{path}: not a regular file")
-        if info.st_size > limit:
-            raise ValueError(f"{path}: {info.st_size} bytes, more than the {limit} allowed")
-        with path.open("rb") as handle:
-            data = handle.read(limit + 1)  # never more, whatever the file became since
-    except OSError as err:
-        raise ValueError(f"{path}: cannot read it ({err.strerror or err})") from None
-    if len(data) > limit:
-        raise ValueError(f"{path}: grew past the {limit} bytes allowed while being read")
-    return data
+        return read_bounded(path, limit)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
 
 
 def read_agent_files(folder: str | Path) -> tuple[str, bytes]:

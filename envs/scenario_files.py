@@ -25,7 +25,6 @@ import dataclasses
 import json
 import math
 import re
-import stat
 import sys
 import tomllib
 import typing
@@ -33,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.envs.scenarios import Scenario
+from ascent_gym.envs.validation import read_bounded
 
 FORMATS = ("toml", "json")
 #: Largest scenario file read, bytes (a preset exports to about 2 kB; a fully correlated
@@ -287,20 +287,9 @@ def load_scenario(path: str | Path) -> Scenario:
     if fmt not in FORMATS:
         raise ValueError(f"scenario file {str(path)!r} must end in .toml or .json")
     try:
-        info = path.stat()
-        if not stat.S_ISREG(info.st_mode):
-            raise ValueError(f"scenario file {str(path)!r} is not a regular file")
-        if info.st_size > MAX_SCENARIO_FILE_BYTES:
-            raise ValueError(
-                f"scenario file {str(path)!r} is {info.st_size} bytes, more than the "
-                f"{MAX_SCENARIO_FILE_BYTES} a scenario file may have"
-            )
-        with path.open("rb") as handle:  # read at most the limit, whatever the file became
-            raw = handle.read(MAX_SCENARIO_FILE_BYTES + 1)
-    except OSError as err:
-        raise ValueError(f"cannot read scenario file {str(path)!r}: {err.strerror}") from None
-    if len(raw) > MAX_SCENARIO_FILE_BYTES:
-        raise ValueError(f"scenario file {str(path)!r} grew past {MAX_SCENARIO_FILE_BYTES} bytes")
+        raw = read_bounded(path, MAX_SCENARIO_FILE_BYTES)
+    except ValueError as err:
+        raise ValueError(f"scenario file {str(path)!r}: {err}") from None
     text = _decode(raw, path)
     try:
         return loads_scenario(text, fmt)

@@ -170,6 +170,38 @@ def require_action_value(action: Any) -> float:
     return float(require_actions(action, (1,))[0])
 
 
+def read_bounded(path: Any, limit: int) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes.
+
+    The one reader of every file a user hands us (scenario, agent, results files): the size is
+    checked before reading and the read stops at ``limit + 1`` bytes whatever the file became
+    meanwhile, so a link to ``/dev/zero`` or a growing file never fills memory.
+
+    Raises
+    ------
+    ValueError
+        One line without the path (the caller names the file): not a regular file, too large,
+        unreadable, or grown past the limit while being read.
+    """
+    import stat
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        info = path.stat()  # follows links: a link to a regular file is fine
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError("not a regular file")
+        if info.st_size > limit:
+            raise ValueError(f"{info.st_size} bytes, more than the {limit} allowed")
+        with path.open("rb") as handle:
+            data = handle.read(limit + 1)
+    except OSError as err:
+        raise ValueError(f"cannot read it ({err.strerror or err})") from None
+    if len(data) > limit:
+        raise ValueError(f"grew past the {limit} bytes allowed while being read")
+    return data
+
+
 def _brief(value: Any, limit: int = 80) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters (messages stay one line)."""
     text = " ".join(repr(value).split())

@@ -37,6 +37,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
+from ascent_gym.envs.validation import read_bounded
 from ascent_gym.experiments.atomic import write_json_atomic
 from ascent_gym.experiments.identity import fingerprint, short
 from ascent_gym.experiments.metrics import success
@@ -220,14 +221,9 @@ def parse(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        if not path.is_file():
-            raise ResultsFileError(path, "not a regular file")
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ResultsFileError(path, f"{size} bytes, more than the {MAX_FILE_BYTES} allowed")
-        data = path.read_bytes()
-    except OSError as err:
-        raise ResultsFileError(path, f"cannot read it ({err.strerror or err})") from None
+        data = read_bounded(path, MAX_FILE_BYTES)
+    except ValueError as err:
+        raise ResultsFileError(path, str(err)) from None
     if data.startswith(b"\xef\xbb\xbf"):
         raise ResultsFileError(path, "starts with a byte-order mark; write plain UTF-8")
     try:
