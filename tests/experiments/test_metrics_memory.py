@@ -101,4 +101,5 @@ def test_an_episode_costs_at_most_bytes_per_episode_through_evaluate_write_and_r
     _peak_bytes(10, tmp_path)  # warm-up: imports and caches are not the episodes' memory
     small, large = _peak_bytes(200, tmp_path), _peak_bytes(1000, tmp_path)
     per_episode = (large - small) / 800
-    assert 1000 < per_episode <= BYTES_PER_EPISODE, per_episode
+    # one-sided: less memory must pass; the floor only proves the measurement saw the records
+    assert 100 < per_episode <= BYTES_PER_EPISODE, per_episode
