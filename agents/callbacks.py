@@ -1,7 +1,7 @@
 """Training callbacks named in ``agents/hyperparams/ppo.yml`` (RL Zoo ``callback:`` format).
 
 RL Zoo instantiates ``callback: [{ascent_gym.agents.callbacks.ExplorationSchedule: {...}}]``
-itself; ``experiments/train.py`` does the same, but only for classes of this module.
+itself; ``experiments/training/train.py`` does the same, but only for classes of this module.
 """
 
 from __future__ import annotations

@@ -31,8 +31,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.residual import residual_action
-from ascent_gym.envs.validation import read_bounded
-from ascent_gym.experiments.atomic import write_bytes_atomic, write_json_atomic
+from ascent_gym.envs.task.files import read_bounded, write_bytes_atomic, write_json_atomic
 
 FORMAT = "ascent-gym-ppo-1"
 #: Rows per network call when acting (see :meth:`PPOAgent._network`).
@@ -49,7 +48,7 @@ MAX_PARAMETERS = 16_000_000
 
 
 def _read_bounded(path: Path, limit: int) -> bytes:
-    """:func:`~ascent_gym.envs.validation.read_bounded`, the error naming ``path``."""
+    """:func:`~ascent_gym.envs.physics.validation.read_bounded`, the error naming ``path``."""
     try:
         return read_bounded(path, limit)
     except ValueError as err:

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from ascent_gym.baselines.mass_law import MassLawGuidance
-from ascent_gym.envs.validation import require_actions
+from ascent_gym.envs.task.inputs import require_actions
 
 #: Default window: the mass-law document's 10 s hold and 10 s of closed-loop flight before it.
 DEFAULT_WINDOW_S = 20.0
@@ -72,7 +72,8 @@ class ResidualWindowEnv(gym.Wrapper):
         """Step with the guidance's action plus the scaled residual.
 
         The residual is checked as the environment checks its actions
-        (:func:`~ascent_gym.envs.validation.require_actions`): a complex one would otherwise lose
+        (:func:`~ascent_gym.envs.physics.validation.require_actions`): a complex one would
+        otherwise lose
         its imaginary part in the float32 cast and fly.
 
         Raises

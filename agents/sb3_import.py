@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.scenarios import DEFAULT_SCENARIO
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO
 
 #: Algorithms whose policy is an ``ActorCriticPolicy`` the agent format can hold.
 ALGORITHMS = ("ppo", "a2c")
@@ -196,8 +196,8 @@ def import_sb3(
 
     import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
     from ascent_gym.agents.ppo import PPOAgent, export_agent
-    from ascent_gym.envs.codec import OBSERVATION_BOUND
-    from ascent_gym.envs.reward import REWARD_REVISION
+    from ascent_gym.envs.task.codec import OBSERVATION_BOUND
+    from ascent_gym.envs.task.reward import REWARD_REVISION
 
     if algorithm not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algorithm!r}; algorithms: {list(ALGORITHMS)}")

@@ -16,14 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import fsolve
 
-from ascent_gym.envs.dynamics import (
+from ascent_gym.envs.physics.dynamics import (
     DEFAULT_SUBSTEPS,
     EVENT_NAMES,
     EVENT_NONE,
     PlanarState,
     propagate_planar,
 )
-from ascent_gym.envs.scenarios import Scenario
+from ascent_gym.envs.task.scenarios import Scenario
 
 _MAX_FLIGHT_S = 20_000.0
 

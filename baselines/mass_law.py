@@ -114,7 +114,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.codec import ObservationCodec
+from ascent_gym.envs.task.codec import ObservationCodec
 
 #: The document's inner-loop rate and terminal switch.
 UPDATE_INTERVAL_S = 1.0

@@ -1,6 +1,7 @@
 """The open-loop targeted burn: the finite-burn targeter's plan played back as steering.
 
-The plan (:func:`ascent_gym.envs.ignition.plan_ignition`) holds the thrust vector at an attitude
+The plan (:func:`ascent_gym.envs.task.ignition.plan_ignition`) holds the thrust vector at an
+attitude
 that turns at a constant rate in inertial space (NASA TM-X-66180's options (iii)/(iv)), chosen
 once from the nominal state. Played back, it ignores everything the vehicle senses except where
 it is: measured from the local horizontal, the planned inertial direction gains the downrange
@@ -8,7 +9,7 @@ angle travelled. Under dispersions it shows what closed-loop guidance buys. The 
 steering law in physical units (:class:`OpenLoopBurn`) and the policy on the environment's
 observations (:class:`OpenLoopPolicy`). A scenario without a plan (the targeter fell back to
 igniting at the staging state) has nothing to play back: both refuse it with
-:class:`~ascent_gym.envs.ignition.NoIgnitionPlanError`, one line naming the scenario.
+:class:`~ascent_gym.envs.task.ignition.NoIgnitionPlanError`, one line naming the scenario.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.ignition import IgnitionPlan, require_ignition_plan
-from ascent_gym.envs.scenarios import Scenario
+from ascent_gym.envs.task.ignition import IgnitionPlan, require_ignition_plan
+from ascent_gym.envs.task.scenarios import Scenario
 
 
 class OpenLoopBurn:

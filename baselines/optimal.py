@@ -3,7 +3,7 @@
 For constant thrust the least propellant is the least burn time. From an initial state
 ``(r, v_r, v_h, m)`` the problem is: reach ``r = r_p``, ``v_r = 0``, ``v_h = v_p`` (insertion at
 the target's periapsis, downrange free) in minimum time, steering the pitch ``theta`` of
-constant thrust ``F`` in the exact planar equations of :mod:`ascent_gym.envs.dynamics`.
+constant thrust ``F`` in the exact planar equations of :mod:`ascent_gym.envs.physics.dynamics`.
 
 Indirect method (Pontryagin). With ``H = lambda_r v_r + lambda_vr (a sin theta + v_h^2/r -
 mu/r^2) + lambda_vh (a cos theta - v_r v_h / r)`` and ``a = F / (m0 - mdot t)``, the costates
@@ -34,9 +34,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, least_squares, minimize
 
-from ascent_gym.envs.dynamics import PlanarState, propagate_planar
-from ascent_gym.envs.ignition import plan_ignition, require_ignition_plan
-from ascent_gym.envs.scenarios import Scenario
+from ascent_gym.envs.physics.dynamics import PlanarState, propagate_planar
+from ascent_gym.envs.task.ignition import plan_ignition, require_ignition_plan
+from ascent_gym.envs.task.scenarios import Scenario
 
 
 @dataclass(frozen=True)
@@ -239,7 +239,7 @@ class OptimalPlayback:
 
     The shooting starts from the ignition plan, so a scenario without one (the targeter fell
     back to igniting at staging) is refused with
-    :class:`~ascent_gym.envs.ignition.NoIgnitionPlanError`, one line naming the scenario.
+    :class:`~ascent_gym.envs.task.ignition.NoIgnitionPlanError`, one line naming the scenario.
     """
 
     def __init__(self, env: Any, *, batched: bool = False) -> None:

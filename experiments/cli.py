@@ -17,23 +17,25 @@ Sub-commands (more arrive with later work):
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
 * ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
   [--out DIR] [--resume] [--tensorboard DIR]``: PPO training
-  (see :mod:`ascent_gym.experiments.train`).
+  (see :mod:`ascent_gym.experiments.training.train`).
 * ``ascent sweep ppo|ppo-residual --seeds 0-7 [--space FILE] [--storage DIR] [--address A]``:
-  a Ray Tune sweep (:mod:`ascent_gym.experiments.sweep`; the ``ray`` extra).
+  a Ray Tune sweep (:mod:`ascent_gym.experiments.training.sweep`; the ``ray`` extra).
 * ``ascent import-sb3 MODEL.zip OUT_DIR [--scenario S] [--vecnormalize FILE|auto|none]
   [--algo ppo|a2c]``: bring a stable-baselines3 / RL Zoo model in as a ``ppo:OUT_DIR`` agent
   (:mod:`ascent_gym.agents.sb3_import`; it unpickles the zip: trusted files only).
 * ``evaluate``, ``leaderboard --run`` and ``target --monte-carlo`` take ``--executor
-  serial|local|ray [--address A] [--workers N]`` (:mod:`ascent_gym.experiments.executors`);
+  serial|local|ray [--address A] [--workers N]``
+  (:mod:`ascent_gym.experiments.evaluation.executors`);
   the default, ``local``, runs a job of one chunk in this process (reported as serial).
 * ``evaluate``, ``demo``, ``leaderboard``, ``train`` and ``sweep`` take ``--torch-threads N``
-  (default 1, :mod:`ascent_gym.experiments.threads`).
+  (default 1, :mod:`ascent_gym.experiments.training.threads`).
 
 Every option has a help text (``ascent COMMAND --help``; a test walks the parsers).
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback), 130 interrupted
 by SIGINT (Ctrl-C) and 143 by SIGTERM (one line each; local worker processes are stopped with
-the command, see :mod:`ascent_gym.experiments.executors`). Output paths (``--json``, ``--plot``,
+the command, see :mod:`ascent_gym.experiments.evaluation.executors`). Output paths (``--json``,
+``--plot``,
 ``--out``, ``--update-readme``, the results folder) are checked for writing before a run starts.
 """
 
@@ -48,12 +50,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ascent_gym.envs.orbits import planar_orbit
-from ascent_gym.envs.scenario_files import FORMATS, dumps_scenario, resolve_scenario
-from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
-from ascent_gym.experiments.atomic import check_writable
-from ascent_gym.experiments.executors import Terminated, raise_terminated
-from ascent_gym.experiments.tables import format_table
+from ascent_gym.envs.physics.orbits import planar_orbit
+from ascent_gym.envs.task.files import check_writable
+from ascent_gym.envs.task.scenario_files import FORMATS, dumps_scenario, resolve_scenario
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.experiments.evaluation.executors import Terminated, raise_terminated
+from ascent_gym.experiments.reports.tables import format_table
 
 M_PER_KM = 1000.0
 
@@ -69,7 +71,7 @@ def scenarios_table() -> str:
     the lunar orbit insertion of NASA TM-X-66180, which only the targeter uses) are listed
     apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
     """
-    from ascent_gym.envs.ignition import is_ascent
+    from ascent_gym.envs.task.ignition import is_ascent
 
     flown = {n: sc for n, sc in SCENARIOS.items() if is_ascent(sc)}
     targeting = {n: sc for n, sc in SCENARIOS.items() if not is_ascent(sc)}
@@ -199,13 +201,13 @@ def _summary_text(results: Any) -> str:
 
 
 def _results_path(folder: str, spec: str, suite: Any) -> str:
-    from ascent_gym.experiments.results_files import results_path
+    from ascent_gym.experiments.evaluation.results_files import results_path
 
     return str(results_path(folder, spec, suite))
 
 
 def _partial_path(path: str) -> str:
-    from ascent_gym.experiments.results_files import partial_path
+    from ascent_gym.experiments.evaluation.results_files import partial_path
 
     return str(partial_path(path))
 
@@ -216,7 +218,7 @@ def _results_in(folder: str) -> list[Any]:
     ``leaderboard`` and ``plot`` both read folders through this, so a ``*.partial.json``
     (a campaign in which some episodes raised) is treated the same way by every command.
     """
-    from ascent_gym.experiments.results_files import find_results
+    from ascent_gym.experiments.evaluation.results_files import find_results
 
     files, partial = find_results(folder)
     if not files:
@@ -248,8 +250,8 @@ _progress = _progress_bar("episodes")
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.protocol import EvaluationError, Suite, evaluate
-    from ascent_gym.experiments.results_files import write_results
+    from ascent_gym.experiments.evaluation.protocol import EvaluationError, Suite, evaluate
+    from ascent_gym.experiments.evaluation.results_files import write_results
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
     path = args.json or _results_path(args.results, args.spec, suite)
@@ -360,7 +362,7 @@ def _cmd_import_sb3(args: argparse.Namespace) -> int:
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
-    from ascent_gym.experiments import leaderboard
+    from ascent_gym.experiments.reports import leaderboard
 
     if args.update_readme:
         check_writable(args.update_readme, "--update-readme file")
@@ -384,7 +386,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments import leaderboard
+    from ascent_gym.experiments.reports import leaderboard
 
     doc, reference = leaderboard.load([args.results_file, args.reference_file])
     cmp = leaderboard.paired(doc, reference)
@@ -399,9 +401,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments import leaderboard
-    from ascent_gym.experiments.protocol import Suite, evaluate
-    from ascent_gym.experiments.results_files import read_results, write_results
+    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.results_files import read_results, write_results
+    from ascent_gym.experiments.reports import leaderboard
 
     scenario = resolve_scenario(args.scenario)
     check_writable(Path(args.results) / "x.json", "results folder")
@@ -419,7 +421,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     documents = [read_results(p) for p in paths]
     print()
     print(leaderboard.render(documents))
-    from ascent_gym.experiments.plot_results import write_plots
+    from ascent_gym.experiments.reports.plot_results import write_plots
 
     plots = write_plots(documents, args.results)
     print(f"\nresults files and plots in {args.results}/: " + ", ".join(p.name for p in plots))
@@ -428,8 +430,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
 
-    from ascent_gym.experiments import leaderboard
-    from ascent_gym.experiments.plot_results import write_plots
+    from ascent_gym.experiments.reports import leaderboard
+    from ascent_gym.experiments.reports.plot_results import write_plots
 
     documents = leaderboard.load(_results_in(args.results))
     check_writable(Path(args.out or args.results) / "x.png", "plot folder")
@@ -440,9 +442,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.protocol import shipped_agent_folder
-    from ascent_gym.experiments.sweep import parse_seeds
-    from ascent_gym.experiments.train import TrainConfig, ship, train, train_seeds
+    from ascent_gym.experiments.evaluation.protocol import shipped_agent_folder
+    from ascent_gym.experiments.training.sweep import parse_seeds
+    from ascent_gym.experiments.training.train import TrainConfig, ship, train, train_seeds
 
     config = TrainConfig(
         agent=args.agent,
@@ -481,7 +483,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.sweep import load_space, parse_seeds, sweep
+    from ascent_gym.experiments.training.sweep import load_space, parse_seeds, sweep
 
     summary = sweep(
         args.agent,
@@ -502,11 +504,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_target(args: argparse.Namespace) -> int:
-    from ascent_gym.envs.ignition import require_ignition_plan
-    from ascent_gym.experiments import loi, target_report
-    from ascent_gym.experiments.atomic import write_json_atomic
-    from ascent_gym.experiments.plots import plot_monte_carlo
-    from ascent_gym.experiments.target_campaign import monte_carlo
+    from ascent_gym.envs.task.files import write_json_atomic
+    from ascent_gym.envs.task.ignition import require_ignition_plan
+    from ascent_gym.experiments.reports import loi, target_report
+    from ascent_gym.experiments.reports.plots import plot_monte_carlo
+    from ascent_gym.experiments.reports.target_campaign import monte_carlo
 
     if args.monte_carlo is not None and args.monte_carlo < 1:
         raise ValueError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
@@ -734,7 +736,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``ascent``; return the exit code.
 
     SIGINT and SIGTERM end the command with one line on stderr and exit codes 130 and 143:
-    both arrive as exceptions (``KeyboardInterrupt``, :class:`~ascent_gym.experiments.executors.
+    both arrive as exceptions (``KeyboardInterrupt``,
+    :class:`~ascent_gym.experiments.evaluation.executors.
     Terminated`), so worker pools are stopped and atomic writes remove their temporary files on
     the way out. The SIGTERM handler is installed only while ``main`` runs in the main thread.
     """
@@ -743,7 +746,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:
         if hasattr(args, "torch_threads"):
-            from ascent_gym.experiments.threads import set_torch_threads
+            from ascent_gym.experiments.training.threads import set_torch_threads
 
             set_torch_threads(args.torch_threads)
         return args.func(args)

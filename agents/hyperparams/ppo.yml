@@ -2,7 +2,7 @@
 # --env AscentEnv-v0 --gym-packages ascent_gym.envs reads the AscentEnv-v0 block).
 # Loaded with yaml.safe_load only; values are plain data, and the only code they may name is
 # ascent_gym.agents.callbacks.* (callback:) and ascent_gym.agents.action_hold.HoldActionEnv
-# (env_wrapper:), which experiments/train.py checks.
+# (env_wrapper:), which experiments/training/train.py checks.
 #
 # The plain agent decides every 5 s (HoldActionEnv: ~72 decisions a burn instead of ~360),
 # explores with gSDE (noise consistent over a rollout) annealed from exp(-3.5) to exp(-5)

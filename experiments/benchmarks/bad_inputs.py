@@ -58,11 +58,11 @@ import torch
 import ascent_gym.agents.ppo as _ppo
 import ascent_gym.envs
 from ascent_gym.agents.ppo import PPOAgent
-from ascent_gym.envs.dispersions import Dispersions
-from ascent_gym.envs.scenario_files import dumps_scenario, load_scenario, scenario_to_dict
-from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, InitialState, TargetOrbit
-from ascent_gym.envs.vehicles import Engine, Vehicle
-from ascent_gym.experiments.atomic import replace_section
+from ascent_gym.envs.physics.vehicles import Engine, Vehicle
+from ascent_gym.envs.targeting.dispersions import Dispersions
+from ascent_gym.envs.task.files import replace_section
+from ascent_gym.envs.task.scenario_files import dumps_scenario, load_scenario, scenario_to_dict
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, InitialState, TargetOrbit
 
 #: Longest a case may take before it counts as a hang, s.
 CASE_TIMEOUT_S = 30
@@ -580,7 +580,7 @@ def scenario_file_cases() -> list[Case]:
 
 # --- agent folders ------------------------------------------------------------------------
 def _agent_dir(work: Path) -> Path:
-    from ascent_gym.experiments.protocol import shipped_agent
+    from ascent_gym.experiments.evaluation.protocol import shipped_agent
 
     folder = work / "agent"
     shutil.copytree(shipped_agent("ppo"), folder)
@@ -592,7 +592,7 @@ def _agent(edit: Callable[[Path], None], via: str = "folder") -> Callable[[Path]
         folder = _agent_dir(work)
         edit(folder)
         if via == "spec":
-            from ascent_gym.experiments.protocol import portable
+            from ascent_gym.experiments.evaluation.protocol import portable
 
             return portable(f"ppo:{folder}")
         return PPOAgent(folder, _single())
@@ -745,7 +745,7 @@ def agent_cases() -> list[Case]:
 
 # --- the targeter -------------------------------------------------------------------------
 def _problem() -> Any:
-    from ascent_gym.envs.ignition import ascent_problem
+    from ascent_gym.envs.task.ignition import ascent_problem
 
     return ascent_problem(_SC, 0.3, -1e-3)
 
@@ -756,7 +756,7 @@ def _replace_problem(**fields: Any) -> Callable[[Path], Any]:
 
 def _solve_with(**settings: Any) -> Callable[[Path], Any]:
     def run(_: Path) -> Any:
-        from ascent_gym.envs.targeting import MinmaxSettings, solve
+        from ascent_gym.envs.targeting.targeting import MinmaxSettings, solve
 
         return solve(_problem(), MinmaxSettings(**settings), require_converged=True)
 
@@ -764,12 +764,12 @@ def _solve_with(**settings: Any) -> Callable[[Path], Any]:
 
 
 def targeter_cases() -> list[Case]:
-    from ascent_gym.envs.targeting import Burn, Constraint
-    from ascent_gym.experiments.target_campaign import monte_carlo
+    from ascent_gym.envs.targeting.targeting import Burn, Constraint
+    from ascent_gym.experiments.reports.target_campaign import monte_carlo
 
     def mc(n: Any) -> Callable[[Path], Any]:
         def run(_: Path) -> Any:
-            from ascent_gym.envs.ignition import plan_ignition
+            from ascent_gym.envs.task.ignition import plan_ignition
 
             plan = plan_ignition(_SC)
             return monte_carlo(plan.problem, plan.result, _D, n, 0, executor="serial")
@@ -818,8 +818,8 @@ _RESULTS: dict[str, Any] = {}
 
 def _valid_results() -> dict[str, Any]:
     if "doc" not in _RESULTS:
-        from ascent_gym.experiments.protocol import Suite, evaluate
-        from ascent_gym.experiments.results_files import write_results
+        from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+        from ascent_gym.experiments.evaluation.results_files import write_results
 
         results = evaluate("mass-law", Suite(episodes=8, seed=1), executor="serial")
         with tempfile.TemporaryDirectory() as tmp:
@@ -1063,7 +1063,7 @@ def run(classes: tuple[str, ...] = CLASSES) -> list[Outcome]:
 
 def table(outcomes: list[Outcome]) -> str:
     """Tried and handled per class, as a Markdown table."""
-    from ascent_gym.experiments.tables import format_table
+    from ascent_gym.experiments.reports.tables import format_table
 
     rows = []
     for klass in CLASSES:

@@ -19,8 +19,12 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 
-from ascent_gym.envs.dynamics import DEFAULT_SUBSTEPS, propagate_planar, propagate_planar_batch
-from ascent_gym.envs.scenarios import DEFAULT_SCENARIO, scenario_from_name
+from ascent_gym.envs.physics.dynamics import (
+    DEFAULT_SUBSTEPS,
+    propagate_planar,
+    propagate_planar_batch,
+)
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, scenario_from_name
 
 
 def best_rate(run: Callable[[int], None], n: int, repeats: int) -> float:

@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ascent_gym.experiments.executors import chunked, ensure_ray, map_chunks
-from ascent_gym.experiments.protocol import Suite, evaluate
-from ascent_gym.experiments.results_files import write_results
+from ascent_gym.experiments.evaluation.executors import chunked, ensure_ray, map_chunks
+from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.results_files import write_results
 
 
 def _noop(chunk: list[int]) -> int:

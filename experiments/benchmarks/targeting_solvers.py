@@ -3,15 +3,18 @@
 Method
 ------
 Every solver sees the same problem and the same model: the free controls of the problem
-(``problem.free``, indices into :data:`ascent_gym.envs.targeting.CONTROL_NAMES`), starting at
+(``problem.free``, indices into :data:`ascent_gym.envs.targeting.targeting.CONTROL_NAMES`),
+starting at
 ``problem.guess``, and the weighted residual vector
 ``sqrt(residual_weights(problem)) * residuals(problem, controls)`` (a constant vector of
 :data:`INFEASIBLE_RESIDUAL` where the trajectory is infeasible), whose squared norm is MINMAX's
 performance index ``J``. The problems are the four lunar-orbit-insertion rows of
-:mod:`ascent_gym.experiments.loi` (5, 20, 60 s: the report's Table I; 900 s: a long burn) and one
+:mod:`ascent_gym.experiments.reports.loi` (5, 20, 60 s: the report's Table I; 900 s: a long burn)
+and one
 ascent burn (S-IVB first burn to a 185 km parking orbit, cutoff rule, free pitch rate).
 
-* MINMAX: :func:`ascent_gym.envs.targeting.solve` with the project's settings (default for the
+* MINMAX: :func:`ascent_gym.envs.targeting.targeting.solve` with the project's settings (default
+for the
   insertion problems; ``step_scales=(20, 0.1, 0.1, 1e-3)`` for the ascent). Its iterations are
   ``result.iterations`` and its integrations ``result.function_evaluations`` (central-difference
   Jacobians included).
@@ -54,16 +57,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import OptimizeResult, least_squares
 
-from ascent_gym.envs import targeting
-from ascent_gym.envs.scenarios import SCENARIOS
-from ascent_gym.envs.targeting import (
+from ascent_gym.envs.targeting import targeting
+from ascent_gym.envs.targeting.targeting import (
     Burn,
     Constraint,
     MinmaxSettings,
     TargetingProblem,
     TargetingResult,
 )
-from ascent_gym.experiments.loi import DURATIONS_S, loi_problem
+from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.reports.loi import DURATIONS_S, loi_problem
 
 #: Weighted residual returned, per row, for an infeasible trajectory: far above any ``J`` a
 #: feasible point of these problems has (the worst guess has ``J`` ~ 4e8, this gives ~ 1e12).

@@ -27,7 +27,7 @@ import gymnasium as gym
 import torch
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-from ascent_gym.experiments.train import hold_schedule, hyperparameters
+from ascent_gym.experiments.training.train import hold_schedule, hyperparameters
 
 
 class _StepCounter(gym.Wrapper):

@@ -4,7 +4,7 @@ A new user aims the presets' vehicles at other orbits, builds vehicles of their 
 high thrust-to-weight, short and long burns) and stages them high or low. For each such
 scenario this script measures, in this run:
 
-* whether the open-loop ignition plan (:func:`ascent_gym.envs.ignition.plan_ignition`)
+* whether the open-loop ignition plan (:func:`ascent_gym.envs.task.ignition.plan_ignition`)
   converged or fell back to igniting at the staging state (``info["ignition_plan"]``; there is
   no third way: continuation from a solved neighbour was tried and dropped, see that
   function's docstring);
@@ -13,7 +13,8 @@ scenario this script measures, in this run:
   ``gym.make("AscentEnv-v0", scenario=...)``, plan included (a fresh plan: the cache is cleared
   first; the time depends on the machine and its load, the integrations do not);
 * the mass-law guidance's nominal periapsis and apoapsis height errors, flown through the
-  protocol's :func:`~ascent_gym.experiments.protocol.fly_episode` (one undispersed episode).
+  protocol's :func:`~ascent_gym.experiments.evaluation.protocol.fly_episode` (one undispersed
+  episode).
 
 Each scenario is written as a scenario file and flown from that file, as a user would. The
 table is printed and written to ``docs/ignition.md`` (the section between the markers), so
@@ -36,13 +37,13 @@ from typing import Any
 import gymnasium as gym
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-from ascent_gym.envs.bodies import EARTH
-from ascent_gym.envs.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
-from ascent_gym.envs.scenario_files import dumps_scenario
-from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.envs.vehicles import STANDARD_GRAVITY_M_S2, Engine, Vehicle
-from ascent_gym.experiments.atomic import replace_section
-from ascent_gym.experiments.protocol import Suite, fly_episode
+from ascent_gym.envs.physics.bodies import EARTH
+from ascent_gym.envs.physics.vehicles import STANDARD_GRAVITY_M_S2, Engine, Vehicle
+from ascent_gym.envs.task.files import replace_section
+from ascent_gym.envs.task.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
+from ascent_gym.envs.task.scenario_files import dumps_scenario
+from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
+from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode
 
 _KM = 1000.0
 DOCS_PAGE = Path(__file__).resolve().parents[2] / "docs" / "ignition.md"

@@ -4,8 +4,8 @@ from dataclasses import replace
 import pytest
 import torch
 
-from ascent_gym.experiments.protocol import Suite, evaluate
-from ascent_gym.experiments.train import (
+from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.training.train import (
     TrainConfig,
     build_callbacks,
     hold_schedule,

@@ -8,8 +8,8 @@ from ascent_gym.baselines.linear_pitch import (
     fly_pitch_program,
     target_linear_pitch,
 )
-from ascent_gym.envs.orbits import planar_orbit
-from ascent_gym.envs.scenarios import SCENARIOS, InitialState
+from ascent_gym.envs.physics.orbits import planar_orbit
+from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState
 
 # Propellant left when the targeted linear pitch program (not optimal, so a lower bound on the
 # margin) reaches the target: the "sensible margin" each ascent preset was sized for.

@@ -17,9 +17,9 @@ from mass_law_oracle import document_update, fly_document  # tests/baselines, on
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
-from ascent_gym.envs.bodies import EARTH
-from ascent_gym.envs.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.envs.vehicles import Engine, Vehicle
+from ascent_gym.envs.physics.bodies import EARTH
+from ascent_gym.envs.physics.vehicles import Engine, Vehicle
+from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
 from ascent_gym.experiments.benchmarks.user_scenarios import user_scenarios
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")

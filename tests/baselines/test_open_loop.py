@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from ascent_gym.baselines.open_loop import OpenLoopBurn
-from ascent_gym.envs.dynamics import EVENT_CUTOFF, propagate_planar
-from ascent_gym.envs.ignition import episode_start
-from ascent_gym.envs.orbits import planar_orbit
-from ascent_gym.envs.scenarios import SCENARIOS
+from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, propagate_planar
+from ascent_gym.envs.physics.orbits import planar_orbit
+from ascent_gym.envs.task.ignition import episode_start
+from ascent_gym.envs.task.scenarios import SCENARIOS
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
 

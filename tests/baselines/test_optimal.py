@@ -9,9 +9,9 @@ from ascent_gym.baselines.mass_law import MassLawGuidance
 from ascent_gym.baselines.open_loop import OpenLoopPolicy
 from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, optimal_from_plan
 from ascent_gym.baselines.policy import Policy
-from ascent_gym.envs.ignition import plan_ignition
-from ascent_gym.envs.scenarios import SCENARIOS
-from ascent_gym.experiments.protocol import Suite, fly_episode
+from ascent_gym.envs.task.ignition import plan_ignition
+from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185", "centaur-leo185"])

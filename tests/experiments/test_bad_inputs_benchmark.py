@@ -15,7 +15,7 @@ def _raw_json(_):
 
 
 def _own(_):
-    from ascent_gym.envs.validation import require_finite
+    from ascent_gym.envs.physics.validation import require_finite
 
     return require_finite("Owner", "field", "x")  # one line, raised in the project's code
 

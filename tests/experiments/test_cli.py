@@ -3,8 +3,8 @@ import sys
 
 import pytest
 
-from ascent_gym.envs.scenario_files import loads_scenario
-from ascent_gym.envs.scenarios import SCENARIOS
+from ascent_gym.envs.task.scenario_files import loads_scenario
+from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.cli import main
 
 

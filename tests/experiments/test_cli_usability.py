@@ -6,11 +6,15 @@ import os
 import pytest
 import torch
 
-from ascent_gym.envs.ignition import is_ascent
-from ascent_gym.envs.scenarios import SCENARIOS
+from ascent_gym.envs.task.ignition import is_ascent
+from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.cli import build_parser, main
-from ascent_gym.experiments.executors import map_chunks
-from ascent_gym.experiments.threads import TORCH_THREADS_ENV, set_torch_threads, torch_threads
+from ascent_gym.experiments.evaluation.executors import map_chunks
+from ascent_gym.experiments.training.threads import (
+    TORCH_THREADS_ENV,
+    set_torch_threads,
+    torch_threads,
+)
 
 
 def _parsers(parser, path=("ascent",)):
@@ -110,7 +114,7 @@ def test_presets_the_env_cannot_fly_are_listed_apart(capsys):
 
 @pytest.mark.slow  # a (tiny) training run: about 5 to 10 s here
 def test_training_runs_torch_on_the_count_it_is_given(threads_env, monkeypatch, tmp_path):
-    from ascent_gym.experiments.train import TrainConfig, train
+    from ascent_gym.experiments.training.train import TrainConfig, train
 
     config = TrainConfig(
         timesteps=128,

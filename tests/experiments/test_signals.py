@@ -14,14 +14,14 @@ import time
 from pathlib import Path
 
 import pytest
-from processes import children  # tests/experiments, on sys.path
+from processes import children  # tests/, on sys.path (beside conftest.py)
 
-from ascent_gym.experiments import cli
-from ascent_gym.experiments.atomic import (
+from ascent_gym.envs.task.files import (
     check_writable,
     remove_stale_temporaries,
     write_bytes_atomic,
 )
+from ascent_gym.experiments import cli
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
@@ -92,7 +92,7 @@ def test_a_write_killed_midway_leaves_a_temporary_file_that_is_ignored_then_remo
     code = textwrap.dedent(
         f"""
         import os, time
-        from ascent_gym.experiments import atomic
+        from ascent_gym.envs.task import files as atomic
         os.fsync = lambda fd: (print("writing", flush=True), time.sleep(60))
         atomic.write_bytes_atomic({str(target)!r}, b"{{}}")
         """
@@ -121,8 +121,9 @@ def test_sigterm_during_a_write_removes_its_temporary_file(tmp_path):
     code = textwrap.dedent(
         f"""
         import os, signal, time
-        from ascent_gym.experiments import atomic, cli
-        from ascent_gym.experiments.executors import Terminated, raise_terminated
+        from ascent_gym.envs.task import files as atomic
+        from ascent_gym.experiments import cli
+        from ascent_gym.experiments.evaluation.executors import Terminated, raise_terminated
         signal.signal(signal.SIGTERM, raise_terminated)
         os.fsync = lambda fd: (print("writing", flush=True), time.sleep(60))
         try:
@@ -150,7 +151,9 @@ def test_an_unwritable_output_fails_before_the_run(tmp_path, capsys, monkeypatch
     (tmp_path / "FILE").write_text("")
     path = where.replace("DIR", str(tmp_path)).replace("FILE", str(tmp_path / "FILE"))
     flown = []
-    monkeypatch.setattr("ascent_gym.experiments.protocol.evaluate", lambda *a, **k: flown.append(1))
+    monkeypatch.setattr(
+        "ascent_gym.experiments.evaluation.protocol.evaluate", lambda *a, **k: flown.append(1)
+    )
     started = time.perf_counter()
     assert cli.main(["evaluate", "mass-law", "--episodes", "5", "--json", path]) == 1
     assert time.perf_counter() - started < 5.0 and not flown

@@ -2,8 +2,8 @@
 
 import pytest
 
-from ascent_gym.envs.ignition import is_ascent
-from ascent_gym.envs.vehicles import STANDARD_GRAVITY_M_S2
+from ascent_gym.envs.physics.vehicles import STANDARD_GRAVITY_M_S2
+from ascent_gym.envs.task.ignition import is_ascent
 from ascent_gym.experiments.benchmarks import user_scenarios as us
 
 

@@ -1,0 +1,774 @@
+"""Exact point-mass powered flight over a spherical, non-rotating body, without drag.
+
+Two forms of the same equations of motion, each integrated by classical fixed-step RK4 with
+sub-steps under a control held constant over an interval:
+
+* **planar polar** ``(r, phi, v_r, v_h, m)``: radius, downrange angle, radial ("vertical") speed,
+  horizontal speed and mass. The exact equations (the mass-law document's "Powered orbital motion"
+  section, without its flat-Earth simplifications)::
+
+      dr/dt   = v_r
+      dphi/dt = v_h / r
+      dv_r/dt = a sin(theta) + v_h^2 / r - mu / r^2
+      dv_h/dt = a cos(theta) - v_r v_h / r
+      dm/dt   = -mdot,            a = F / m
+
+  with ``theta`` the thrust pitch above the local horizontal.
+* **3-D inertial Cartesian** ``(x, y, z, v_x, v_y, v_z, m)`` (the equations of motion of NASA
+  TM-X-66180): ``r'' = -mu r / |r|^3 + (F / m) e_hat`` with a unit thrust vector ``e_hat`` that is
+  either fixed in inertial space (the report's fixed-attitude burn) or fixed in the local frame
+  (radial, along-track, cross-track), which rotates with the vehicle.
+
+The engine has constant thrust ``F`` and mass flow ``mdot = F / c_e``. Mass is linear in time, so
+RK4 integrates it exactly and the propellant-exhaustion instant ``(m - m_dry) / mdot`` is known in
+closed form: the last sub-steps are shortened to end on it. A cutoff condition ``g(state) >= 0``
+(see :class:`Cutoff`) is located inside the sub-step where it first holds by the Illinois method on
+the length of that RK4 step, to 1e-9 s.
+
+One implementation serves one state and a batch: the RK4 kernels use only arithmetic (and a
+square root passed in: ``math.sqrt`` for floats, ``numpy.sqrt`` for arrays, both correctly rounded),
+so the same code runs on Python floats (fast for one state; numpy on a 5-element array is ~30x
+slower) and on numpy columns of a leading batch axis. The batch functions integrate every row in
+one pass and re-run the few rows whose interval holds an event through the single-state function,
+so a batch row equals the single-state result bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ascent_gym.envs.physics.validation import require_finite
+
+#: RK4 sub-steps per control interval used by the environment. At 1 s intervals (0.5 s steps)
+#: a 400 s ascent burn agrees with DOP853 (rtol 1e-12) to millimetres; see tests/envs/test_dynamics.
+DEFAULT_SUBSTEPS = 2
+
+EVENT_NONE = 0
+EVENT_CUTOFF = 1
+EVENT_PROPELLANT_EXHAUSTED = 2
+#: Names of the event codes, indexed by code.
+EVENT_NAMES = ("none", "cutoff", "propellant_exhausted")
+
+CUTOFF_KINDS = ("horizontal_speed", "energy", "angular_momentum")
+
+_NO_LOCAL_FRAME = (
+    "the local (radial, along-track, cross-track) frame is undefined for zero angular momentum "
+    "(purely radial motion); give the thrust direction in inertial axes"
+)
+_ROOT_TOLERANCE_S = 1e-9
+_ROOT_MAX_ITERATIONS = 60
+
+
+class PlanarState(NamedTuple):
+    """State of the planar polar form (SI units)."""
+
+    radius_m: float
+    downrange_rad: float
+    radial_speed_m_s: float
+    horizontal_speed_m_s: float
+    mass_kg: float
+
+
+class CartesianState(NamedTuple):
+    """State of the 3-D inertial Cartesian form (SI units)."""
+
+    x_m: float
+    y_m: float
+    z_m: float
+    vx_m_s: float
+    vy_m_s: float
+    vz_m_s: float
+    mass_kg: float
+
+
+class Propagation(NamedTuple):
+    """Outcome of one propagation call.
+
+    Attributes
+    ----------
+    state : PlanarState or CartesianState
+        State at the end of the call: after ``duration_s`` or at the event.
+    elapsed_s : float
+        Time actually propagated; shorter than the requested duration when an event ended it.
+    event : int
+        ``EVENT_NONE``, ``EVENT_CUTOFF`` or ``EVENT_PROPELLANT_EXHAUSTED``.
+    """
+
+    state: Any
+    elapsed_s: float
+    event: int
+
+
+@dataclass(frozen=True)
+class Cutoff:
+    """Engine cutoff rule: the engine stops at the first instant ``g(state) >= 0``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"horizontal_speed"``: ``g = v_h - target`` (m/s), the mass-law document's terminal rule;
+        ``"energy"``: ``g = v^2/2 - mu/r - target`` (J/kg);
+        ``"angular_momentum"``: ``g = r v_h - target`` (m^2/s), the rule PEGAS and MechJeb use.
+    target : float
+        Value of the quantity at cutoff, SI units as above.
+    """
+
+    kind: str
+    target: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in CUTOFF_KINDS:
+            raise ValueError(f"Cutoff.kind = {self.kind!r} is not one of {CUTOFF_KINDS}")
+        require_finite("Cutoff", "target", self.target)
+
+    @classmethod
+    def for_orbit(
+        cls, kind: str, periapsis_radius_m: float, apoapsis_radius_m: float, mu_m3_s2: float
+    ) -> Cutoff:
+        """Cutoff at the target orbit's value of ``kind``, for insertion at its periapsis.
+
+        The horizontal speed target is the periapsis speed ``sqrt(mu k)`` with the document's
+        ``k = 2/r_p - 2/(r_p + r_a)`` (vis-viva).
+        """
+        k = 2.0 / periapsis_radius_m - 2.0 / (periapsis_radius_m + apoapsis_radius_m)
+        periapsis_speed = math.sqrt(mu_m3_s2 * k)
+        if kind == "horizontal_speed":
+            return cls(kind, periapsis_speed)
+        if kind == "energy":
+            return cls(kind, -mu_m3_s2 / (periapsis_radius_m + apoapsis_radius_m))
+        return cls(kind, periapsis_radius_m * periapsis_speed)
+
+    def planar_value(self, r: Any, vr: Any, vh: Any, mu: float) -> Any:
+        """Value of ``g`` on planar state components (floats or arrays)."""
+        if self.kind == "horizontal_speed":
+            return vh - self.target
+        if self.kind == "energy":
+            return 0.5 * (vr * vr + vh * vh) - mu / r - self.target
+        return r * vh - self.target
+
+    def cartesian_value(
+        self, x: Any, y: Any, z: Any, vx: Any, vy: Any, vz: Any, mu: float, sqrt: Callable
+    ) -> Any:
+        """Value of ``g`` on Cartesian state components (floats or arrays)."""
+        if self.kind == "energy":
+            return (
+                0.5 * (vx * vx + vy * vy + vz * vz) - mu / sqrt(x * x + y * y + z * z) - self.target
+            )
+        hx = y * vz - z * vy
+        hy = z * vx - x * vz
+        hz = x * vy - y * vx
+        h = sqrt(hx * hx + hy * hy + hz * hz)
+        if self.kind == "angular_momentum":
+            return h - self.target
+        return h / sqrt(x * x + y * y + z * z) - self.target
+
+
+# --------------------------------------------------------------------------------------------
+# RK4 kernels: arithmetic only, so they run unchanged on floats and on numpy columns.
+# --------------------------------------------------------------------------------------------
+
+
+def rk4_planar(
+    r: Any,
+    phi: Any,
+    vr: Any,
+    vh: Any,
+    m: Any,
+    h: Any,
+    thrust: Any,
+    mdot: Any,
+    cos_pitch: Any,
+    sin_pitch: Any,
+    mu: float,
+) -> tuple[Any, Any, Any, Any, Any]:
+    """One classical RK4 step of length ``h`` of the planar equations under constant pitch.
+
+    All arguments may be floats or broadcastable numpy arrays. Mass is linear in time, so the
+    stage masses ``m - mdot h/2`` and ``m - mdot h`` are exact.
+
+    Returns
+    -------
+    tuple
+        ``(r, phi, v_r, v_h, m)`` after the step.
+    """
+    half = 0.5 * h
+    m_half = m - mdot * half
+    m_end = m - mdot * h
+
+    a = thrust / m
+    ir = 1.0 / r
+    k1r = vr
+    k1p = vh * ir
+    k1v = a * sin_pitch + (vh * vh - mu * ir) * ir
+    k1h = a * cos_pitch - vr * vh * ir
+
+    r2 = r + half * k1r
+    vr2 = vr + half * k1v
+    vh2 = vh + half * k1h
+    a = thrust / m_half
+    ir = 1.0 / r2
+    k2r = vr2
+    k2p = vh2 * ir
+    k2v = a * sin_pitch + (vh2 * vh2 - mu * ir) * ir
+    k2h = a * cos_pitch - vr2 * vh2 * ir
+
+    r3 = r + half * k2r
+    vr3 = vr + half * k2v
+    vh3 = vh + half * k2h
+    ir = 1.0 / r3
+    k3r = vr3
+    k3p = vh3 * ir
+    k3v = a * sin_pitch + (vh3 * vh3 - mu * ir) * ir
+    k3h = a * cos_pitch - vr3 * vh3 * ir
+
+    r4 = r + h * k3r
+    vr4 = vr + h * k3v
+    vh4 = vh + h * k3h
+    a = thrust / m_end
+    ir = 1.0 / r4
+    k4r = vr4
+    k4p = vh4 * ir
+    k4v = a * sin_pitch + (vh4 * vh4 - mu * ir) * ir
+    k4h = a * cos_pitch - vr4 * vh4 * ir
+
+    sixth = h / 6.0
+    return (
+        r + sixth * (k1r + 2.0 * (k2r + k3r) + k4r),
+        phi + sixth * (k1p + 2.0 * (k2p + k3p) + k4p),
+        vr + sixth * (k1v + 2.0 * (k2v + k3v) + k4v),
+        vh + sixth * (k1h + 2.0 * (k2h + k3h) + k4h),
+        m_end,
+    )
+
+
+def _cartesian_acceleration(
+    x: Any,
+    y: Any,
+    z: Any,
+    vx: Any,
+    vy: Any,
+    vz: Any,
+    a: Any,
+    e1: Any,
+    e2: Any,
+    e3: Any,
+    local: bool,
+    mu: float,
+    sqrt: Callable,
+) -> tuple[Any, Any, Any]:
+    r2 = x * x + y * y + z * z
+    r = sqrt(r2)
+    g = -mu / (r2 * r)
+    if local:
+        # e1, e2, e3 are components along (radial, along-track, cross-track): build that frame.
+        hx = y * vz - z * vy
+        hy = z * vx - x * vz
+        hz = x * vy - y * vx
+        ih = 1.0 / sqrt(hx * hx + hy * hy + hz * hz)
+        ir = 1.0 / r
+        urx, ury, urz = x * ir, y * ir, z * ir
+        unx, uny, unz = hx * ih, hy * ih, hz * ih
+        utx = uny * urz - unz * ury
+        uty = unz * urx - unx * urz
+        utz = unx * ury - uny * urx
+        tx = e1 * urx + e2 * utx + e3 * unx
+        ty = e1 * ury + e2 * uty + e3 * uny
+        tz = e1 * urz + e2 * utz + e3 * unz
+    else:
+        tx, ty, tz = e1, e2, e3
+    return g * x + a * tx, g * y + a * ty, g * z + a * tz
+
+
+def rk4_cartesian(
+    x: Any,
+    y: Any,
+    z: Any,
+    vx: Any,
+    vy: Any,
+    vz: Any,
+    m: Any,
+    h: Any,
+    thrust: Any,
+    mdot: Any,
+    e1: Any,
+    e2: Any,
+    e3: Any,
+    local: bool,
+    mu: float,
+    sqrt: Callable = math.sqrt,
+) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """One classical RK4 step of length ``h`` of the 3-D equations under a constant direction.
+
+    ``(e1, e2, e3)`` is the unit thrust vector: inertial components, or, with ``local=True``,
+    components along the local radial, along-track and cross-track (orbit normal) axes.
+    ``sqrt`` must be ``math.sqrt`` for float inputs and ``numpy.sqrt`` for arrays.
+
+    Returns
+    -------
+    tuple
+        ``(x, y, z, v_x, v_y, v_z, m)`` after the step.
+    """
+    half = 0.5 * h
+    m_half = m - mdot * half
+    m_end = m - mdot * h
+
+    a1x, a1y, a1z = _cartesian_acceleration(
+        x, y, z, vx, vy, vz, thrust / m, e1, e2, e3, local, mu, sqrt
+    )
+    x2, y2, z2 = x + half * vx, y + half * vy, z + half * vz
+    vx2, vy2, vz2 = vx + half * a1x, vy + half * a1y, vz + half * a1z
+    a_half = thrust / m_half
+    a2x, a2y, a2z = _cartesian_acceleration(
+        x2, y2, z2, vx2, vy2, vz2, a_half, e1, e2, e3, local, mu, sqrt
+    )
+    x3, y3, z3 = x + half * vx2, y + half * vy2, z + half * vz2
+    vx3, vy3, vz3 = vx + half * a2x, vy + half * a2y, vz + half * a2z
+    a3x, a3y, a3z = _cartesian_acceleration(
+        x3, y3, z3, vx3, vy3, vz3, a_half, e1, e2, e3, local, mu, sqrt
+    )
+    x4, y4, z4 = x + h * vx3, y + h * vy3, z + h * vz3
+    vx4, vy4, vz4 = vx + h * a3x, vy + h * a3y, vz + h * a3z
+    a4x, a4y, a4z = _cartesian_acceleration(
+        x4, y4, z4, vx4, vy4, vz4, thrust / m_end, e1, e2, e3, local, mu, sqrt
+    )
+
+    sixth = h / 6.0
+    return (
+        x + sixth * (vx + 2.0 * (vx2 + vx3) + vx4),
+        y + sixth * (vy + 2.0 * (vy2 + vy3) + vy4),
+        z + sixth * (vz + 2.0 * (vz2 + vz3) + vz4),
+        vx + sixth * (a1x + 2.0 * (a2x + a3x) + a4x),
+        vy + sixth * (a1y + 2.0 * (a2y + a3y) + a4y),
+        vz + sixth * (a1z + 2.0 * (a2z + a3z) + a4z),
+        m_end,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Interval propagation with events, one state (floats)
+# --------------------------------------------------------------------------------------------
+
+
+def _locate_root(
+    step: Callable[[float], tuple],
+    g_of: Callable[[tuple], float],
+    g_start: float,
+    h: float,
+    g_end: float,
+) -> tuple[float, tuple]:
+    """Find ``s`` in ``(0, h]`` with ``g(step(s)) = 0`` by the Illinois (regula falsi) method.
+
+    ``g_start < 0 <= g_end``. Returns the root and the state there.
+    """
+    lo, g_lo = 0.0, g_start
+    hi, g_hi = h, g_end
+    best_state = None
+    side = 0
+    s = hi
+    for _ in range(_ROOT_MAX_ITERATIONS):
+        s = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        if not lo < s < hi:
+            s = 0.5 * (lo + hi)
+        state = step(s)
+        g = g_of(state)
+        if g >= 0.0:
+            hi, g_hi, best_state = s, g, state
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = s, g
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+        if hi - lo < _ROOT_TOLERANCE_S or g == 0.0:
+            break
+    if best_state is None:
+        best_state = step(hi)
+    # Report the state on the g >= 0 side so callers observe that the condition holds.
+    return hi, best_state
+
+
+def _substep_plan(
+    duration_s: float, substeps: int, time_to_exhaustion: float
+) -> tuple[float, int, bool]:
+    """Return (sub-step length, count, ends on exhaustion) for one interval."""
+    h = duration_s / substeps
+    if time_to_exhaustion < duration_s:
+        n = max(1, math.ceil(time_to_exhaustion / h))
+        return time_to_exhaustion / n, n, True
+    return h, substeps, False
+
+
+def _validate_interval(duration_s: float, substeps: int) -> None:
+    if not 0.0 <= duration_s < math.inf:
+        raise ValueError(f"duration_s = {duration_s!r} must be finite and >= 0")
+    if type(substeps) is int:  # the common case, checked fast (this runs every env step)
+        if substeps >= 1:
+            return
+    elif (
+        not isinstance(substeps, bool) and isinstance(substeps, numbers.Integral) and substeps >= 1
+    ):
+        return
+    raise ValueError(f"substeps = {substeps!r} must be a positive integer")
+
+
+def propagate_planar(
+    state: PlanarState | tuple[float, float, float, float, float],
+    duration_s: float,
+    *,
+    thrust_n: float,
+    mass_flow_kg_s: float,
+    dry_mass_kg: float,
+    cos_pitch: float,
+    sin_pitch: float,
+    mu_m3_s2: float,
+    substeps: int = DEFAULT_SUBSTEPS,
+    cutoff: Cutoff | None = None,
+) -> Propagation:
+    """Propagate one planar state over one control interval of constant thrust pitch.
+
+    Parameters
+    ----------
+    state : PlanarState
+        ``(r, phi, v_r, v_h, m)`` at the start of the interval.
+    duration_s : float
+        Interval length, s.
+    thrust_n, mass_flow_kg_s : float
+        Engine thrust and mass flow (zero for a coast).
+    dry_mass_kg : float
+        Mass at which propellant is exhausted; thrust ends there exactly.
+    cos_pitch, sin_pitch : float
+        Thrust direction in the local (horizontal, radial) axes; a unit vector.
+    mu_m3_s2 : float
+        Gravitational parameter of the body.
+    substeps : int
+        RK4 steps per interval.
+    cutoff : Cutoff, optional
+        Engine cutoff rule; the interval ends at the instant it is first met.
+
+    Returns
+    -------
+    Propagation
+        End state, elapsed time and event code. If the rule already holds at the start, or no
+        propellant is left while the engine is on, the event fires with ``elapsed_s = 0``.
+    """
+    _validate_interval(duration_s, substeps)
+    r, phi, vr, vh, m = state
+    mu = mu_m3_s2
+    if cutoff is not None and cutoff.planar_value(r, vr, vh, mu) >= 0.0:
+        return Propagation(PlanarState(r, phi, vr, vh, m), 0.0, EVENT_CUTOFF)
+    burning = mass_flow_kg_s > 0.0
+    t_exhaust = (m - dry_mass_kg) / mass_flow_kg_s if burning else math.inf
+    if burning and t_exhaust <= 0.0:
+        return Propagation(PlanarState(r, phi, vr, vh, m), 0.0, EVENT_PROPELLANT_EXHAUSTED)
+    h, n, exhausts = _substep_plan(duration_s, substeps, t_exhaust)
+    elapsed = 0.0
+    for _ in range(n):
+        new = rk4_planar(r, phi, vr, vh, m, h, thrust_n, mass_flow_kg_s, cos_pitch, sin_pitch, mu)
+        if cutoff is not None:
+            g_new = cutoff.planar_value(new[0], new[2], new[3], mu)
+            if g_new >= 0.0:
+                start = (r, phi, vr, vh, m)
+
+                def step(s: float, start: tuple = start) -> tuple:
+                    return rk4_planar(*start, s, thrust_n, mass_flow_kg_s, cos_pitch, sin_pitch, mu)
+
+                def g_of(st: tuple) -> float:
+                    return cutoff.planar_value(st[0], st[2], st[3], mu)
+
+                g_old = cutoff.planar_value(r, vr, vh, mu)
+                s, new = _locate_root(step, g_of, g_old, h, g_new)
+                return Propagation(PlanarState(*new), elapsed + s, EVENT_CUTOFF)
+        r, phi, vr, vh, m = new
+        elapsed += h
+    if exhausts:
+        return Propagation(
+            PlanarState(r, phi, vr, vh, dry_mass_kg), t_exhaust, EVENT_PROPELLANT_EXHAUSTED
+        )
+    return Propagation(PlanarState(r, phi, vr, vh, m), duration_s, EVENT_NONE)
+
+
+def propagate_cartesian(
+    state: CartesianState | tuple[float, ...],
+    duration_s: float,
+    *,
+    thrust_n: float,
+    mass_flow_kg_s: float,
+    dry_mass_kg: float,
+    direction: tuple[float, float, float],
+    local_frame: bool,
+    mu_m3_s2: float,
+    substeps: int = DEFAULT_SUBSTEPS,
+    cutoff: Cutoff | None = None,
+) -> Propagation:
+    """Propagate one 3-D state over an interval of constant thrust direction.
+
+    Parameters are as for :func:`propagate_planar`, with ``direction`` the unit thrust vector:
+    inertial components, or, if ``local_frame``, components along (radial, along-track,
+    cross-track).
+
+    Returns
+    -------
+    Propagation
+        End state, elapsed time and event code.
+    """
+    _validate_interval(duration_s, substeps)
+    x, y, z, vx, vy, vz, m = state
+    e1, e2, e3 = direction
+    mu = mu_m3_s2
+    sqrt = math.sqrt
+    if cutoff is not None and cutoff.cartesian_value(x, y, z, vx, vy, vz, mu, sqrt) >= 0.0:
+        return Propagation(CartesianState(x, y, z, vx, vy, vz, m), 0.0, EVENT_CUTOFF)
+    burning = mass_flow_kg_s > 0.0
+    t_exhaust = (m - dry_mass_kg) / mass_flow_kg_s if burning else math.inf
+    if burning and t_exhaust <= 0.0:
+        return Propagation(CartesianState(x, y, z, vx, vy, vz, m), 0.0, EVENT_PROPELLANT_EXHAUSTED)
+    if local_frame and x * vy - y * vx == 0.0 and y * vz - z * vy == 0.0 and z * vx - x * vz == 0.0:
+        raise ValueError(_NO_LOCAL_FRAME)
+    h, n, exhausts = _substep_plan(duration_s, substeps, t_exhaust)
+    elapsed = 0.0
+    cur = (x, y, z, vx, vy, vz, m)
+    for _ in range(n):
+        new = rk4_cartesian(*cur, h, thrust_n, mass_flow_kg_s, e1, e2, e3, local_frame, mu, sqrt)
+        if cutoff is not None:
+            g_new = cutoff.cartesian_value(*new[:6], mu, sqrt)
+            if g_new >= 0.0:
+                start = cur
+
+                def step(s: float, start: tuple = start) -> tuple:
+                    return rk4_cartesian(
+                        *start, s, thrust_n, mass_flow_kg_s, e1, e2, e3, local_frame, mu, sqrt
+                    )
+
+                def g_of(st: tuple) -> float:
+                    return cutoff.cartesian_value(*st[:6], mu, sqrt)
+
+                s, new = _locate_root(step, g_of, g_of(cur), h, g_new)
+                return Propagation(CartesianState(*new), elapsed + s, EVENT_CUTOFF)
+        cur = new
+        elapsed += h
+    if exhausts:
+        return Propagation(
+            CartesianState(*cur[:6], dry_mass_kg), t_exhaust, EVENT_PROPELLANT_EXHAUSTED
+        )
+    return Propagation(CartesianState(*cur), duration_s, EVENT_NONE)
+
+
+# --------------------------------------------------------------------------------------------
+# Batches: one vectorized pass, event rows re-run through the single-state functions
+# --------------------------------------------------------------------------------------------
+
+
+class BatchPropagation(NamedTuple):
+    """Outcome of a batch propagation: arrays with the batch as leading axis."""
+
+    states: np.ndarray
+    elapsed_s: np.ndarray
+    events: np.ndarray
+
+
+def _as_column(value: Any, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        return np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
+    return arr
+
+
+def propagate_planar_batch(
+    states: np.ndarray,
+    duration_s: float,
+    *,
+    thrust_n: Any,
+    mass_flow_kg_s: Any,
+    dry_mass_kg: Any,
+    cos_pitch: Any,
+    sin_pitch: Any,
+    mu_m3_s2: float,
+    substeps: int = DEFAULT_SUBSTEPS,
+    cutoff: Cutoff | None = None,
+) -> BatchPropagation:
+    """Propagate a batch of planar states, shape ``(N, 5)``, over one control interval.
+
+    Engine and pitch arguments may be scalars or arrays of shape ``(N,)``. Row ``i`` of the
+    result equals :func:`propagate_planar` on row ``i`` bit for bit.
+
+    Returns
+    -------
+    BatchPropagation
+        ``states`` ``(N, 5)``, ``elapsed_s`` ``(N,)`` and ``events`` ``(N,)`` (int8 codes).
+    """
+    _validate_interval(duration_s, substeps)
+    states = np.asarray(states, dtype=np.float64)
+    if states.ndim != 2 or states.shape[1] != 5:
+        raise ValueError(f"states must have shape (N, 5), got {states.shape}")
+    n = states.shape[0]
+    thrust = _as_column(thrust_n, n, "thrust_n")
+    mdot = _as_column(mass_flow_kg_s, n, "mass_flow_kg_s")
+    dry = _as_column(dry_mass_kg, n, "dry_mass_kg")
+    cp = _as_column(cos_pitch, n, "cos_pitch")
+    sp = _as_column(sin_pitch, n, "sin_pitch")
+    mu = mu_m3_s2
+    r, phi, vr, vh, m = states.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_exhaust = np.where(mdot > 0.0, (m - dry) / mdot, np.inf)
+    special = (t_exhaust < duration_s) | (t_exhaust <= 0.0)
+    if cutoff is not None:
+        special |= cutoff.planar_value(r, vr, vh, mu) >= 0.0
+    h = duration_s / substeps
+    cur = (r, phi, vr, vh, m)
+    # Rows that exhaust inside the interval run past their dry mass here; they are redone below.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(substeps):
+            cur = rk4_planar(*cur, h, thrust, mdot, cp, sp, mu)
+            if cutoff is not None:
+                special |= cutoff.planar_value(cur[0], cur[2], cur[3], mu) >= 0.0
+    out = np.stack(cur, axis=1)
+    elapsed = np.full(n, float(duration_s))
+    events = np.zeros(n, dtype=np.int8)
+    for i in np.flatnonzero(special):
+        res = propagate_planar(
+            tuple(float(v) for v in states[i]),
+            duration_s,
+            thrust_n=float(thrust[i]),
+            mass_flow_kg_s=float(mdot[i]),
+            dry_mass_kg=float(dry[i]),
+            cos_pitch=float(cp[i]),
+            sin_pitch=float(sp[i]),
+            mu_m3_s2=mu,
+            substeps=substeps,
+            cutoff=cutoff,
+        )
+        out[i] = res.state
+        elapsed[i] = res.elapsed_s
+        events[i] = res.event
+    return BatchPropagation(out, elapsed, events)
+
+
+def propagate_cartesian_batch(
+    states: np.ndarray,
+    duration_s: float,
+    *,
+    thrust_n: Any,
+    mass_flow_kg_s: Any,
+    dry_mass_kg: Any,
+    direction: np.ndarray | tuple[float, float, float],
+    local_frame: bool,
+    mu_m3_s2: float,
+    substeps: int = DEFAULT_SUBSTEPS,
+    cutoff: Cutoff | None = None,
+) -> BatchPropagation:
+    """Propagate a batch of 3-D states, shape ``(N, 7)``, over one interval.
+
+    ``direction`` is a unit vector ``(3,)`` shared by all rows or one per row ``(N, 3)``.
+    Row ``i`` of the result equals :func:`propagate_cartesian` on row ``i`` bit for bit.
+
+    Returns
+    -------
+    BatchPropagation
+        ``states`` ``(N, 7)``, ``elapsed_s`` ``(N,)`` and ``events`` ``(N,)``.
+    """
+    _validate_interval(duration_s, substeps)
+    states = np.asarray(states, dtype=np.float64)
+    if states.ndim != 2 or states.shape[1] != 7:
+        raise ValueError(f"states must have shape (N, 7), got {states.shape}")
+    n = states.shape[0]
+    thrust = _as_column(thrust_n, n, "thrust_n")
+    mdot = _as_column(mass_flow_kg_s, n, "mass_flow_kg_s")
+    dry = _as_column(dry_mass_kg, n, "dry_mass_kg")
+    d = np.asarray(direction, dtype=np.float64)
+    if d.shape == (3,):
+        d = np.broadcast_to(d, (n, 3))
+    if d.shape != (n, 3):
+        raise ValueError(f"direction must have shape (3,) or ({n}, 3), got {d.shape}")
+    e1, e2, e3 = (np.ascontiguousarray(d[:, k]) for k in range(3))
+    mu = mu_m3_s2
+    cols = tuple(states.T)
+    m = cols[6]
+    if local_frame:
+        x, y, z, vx, vy, vz = cols[:6]
+        radial = (x * vy - y * vx == 0.0) & (y * vz - z * vy == 0.0) & (z * vx - x * vz == 0.0)
+        if radial.any():
+            raise ValueError(f"{_NO_LOCAL_FRAME} (rows {np.flatnonzero(radial).tolist()})")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_exhaust = np.where(mdot > 0.0, (m - dry) / mdot, np.inf)
+    special = (t_exhaust < duration_s) | (t_exhaust <= 0.0)
+    if cutoff is not None:
+        special |= cutoff.cartesian_value(*cols[:6], mu, np.sqrt) >= 0.0
+    h = duration_s / substeps
+    cur = cols
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(substeps):
+            cur = rk4_cartesian(*cur, h, thrust, mdot, e1, e2, e3, local_frame, mu, np.sqrt)
+            if cutoff is not None:
+                special |= cutoff.cartesian_value(*cur[:6], mu, np.sqrt) >= 0.0
+    out = np.stack(cur, axis=1)
+    elapsed = np.full(n, float(duration_s))
+    events = np.zeros(n, dtype=np.int8)
+    for i in np.flatnonzero(special):
+        res = propagate_cartesian(
+            tuple(float(v) for v in states[i]),
+            duration_s,
+            thrust_n=float(thrust[i]),
+            mass_flow_kg_s=float(mdot[i]),
+            dry_mass_kg=float(dry[i]),
+            direction=(float(e1[i]), float(e2[i]), float(e3[i])),
+            local_frame=local_frame,
+            mu_m3_s2=mu,
+            substeps=substeps,
+            cutoff=cutoff,
+        )
+        out[i] = res.state
+        elapsed[i] = res.elapsed_s
+        events[i] = res.event
+    return BatchPropagation(out, elapsed, events)
+
+
+def planar_to_cartesian(state: PlanarState | tuple[float, ...]) -> CartesianState:
+    """Embed a planar state in the x-y plane (downrange angle measured from +x, motion prograde)."""
+    r, phi, vr, vh, m = state
+    c, s = math.cos(phi), math.sin(phi)
+    return CartesianState(r * c, r * s, 0.0, vr * c - vh * s, vr * s + vh * c, 0.0, m)
+
+
+def cartesian_to_planar(state: CartesianState | tuple[float, ...]) -> PlanarState:
+    """Planar polar state of an in-plane (z = 0, prograde) Cartesian state."""
+    x, y, z, vx, vy, vz, m = state
+    r = math.hypot(x, y, z)
+    phi = math.atan2(y, x) % (2.0 * math.pi)
+    vr = (x * vx + y * vy + z * vz) / r
+    vh = (x * vy - y * vx) / r
+    return PlanarState(r, phi, vr, vh, m)
+
+
+def cartesian_derivative(
+    t: float,
+    y: np.ndarray,
+    thrust_n: float,
+    mass_flow_kg_s: float,
+    direction: np.ndarray,
+    mu_m3_s2: float,
+) -> np.ndarray:
+    """Right-hand side of the 3-D equations with a fixed inertial thrust direction.
+
+    The form ``scipy.integrate.solve_ivp`` expects (``y = (x, y, z, v_x, v_y, v_z, m)``); the
+    variable-step reference integration (DOP853) of the targeter uses it.
+    """
+    del t
+    r = y[:3]
+    r2 = float(r @ r)
+    g = -mu_m3_s2 / (r2 * math.sqrt(r2))
+    a = thrust_n / y[6]
+    out = np.empty(7)
+    out[:3] = y[3:6]
+    out[3:6] = g * r + a * direction
+    out[6] = -mass_flow_kg_s
+    return out

@@ -1,0 +1,172 @@
+"""Episode bookkeeping shared by ``AscentEnv`` and ``AscentVectorEnv``.
+
+One definition of the action mapping, termination, end-of-episode info and reward.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, EVENT_PROPELLANT_EXHAUSTED
+from ascent_gym.envs.task.config import AscentConfig
+from ascent_gym.envs.task.ignition import EpisodeStart, episode_start
+from ascent_gym.envs.task.insertion import insertion
+from ascent_gym.envs.task.reward import energy_progress, terminal_terms, weighted_sum
+
+TERMINATIONS = ("cutoff", "propellant_exhausted", "reentry")
+
+
+def pitch_command(action: float, limit_rad: float) -> float:
+    """Commanded pitch: the action clipped to [-1, 1] times the pitch limit."""
+    return min(max(action, -1.0), 1.0) * limit_rad
+
+
+def start_episode(
+    config: AscentConfig, rng: np.random.Generator, options: dict | None
+) -> EpisodeStart:
+    """Initial conditions of an episode: dispersed unless disabled by config or options."""
+    dispersed = config.dispersions
+    if options:
+        unknown = sorted(set(options) - {"dispersions"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; options: ['dispersions']")
+        if "dispersions" in options:
+            if not isinstance(options["dispersions"], bool):
+                raise ValueError("reset option dispersions must be True or False")
+            dispersed = options["dispersions"]
+    return episode_start(config.scenario, rng if dispersed else None)
+
+
+def initial_command(config: AscentConfig, start: EpisodeStart) -> float:
+    """The 'last commanded pitch' before the first action: the plan's initial pitch."""
+    limit = config.pitch_limit_rad
+    return min(max(start.plan.initial_pitch_rad, -limit), limit)
+
+
+def reset_info(start: EpisodeStart) -> dict[str, float | str]:
+    """Keys reported at reset (besides the per-step ones).
+
+    ``ignition_plan`` is ``"converged"`` or ``"fallback"`` (no open-loop plan: ignition at the
+    staging state; :func:`ascent_gym.envs.task.ignition.plan_ignition`).
+    """
+    return {
+        "thrust_n": start.thrust_n,
+        "exhaust_velocity_m_s": start.exhaust_velocity_m_s,
+        "pointing_error_rad": start.pointing_error_rad,
+        "ignition_time_s": start.ignition_time_s,
+        "ignition_plan": start.plan.status,
+    }
+
+
+def step_info(config: AscentConfig, time_s: float, state: Any, pitch_rad: float) -> dict:
+    """Keys reported every step."""
+    r, phi, vr, vh, m = state
+    return {
+        "time_s": time_s,
+        "altitude_m": r - config.scenario.body.radius_m,
+        "downrange_rad": phi,
+        "radial_speed_m_s": vr,
+        "horizontal_speed_m_s": vh,
+        "mass_kg": m,
+        "pitch_rad": pitch_rad,
+    }
+
+
+def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | None:
+    """Why the episode ends after a step, or None if it goes on."""
+    if event == EVENT_CUTOFF:
+        return "cutoff"
+    if event == EVENT_PROPELLANT_EXHAUSTED:
+        return "propellant_exhausted"
+    if radius_m - config.scenario.body.radius_m < config.altitude_floor_m:
+        return "reentry"
+    return None
+
+
+def end_of_episode(
+    config: AscentConfig, state: Any, time_s: float, termination: str
+) -> tuple[float, dict[str, Any]]:
+    """Reward and the end-of-episode info keys."""
+    r, _, vr, vh, m = state
+    sc = config.scenario
+    ins = insertion(sc, r, vr, vh)
+    used = sc.vehicle.gross_mass_kg - m
+    energy = 0.5 * (vr * vr + vh * vh) - sc.body.mu_m3_s2 / r
+    sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
+    progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
+    terms = terminal_terms(
+        termination, ins.insertion_error_km, used / sc.vehicle.propellant_mass_kg, progress
+    )
+    info = {
+        "periapsis_altitude_m": ins.periapsis_altitude_m,
+        "apoapsis_altitude_m": ins.apoapsis_altitude_m,
+        "eccentricity": ins.eccentricity,
+        "periapsis_error_m": ins.periapsis_error_m,
+        "apoapsis_error_m": ins.apoapsis_error_m,
+        "insertion_error_km": ins.insertion_error_km,
+        "propellant_used_kg": used,
+        "burn_time_s": time_s,
+        "termination": termination,
+        "reward_terms": terms,
+    }
+    return weighted_sum(terms, config.reward_weights), info
+
+
+def thrust_acceleration(thrust_n: float, mass_kg: float, engine_on: bool) -> float:
+    """Sensed thrust acceleration (zero once the engine is off)."""
+    return thrust_n / mass_kg if engine_on else 0.0
+
+
+def cos_sin(angle: float) -> tuple[float, float]:
+    """``(cos, sin)`` by libm, the function both environments use for bit-equal results."""
+    return math.cos(angle), math.sin(angle)
+
+
+def cos_sin_batch(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cos_sin` of each angle, by the same libm calls.
+
+    numpy's SIMD versions may differ in the last bit, which would break the vector env's
+    bit-equality with the single env.
+    """
+    values = angles.tolist()
+    n = len(values)
+    return (
+        np.fromiter(map(math.cos, values), dtype=np.float64, count=n),
+        np.fromiter(map(math.sin, values), dtype=np.float64, count=n),
+    )
+
+
+def step_limit_warning(
+    config: AscentConfig, max_episode_steps: int | None, planned_burn_s: float
+) -> str | None:
+    """The warning for a step limit that can truncate an episode before its engine stops.
+
+    Every episode ends (cutoff, exhaustion or re-entry) within the vehicle's full burn time, so
+    the registered 1500 steps never truncate at the default 1 s interval; at a shorter interval
+    they can, silently for a user who reads ``truncated`` as a rare safety net (e.g.
+    centaur-leo185 at 0.5 s: 1500 steps are 750 s, its nominal cutoff comes at 751.6 s).
+    ``None`` when the limit covers the full burn. With dispersions on, the full burn is that of
+    a 4-sigma low thrust (mass flow scales with thrust, so it burns longer). The vector env,
+    which owns its limit, warns with it; the single env cannot see the ``TimeLimit`` that
+    ``gym.make`` wraps around it.
+    """
+    if max_episode_steps is None:
+        return None
+    sc = config.scenario
+    limit_s = max_episode_steps * sc.control_interval_s
+    full_s = sc.vehicle.burn_time_s
+    if config.dispersions:
+        full_s /= max(1.0 - 4.0 * sc.dispersions.thrust_sigma_fraction, 0.2)
+    if limit_s >= full_s:
+        return None
+    needed = math.ceil(full_s / sc.control_interval_s)
+    return (
+        f"max_episode_steps = {max_episode_steps} at control_interval_s = "
+        f"{sc.control_interval_s:g} truncates episodes after {limit_s:g} s, before the "
+        f"{full_s:.1f} s the propellant of {sc.name!r} can last (planned burn "
+        f"{planned_burn_s:.1f} s); pass max_episode_steps >= {needed} so that every episode "
+        "ends by itself"
+    )

@@ -1,0 +1,171 @@
+"""Metrics of an evaluation: insertion error, success, robust summaries with bootstrap CIs.
+
+* The insertion error of an episode is the RMS of its periapsis and apoapsis height errors, in
+  km (:mod:`ascent_gym.envs.task.insertion`, the definition the environment reports).
+* Success: the episode ended in cutoff with both height errors within
+  :data:`SUCCESS_TOLERANCE_KM`.
+* Summaries: median, interquartile mean (IQM, the mean of the middle 50 %), 95th percentile,
+  maximum, each with a percentile-bootstrap 95 % confidence interval (resampling episodes, as
+  rliable recommends), and the success rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+SUCCESS_TOLERANCE_KM = 1.0
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 12345
+#: Bootstrap resamples drawn and reduced at a time. All of them at once would hold
+#: ``(BOOTSTRAP_RESAMPLES, n)`` index, sample and sorted arrays: about 48 kB per episode at the
+#: peak of one summary. Blocks of this many rows draw the same random stream in the same order,
+#: so the intervals are bit for bit those of the all-at-once bootstrap, for ~1/30 the memory.
+BOOTSTRAP_BLOCK = 64
+
+
+def interquartile_mean(values: np.ndarray) -> float:
+    """Mean of the values between the 25th and 75th percentiles (by rank, trimmed 25 % each)."""
+    x = np.sort(np.asarray(values, dtype=float))
+    n = x.size
+    if n == 0:
+        return math.nan
+    lo, hi = math.floor(0.25 * n), math.ceil(0.75 * n)
+    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
+
+
+def percentile(values: np.ndarray, q: float, axis: int | None = None) -> np.ndarray:
+    """``np.percentile`` (linear), right where the data hold infinities.
+
+    numpy interpolates towards an infinite neighbour with ``b - (b - a) (1 - t)`` or
+    ``a + (b - a) t``, which gives NaN (``inf - inf``, ``inf * 0``) where the answer is
+    ``+-inf`` or, at an exact rank (``t = 0``), the finite value there. An escape's infinite
+    error is a legitimate sample, so those cases are put right; finite data give numpy's
+    numbers bit for bit.
+    """
+    x = np.asarray(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = np.percentile(x, q, axis=axis)
+    if np.all(np.isfinite(x)):
+        return out
+    rows = np.sort(x.ravel() if axis is None else x, axis=-1)
+    n = rows.shape[-1]
+    pos = q / 100.0 * (n - 1)
+    lo = math.floor(pos)
+    hi = min(lo + 1, n - 1)
+    a, b = rows[..., lo], rows[..., hi]
+    if pos == lo:
+        return np.asarray(a) if axis is not None else np.float64(a)
+    fixed = np.where(a == -np.inf, -np.inf, np.where(b == np.inf, np.inf, out))
+    return fixed if axis is not None else np.float64(fixed)
+
+
+_STATISTICS: dict[str, Callable[[np.ndarray], float]] = {
+    "median": lambda x: float(np.median(x)),
+    "iqm": interquartile_mean,
+    "p95": lambda x: float(percentile(x, 95)),
+    "max": lambda x: float(np.max(x)),
+}
+
+
+def _interquartile_mean_rows(x: np.ndarray) -> np.ndarray:
+    """:func:`interquartile_mean` of every row of ``x`` (same trimming)."""
+    n = x.shape[1]
+    lo, hi = math.floor(0.25 * n), math.ceil(0.75 * n)
+    rows = np.sort(x, axis=1)
+    return rows[:, lo:hi].mean(axis=1) if hi > lo else rows.mean(axis=1)
+
+
+#: The same statistics over the rows of a bootstrap sample matrix, in one numpy call each
+#: (the validator recomputes every file's summary, so this has to be fast).
+_ROW_STATISTICS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "median": lambda x: np.median(x, axis=1),
+    "iqm": _interquartile_mean_rows,
+    "p95": lambda x: percentile(x, 95, axis=1),
+    "max": lambda x: np.max(x, axis=1),
+}
+
+
+def bootstrap_rows(
+    x: np.ndarray, statistics: dict[str, Callable[[np.ndarray], np.ndarray]]
+) -> dict[str, np.ndarray]:
+    """Each statistic over :data:`BOOTSTRAP_RESAMPLES` seeded resamples of ``x`` (with replacement).
+
+    The resamples are drawn :data:`BOOTSTRAP_BLOCK` rows at a time from one generator seeded
+    with :data:`BOOTSTRAP_SEED`, so the peak memory is bounded per episode while the numbers
+    equal those of drawing the ``(BOOTSTRAP_RESAMPLES, n)`` index matrix at once, which the
+    published confidence intervals were computed with. Every statistic sees the same resamples.
+    """
+    n = x.size
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    out = {name: np.empty(BOOTSTRAP_RESAMPLES) for name in statistics}
+    for start in range(0, BOOTSTRAP_RESAMPLES, BOOTSTRAP_BLOCK):
+        rows = min(BOOTSTRAP_BLOCK, BOOTSTRAP_RESAMPLES - start)
+        samples = x[rng.integers(0, n, size=(rows, n))]
+        for name, stat in statistics.items():
+            with np.errstate(invalid="ignore"):  # inf - inf in an interpolation: as row by row
+                out[name][start : start + rows] = stat(samples)
+    return out
+
+
+def summarize(values: Sequence[float]) -> dict[str, float | list[float]]:
+    """Median, IQM, p95 and max of ``values`` with bootstrap 95 % CIs (``"<stat>_ci95"``).
+
+    ``ci95`` is the median's interval. Non-finite values (e.g. an escape's infinite error) are
+    kept: they rank above every finite one.
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        raise ValueError("cannot summarize an empty set of episodes")
+    boots = bootstrap_rows(x, _ROW_STATISTICS)
+    out: dict[str, float | list[float]] = {}
+    for name, stat in _STATISTICS.items():
+        out[name] = stat(x)
+        boot = boots[name]
+        out[f"{name}_ci95"] = [float(percentile(boot, 2.5)), float(percentile(boot, 97.5))]
+    out["ci95"] = out["median_ci95"]
+    return out
+
+
+def success(termination: str, periapsis_error_km: float, apoapsis_error_km: float) -> bool:
+    """Cutoff with both height errors within :data:`SUCCESS_TOLERANCE_KM`."""
+    return (
+        termination == "cutoff"
+        and abs(periapsis_error_km) <= SUCCESS_TOLERANCE_KM
+        and abs(apoapsis_error_km) <= SUCCESS_TOLERANCE_KM
+    )
+
+
+def paired_comparison(errors: Sequence[float], reference: Sequence[float]) -> dict[str, Any]:
+    """Compare two policies on the same episodes: ``d_i = errors_i - reference_i`` (km).
+
+    Returns the median of ``d`` with its percentile-bootstrap 95 % CI (episodes resampled in
+    pairs, :data:`BOOTSTRAP_RESAMPLES` times, seeded), and how many episodes each side wins
+    (strictly smaller error; ties are counted apart). A negative median means ``errors`` is
+    the better policy; the CI excluding 0 means the difference is clear.
+
+    Raises
+    ------
+    ValueError
+        If the two sequences differ in length or are empty.
+    """
+    a = np.asarray(errors, dtype=float)
+    b = np.asarray(reference, dtype=float)
+    if a.shape != b.shape or a.size == 0:
+        raise ValueError(f"paired comparison needs equal, non-empty samples: {a.shape}, {b.shape}")
+    with np.errstate(invalid="ignore"):
+        d = a - b
+    finite = np.where(np.isnan(d), 0.0, d)  # both infinite (two escapes): a tie
+    medians = bootstrap_rows(finite, {"median": lambda s: np.median(s, axis=1)})["median"]
+    lo, hi = percentile(medians, 2.5), percentile(medians, 97.5)
+    return {
+        "median_difference_km": float(np.median(finite)),
+        "ci95": [float(lo), float(hi)],
+        "wins": int(np.sum(a < b)),
+        "losses": int(np.sum(a > b)),
+        "ties": int(np.sum(a == b)),
+        "episodes": int(d.size),
+    }
