@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ascent_gym.envs.targeting.attitude import attitude_frame
 from ascent_gym.envs.targeting.dispersions import (
     Dispersions,
     DispersionSample,
@@ -22,13 +23,8 @@ from ascent_gym.envs.targeting.dispersions import (
     draw,
     sample_generator,
 )
-from ascent_gym.envs.targeting.targeting import (
-    FlownBurn,
-    TargetingProblem,
-    TargetingResult,
-    attitude_frame,
-    fly,
-)
+from ascent_gym.envs.targeting.flight import FlownBurn, fly
+from ascent_gym.envs.targeting.problem import TargetingProblem, TargetingResult
 
 #: Achieved quantities recorded per sample (SI units).
 ELEMENTS = (

@@ -2,7 +2,7 @@
 
 For an ascent scenario the vehicle coasts from its staging state before the upper-stage
 ignition. :func:`plan_ignition` asks the finite-burn targeter
-(:mod:`ascent_gym.envs.targeting.targeting`)
+(:mod:`ascent_gym.envs.targeting.solver`)
 for the ignition time on that coast arc and the initial thrust attitude of an open-loop burn to
 the target orbit, cut off by the scenario's rule, with the least burn time. It is computed once
 per scenario and cached.
@@ -35,21 +35,21 @@ import numpy as np
 
 from ascent_gym.envs.physics.dynamics import PlanarState
 from ascent_gym.envs.physics.orbits import kepler_propagate
+from ascent_gym.envs.targeting.constraints import Constraint
 from ascent_gym.envs.targeting.dispersions import (
     DispersionSample,
     EngineErrors,
     apply_state_offset,
     draw,
 )
-from ascent_gym.envs.targeting.targeting import (
+from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.problem import (
     Burn,
-    Constraint,
     MinmaxSettings,
     TargetingProblem,
     TargetingResult,
-    fly,
-    solve,
 )
+from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.envs.task.scenarios import Scenario
 
 #: Latest ignition considered after the staging state, s.

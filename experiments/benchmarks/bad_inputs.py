@@ -756,7 +756,8 @@ def _replace_problem(**fields: Any) -> Callable[[Path], Any]:
 
 def _solve_with(**settings: Any) -> Callable[[Path], Any]:
     def run(_: Path) -> Any:
-        from ascent_gym.envs.targeting.targeting import MinmaxSettings, solve
+        from ascent_gym.envs.targeting.problem import MinmaxSettings
+        from ascent_gym.envs.targeting.solver import solve
 
         return solve(_problem(), MinmaxSettings(**settings), require_converged=True)
 
@@ -764,7 +765,8 @@ def _solve_with(**settings: Any) -> Callable[[Path], Any]:
 
 
 def targeter_cases() -> list[Case]:
-    from ascent_gym.envs.targeting.targeting import Burn, Constraint
+    from ascent_gym.envs.targeting.constraints import Constraint
+    from ascent_gym.envs.targeting.problem import Burn
     from ascent_gym.experiments.reports.target_campaign import monte_carlo
 
     def mc(n: Any) -> Callable[[Path], Any]:

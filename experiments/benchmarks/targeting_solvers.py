@@ -3,7 +3,7 @@
 Method
 ------
 Every solver sees the same problem and the same model: the free controls of the problem
-(``problem.free``, indices into :data:`ascent_gym.envs.targeting.targeting.CONTROL_NAMES`),
+(``problem.free``, indices into :data:`ascent_gym.envs.targeting.problem.CONTROL_NAMES`),
 starting at
 ``problem.guess``, and the weighted residual vector
 ``sqrt(residual_weights(problem)) * residuals(problem, controls)`` (a constant vector of
@@ -13,7 +13,7 @@ performance index ``J``. The problems are the four lunar-orbit-insertion rows of
 and one
 ascent burn (S-IVB first burn to a 185 km parking orbit, cutoff rule, free pitch rate).
 
-* MINMAX: :func:`ascent_gym.envs.targeting.targeting.solve` with the project's settings (default
+* MINMAX: :func:`ascent_gym.envs.targeting.solver.solve` with the project's settings (default
 for the
   insertion problems; ``step_scales=(20, 0.1, 0.1, 1e-3)`` for the ascent). Its iterations are
   ``result.iterations`` and its integrations ``result.function_evaluations`` (central-difference
@@ -28,7 +28,7 @@ for the
   inferred as ``(integrations - nfev) / (probes per Jacobian)`` and marked ``~``.
 
 Integrations are counted by a wrapper around the residual function that counts every call,
-finite-difference probes included; for MINMAX, by wrapping ``targeting.fly`` for the duration of
+finite-difference probes included; for MINMAX, by wrapping ``solver.fly`` for the duration of
 the solve (cross-checked against ``function_evaluations``) and replaying the recorded controls
 through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the best ``J``
 seen; the key figure, ``to J*``, is the number of integrations after which a solver has first
@@ -57,10 +57,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import OptimizeResult, least_squares
 
-from ascent_gym.envs.targeting import targeting
-from ascent_gym.envs.targeting.targeting import (
+from ascent_gym.envs.targeting import solver
+from ascent_gym.envs.targeting.constraints import Constraint, residual_weights
+from ascent_gym.envs.targeting.flight import FlownBurn
+from ascent_gym.envs.targeting.problem import (
+    CONTROL_NAMES,
     Burn,
-    Constraint,
     MinmaxSettings,
     TargetingProblem,
     TargetingResult,
@@ -257,7 +259,7 @@ def ascent_problem() -> TargetingProblem:
 
 def free_indices(problem: TargetingProblem) -> list[int]:
     """Indices of the free controls in the full vector (t0, pitch, yaw, pitch rate)."""
-    return [targeting.CONTROL_NAMES.index(f) for f in problem.free]
+    return [CONTROL_NAMES.index(f) for f in problem.free]
 
 
 def full_controls(problem: TargetingProblem, x: np.ndarray) -> np.ndarray:
@@ -269,8 +271,8 @@ def full_controls(problem: TargetingProblem, x: np.ndarray) -> np.ndarray:
 
 def weighted_residuals(problem: TargetingProblem, controls: np.ndarray) -> np.ndarray:
     """``sqrt(W_a) * (Theta_D - Theta)`` at full ``controls``; a large constant if infeasible."""
-    sw = np.sqrt(targeting.residual_weights(problem))
-    rho = targeting.residuals(problem, controls)
+    sw = np.sqrt(residual_weights(problem))
+    rho = solver.residuals(problem, controls)
     return np.full(sw.shape, INFEASIBLE_RESIDUAL) if rho is None else sw * rho
 
 
@@ -289,7 +291,7 @@ class CountingResiduals:
     def __init__(self, problem: TargetingProblem, reference_j: float) -> None:
         self.problem = problem
         self.reference_j = reference_j
-        self.sqrt_w = np.sqrt(targeting.residual_weights(problem))
+        self.sqrt_w = np.sqrt(residual_weights(problem))
         self.calls = 0
         self.infeasible = 0
         self.best_j = math.inf
@@ -299,7 +301,7 @@ class CountingResiduals:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Weighted residuals at free controls ``x`` (one trajectory integration)."""
         self.calls += 1
-        rho = targeting.residuals(self.problem, full_controls(self.problem, x))
+        rho = solver.residuals(self.problem, full_controls(self.problem, x))
         if rho is None:
             self.infeasible += 1
             return np.full(self.sqrt_w.shape, INFEASIBLE_RESIDUAL)
@@ -324,7 +326,7 @@ def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[
 
     Angles in deg, lengths in m; ``min_eccentricity`` gives the achieved ``e``.
     """
-    rho = targeting.residuals(problem, controls)
+    rho = solver.residuals(problem, controls)
     if rho is None:
         return {c.name: math.nan for c in problem.constraints}, False
     out: dict[str, float] = {}
@@ -341,19 +343,19 @@ def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[
 
 @contextlib.contextmanager
 def _counting_fly() -> Iterator[list[np.ndarray]]:
-    """Record the controls of every ``targeting.fly`` call made inside the block."""
+    """Record the controls of every ``fly`` call the solver makes inside the block."""
     calls: list[np.ndarray] = []
-    original = targeting.fly
+    original = solver.fly
 
-    def fly(problem: TargetingProblem, controls: np.ndarray) -> targeting.FlownBurn:
+    def fly(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
         calls.append(np.array(controls, dtype=float))
         return original(problem, controls)
 
-    targeting.fly = fly
+    solver.fly = fly
     try:
         yield calls
     finally:
-        targeting.fly = original
+        solver.fly = original
 
 
 def _shorten(reason: str) -> str:
@@ -377,10 +379,10 @@ def run_minmax(
     """Solve with MINMAX; the run and the full result (wall time: best of ``repeats``)."""
     with _counting_fly() as calls:
         start = time.perf_counter()
-        res = targeting.solve(problem, settings)
+        res = solver.solve(problem, settings)
         wall = time.perf_counter() - start
     if repeats > 1:
-        wall = min(wall, _timed(lambda: targeting.solve(problem, settings), repeats - 1)[1])
+        wall = min(wall, _timed(lambda: solver.solve(problem, settings), repeats - 1)[1])
     y = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad, res.pitch_rate_rad_s])
     # Replay MINMAX's evaluations through the counter (uncounted, untimed) for "to J*" and
     # "to met"; skipped if the recorded calls are not MINMAX's own count.
@@ -426,7 +428,7 @@ def applicability(problem: TargetingProblem, variant: Variant) -> str:
     lo, hi = _bounds(problem)
     if np.isfinite(lo).any() or np.isfinite(hi).any():
         why.append("lm takes no bounds (t0 is bounded)")
-    if len(targeting.residual_weights(problem)) < len(problem.free):
+    if len(residual_weights(problem)) < len(problem.free):
         why.append("lm needs at least as many residuals as unknowns")
     return "; ".join(why)
 
@@ -687,7 +689,7 @@ def run_all(
     durations: Sequence[float] = DURATIONS_S, ascent: bool = True, repeats: int = 1
 ) -> list[Case]:
     """Every case: the insertion rows, then (optionally) the ascent."""
-    targeting.residuals(loi_problem(5.0), loi_problem(5.0).guess)  # warm-up, untimed
+    solver.residuals(loi_problem(5.0), loi_problem(5.0).guess)  # warm-up, untimed
     cases = [benchmark_case(_loi_name(d), loi_problem(d), repeats=repeats) for d in durations]
     if ascent:
         cases.append(

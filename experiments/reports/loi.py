@@ -13,7 +13,7 @@ Choices the report leaves open, made here (see also ``envs/task/scenarios.py``, 
   the impulsive point: its delta-v, not its duration, centred there (below).
 * Target inclination 88.7 deg (the text's constraint); the table's 88.76 reads as a misprint.
 * Pitch: from the velocity vector towards the outward in-plane normal, so +-180 deg is
-  retrograde; yaw towards the orbit normal (``ascent_gym.envs.targeting.targeting``).
+  retrograde; yaw towards the orbit normal (``ascent_gym.envs.targeting.attitude``).
 * Engine sizing ("budget"): the propellant gives an ideal delta-v equal to the *speed*
   difference ``v(RCA) - v_circ`` at the crossing, which ignores the 0.83 deg rotation of the
   velocity: 0.43 m/s short of the impulsive vector delta-v, and the finite burn loses more.
@@ -23,7 +23,7 @@ Choices the report leaves open, made here (see also ``envs/task/scenarios.py``, 
   delta-v (gravity loss). e grows by about 2 / v_circ = 1.4e-3 per m/s of shortfall.
 * Weights and iteration: constraint tolerances 1e-3 deg (inclination) and 10 m (RCA), minimum
   eccentricity as two eccentricity-vector rows, and the default
-  :class:`~ascent_gym.envs.targeting.targeting.MinmaxSettings` (S0 = 1 with W_b scales 10 s, 0.1
+  :class:`~ascent_gym.envs.targeting.problem.MinmaxSettings` (S0 = 1 with W_b scales 10 s, 0.1
   rad,
   0.1 rad; lambda from 1e-3, x10 / x0.1); initial guess pitch 180 deg, yaw 0 and the ignition
   time below.
@@ -83,15 +83,14 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ascent_gym.envs.physics.orbits import kepler_propagate
-from ascent_gym.envs.targeting.targeting import (
+from ascent_gym.envs.targeting.constraints import Constraint, eccentricity_components
+from ascent_gym.envs.targeting.problem import (
     Burn,
-    Constraint,
     MinmaxSettings,
     TargetingProblem,
     TargetingResult,
-    eccentricity_components,
-    solve,
 )
+from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.envs.task.scenarios import SCENARIOS, Scenario
 
 SCENARIO_NAME = "loi-tmx66180"

@@ -11,7 +11,7 @@ from dataclasses import replace
 
 from ascent_gym.envs.targeting.dispersions import Dispersions
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult, run_monte_carlo
-from ascent_gym.envs.targeting.targeting import TargetingProblem, TargetingResult
+from ascent_gym.envs.targeting.problem import TargetingProblem, TargetingResult
 from ascent_gym.experiments.evaluation.executors import ChunkFailure, chunked, map_chunks
 
 #: Samples per task: a sample costs ~1 ms, so a chunk amortises Ray's ~1 ms task overhead.

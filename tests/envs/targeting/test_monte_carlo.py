@@ -7,19 +7,21 @@ import numpy as np
 import pytest
 
 from ascent_gym.envs.physics.orbits import kepler_propagate, state_to_elements
+from ascent_gym.envs.targeting.attitude import attitude_frame
+from ascent_gym.envs.targeting.constraints import eccentricity_components
 from ascent_gym.envs.targeting.dispersions import (
     Dispersions,
     DispersionSample,
     EngineErrors,
     apply_state_offset,
 )
+from ascent_gym.envs.targeting.flight import fly
 from ascent_gym.envs.targeting.monte_carlo import (
     ELEMENTS,
     MonteCarloResult,
     SampleRecord,
     run_monte_carlo,
 )
-from ascent_gym.envs.targeting.targeting import attitude_frame, eccentricity_components, fly
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.reports.loi import nominal_solution

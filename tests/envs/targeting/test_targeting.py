@@ -1,4 +1,4 @@
-"""Checks of the finite-burn targeter (``ascent_gym.envs.targeting.targeting``), with numbers.
+"""Checks of the finite-burn targeter (``ascent_gym.envs.targeting``), with numbers.
 
 The method is that of Barbieri & Wyatt, NASA TM-X-66180 (1972): coast to ``t0``, burn with a
 thrust direction fixed in inertial space (or turning at a constant pitch rate, the report's option
@@ -36,7 +36,25 @@ from scipy.integrate import quad
 
 from ascent_gym.envs.physics.dynamics import CartesianState, Cutoff
 from ascent_gym.envs.physics.orbits import ClassicalElements, elements_to_state, state_to_elements
-from ascent_gym.envs.targeting import targeting as tg
+from ascent_gym.envs.targeting import solver
+from ascent_gym.envs.targeting.attitude import attitude_frame, pitch_yaw_of, thrust_direction
+from ascent_gym.envs.targeting.constraints import (
+    CONSTRAINT_NAMES,
+    OBJECTIVE_NAMES,
+    Constraint,
+    eccentricity_components,
+    residual_weights,
+)
+from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.problem import (
+    Burn,
+    MinmaxSettings,
+    TargetingError,
+    TargetingProblem,
+    TargetingResult,
+    with_integrator,
+)
+from ascent_gym.envs.targeting.solver import TRANSVERSE_WEIGHT, residuals, solve
 from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.reports import loi
 
@@ -76,10 +94,10 @@ def hohmann_problem(tolerance: float | None = None, a_target: float = A_TRANSFER
     args = dict(
         mu_m3_s2=MU,
         coast_state=leo_state(),
-        burn=tg.Burn(mdot * C_E, mdot, duration_s=BURN_S),
+        burn=Burn(mdot * C_E, mdot, duration_s=BURN_S),
         constraints=(
-            tg.Constraint("periapsis_radius_m", R1, tolerance),
-            tg.Constraint("semi_major_axis_m", a_target, tolerance),
+            Constraint("periapsis_radius_m", R1, tolerance),
+            Constraint("semi_major_axis_m", a_target, tolerance),
         ),
         ignition_guess_s=0.0,
         pitch_guess_rad=0.1,  # 5.7 deg off prograde
@@ -88,7 +106,7 @@ def hohmann_problem(tolerance: float | None = None, a_target: float = A_TRANSFER
         min_radius_m=R_EARTH,
     )
     args.update(kw)
-    return tg.TargetingProblem(**args)  # type: ignore[arg-type]
+    return TargetingProblem(**args)  # type: ignore[arg-type]
 
 
 def centred_steering_loss(dv: float = DV_HOHMANN, duration: float = BURN_S) -> float:
@@ -102,7 +120,7 @@ def semi_major_axis_per_dv() -> float:
     return 2.0 * A_TRANSFER**2 * v_p / MU
 
 
-def controls(res: tg.TargetingResult) -> np.ndarray:
+def controls(res: TargetingResult) -> np.ndarray:
     return np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad, res.pitch_rate_rad_s])
 
 
@@ -113,15 +131,15 @@ def controls(res: tg.TargetingResult) -> np.ndarray:
 
 def test_constraint_rejects_unknown_name_and_lists_the_valid_ones():
     with pytest.raises(ValueError) as err:
-        tg.Constraint("apoapsis_radius_m", 7e6)
+        Constraint("apoapsis_radius_m", 7e6)
     msg = str(err.value)
     assert "'apoapsis_radius_m'" in msg
     for name in ("semi_major_axis_m", "periapsis_radius_m", "inclination_rad", "min_eccentricity"):
         assert name in msg
     # Every documented name is accepted, and the report's list (its "arrival energy" both as
     # C3 and as specific energy) is all there.
-    for name in tg.CONSTRAINT_NAMES:
-        tg.Constraint(name, 0.0)
+    for name in CONSTRAINT_NAMES:
+        Constraint(name, 0.0)
     report = (
         "semi_major_axis_m",
         "eccentricity",
@@ -135,14 +153,14 @@ def test_constraint_rejects_unknown_name_and_lists_the_valid_ones():
         "time_from_periapsis_s",
         "angular_momentum_m2_s",
     )
-    assert set(report) <= set(tg.CONSTRAINT_NAMES)
+    assert set(report) <= set(CONSTRAINT_NAMES)
 
 
-@pytest.mark.parametrize("name", tg.OBJECTIVE_NAMES)
+@pytest.mark.parametrize("name", OBJECTIVE_NAMES)
 def test_objectives_reject_non_zero_targets(name):
     with pytest.raises(ValueError, match="objective"):
-        tg.Constraint(name, 1e-3)
-    c = tg.Constraint(name)
+        Constraint(name, 1e-3)
+    c = Constraint(name)
     assert c.is_objective and c.target == 0.0
 
 
@@ -163,47 +181,47 @@ def test_objectives_reject_non_zero_targets(name):
 def test_constraint_rejects_bad_tolerance_weight_and_target(kwargs):
     args = dict(name="semi_major_axis_m", target=7e6) | kwargs
     with pytest.raises(ValueError, match="Constraint"):
-        tg.Constraint(**args)
+        Constraint(**args)
 
 
 def test_constraint_scale_defaults_and_rows():
-    assert tg.Constraint("periapsis_radius_m", 7e6).scale == 10.0  # 10 m default
-    assert tg.Constraint("inclination_rad", 1.0).scale == pytest.approx(math.radians(1e-3))
-    assert tg.Constraint("periapsis_radius_m", 7e6, tolerance=0.5).scale == 0.5
-    assert tg.Constraint("min_eccentricity").rows == 2  # two eccentricity-vector rows
-    assert tg.Constraint("eccentricity", 0.1).rows == 1
+    assert Constraint("periapsis_radius_m", 7e6).scale == 10.0  # 10 m default
+    assert Constraint("inclination_rad", 1.0).scale == pytest.approx(math.radians(1e-3))
+    assert Constraint("periapsis_radius_m", 7e6, tolerance=0.5).scale == 0.5
+    assert Constraint("min_eccentricity").rows == 2  # two eccentricity-vector rows
+    assert Constraint("eccentricity", 0.1).rows == 1
 
 
 def test_angle_residuals_wrap_and_are_target_minus_achieved():
     deg = math.radians
-    raan = tg.Constraint("raan_rad", deg(359.0))
+    raan = Constraint("raan_rad", deg(359.0))
     # target - achieved = 358 deg, wrapped: -2 deg (the short way round).
     assert raan.residual(deg(1.0)) == pytest.approx(deg(-2.0), abs=1e-14)
-    assert tg.Constraint("raan_rad", deg(1.0)).residual(deg(359.0)) == pytest.approx(deg(2.0))
-    assert tg.Constraint("argument_of_periapsis_rad", deg(10.0)).residual(deg(30.0)) == (
+    assert Constraint("raan_rad", deg(1.0)).residual(deg(359.0)) == pytest.approx(deg(2.0))
+    assert Constraint("argument_of_periapsis_rad", deg(10.0)).residual(deg(30.0)) == (
         pytest.approx(deg(-20.0))
     )
     # +180 deg stays +180 (the interval is closed above).
-    assert tg.Constraint("true_anomaly_rad", math.pi).residual(0.0) == pytest.approx(math.pi)
+    assert Constraint("true_anomaly_rad", math.pi).residual(0.0) == pytest.approx(math.pi)
     # Non-angles are not wrapped.
-    assert tg.Constraint("semi_major_axis_m", 7e6).residual(7e6 - 100.0) == pytest.approx(100.0)
-    assert tg.Constraint("periapsis_radius_m", 10.0).residual(10.0 + 7.0) == pytest.approx(-7.0)
+    assert Constraint("semi_major_axis_m", 7e6).residual(7e6 - 100.0) == pytest.approx(100.0)
+    assert Constraint("periapsis_radius_m", 10.0).residual(10.0 + 7.0) == pytest.approx(-7.0)
 
 
 def test_angle_residual_never_returns_minus_pi():
     # target 0, achieved 180 deg: target - achieved = -pi, which (-pi, pi] writes as +pi.
-    d = tg.Constraint("raan_rad", 0.0).residual(math.pi)
+    d = Constraint("raan_rad", 0.0).residual(math.pi)
     assert -math.pi < d <= math.pi
 
 
 def test_burn_needs_exactly_one_of_duration_and_cutoff():
     cut = Cutoff("energy", -3e7)
     with pytest.raises(ValueError, match="exactly one"):
-        tg.Burn(1e3, 0.3)
+        Burn(1e3, 0.3)
     with pytest.raises(ValueError, match="exactly one"):
-        tg.Burn(1e3, 0.3, duration_s=10.0, cutoff=cut)
-    tg.Burn(1e3, 0.3, duration_s=10.0)
-    tg.Burn(1e3, 0.3, cutoff=cut, max_duration_s=100.0)
+        Burn(1e3, 0.3, duration_s=10.0, cutoff=cut)
+    Burn(1e3, 0.3, duration_s=10.0)
+    Burn(1e3, 0.3, cutoff=cut, max_duration_s=100.0)
     for bad in (
         dict(thrust_n=0.0, mass_flow_kg_s=0.3, duration_s=10.0),
         dict(thrust_n=1e3, mass_flow_kg_s=-0.3, duration_s=10.0),
@@ -211,7 +229,7 @@ def test_burn_needs_exactly_one_of_duration_and_cutoff():
         dict(thrust_n=1e3, mass_flow_kg_s=0.3, cutoff=cut, max_duration_s=0.0),
     ):
         with pytest.raises(ValueError):
-            tg.Burn(**bad)
+            Burn(**bad)
 
 
 def test_targeting_problem_validation():
@@ -236,20 +254,20 @@ def test_targeting_problem_validation():
     replace(base, ignition_guess_s=100.0, ignition_bounds_s=(0.0, 100.0))  # bounds are inclusive
     # A fixed-duration burn that uses all the mass, or more.
     with pytest.raises(ValueError, match="more mass"):
-        replace(base, burn=tg.Burn(3e5, 100.0, duration_s=10.0))  # 1000 kg of 1000 kg
+        replace(base, burn=Burn(3e5, 100.0, duration_s=10.0))  # 1000 kg of 1000 kg
     with pytest.raises(ValueError, match="more mass"):
-        replace(base, burn=tg.Burn(3e5, 100.0, duration_s=12.0))
-    replace(base, burn=tg.Burn(3e5, 100.0, duration_s=9.99))
+        replace(base, burn=Burn(3e5, 100.0, duration_s=12.0))
+    replace(base, burn=Burn(3e5, 100.0, duration_s=9.99))
 
 
-def _sivb_cutoff_problem(**burn_kw: object) -> tg.TargetingProblem:
+def _sivb_cutoff_problem(**burn_kw: object) -> TargetingProblem:
     sc = SCENARIOS["sivb-parking185"]
     eng = sc.vehicle.engine
-    return tg.TargetingProblem(
+    return TargetingProblem(
         sc.body.mu_m3_s2,
         sc.initial_cartesian_state(),
-        tg.Burn(eng.thrust_n, eng.mass_flow_kg_s, **burn_kw),  # type: ignore[arg-type]
-        (tg.Constraint("periapsis_radius_m", sc.target.periapsis_radius_m(sc.body)),),
+        Burn(eng.thrust_n, eng.mass_flow_kg_s, **burn_kw),  # type: ignore[arg-type]
+        (Constraint("periapsis_radius_m", sc.target.periapsis_radius_m(sc.body)),),
         ignition_guess_s=0.0,
         pitch_guess_rad=0.0,
         free=("pitch",),
@@ -267,7 +285,7 @@ def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
 def test_unreachable_cutoff_is_reported_infeasible():
     # An energy cutoff far above escape is never met: the whole 167 t would be burnt.
     problem = _sivb_cutoff_problem(cutoff=Cutoff("energy", 1e12))
-    flown = tg.fly(problem, problem.guess)
+    flown = fly(problem, problem.guess)
     assert not flown.feasible
     assert flown.reason
 
@@ -275,7 +293,7 @@ def test_unreachable_cutoff_is_reported_infeasible():
 def test_cutoff_burn_stops_on_the_rule_and_the_mass_drop_is_mdot_times_duration():
     sc = SCENARIOS["sivb-parking185"]
     problem = _sivb_cutoff_problem(cutoff=sc.cutoff_rule, max_duration_s=sc.vehicle.burn_time_s)
-    flown = tg.fly(problem, problem.guess)
+    flown = fly(problem, problem.guess)
     assert flown.feasible
     r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
     v_h = float(np.linalg.norm(np.cross(r, v))) / float(np.linalg.norm(r))
@@ -302,17 +320,15 @@ def test_thrust_direction_and_pitch_yaw_of_are_inverses():
         r, v = _random_state(rng)
         pitch = rng.uniform(-math.pi, math.pi)
         yaw = rng.uniform(-0.499 * math.pi, 0.499 * math.pi)
-        d = tg.thrust_direction(r, v, pitch, yaw)
+        d = thrust_direction(r, v, pitch, yaw)
         assert np.linalg.norm(d) == pytest.approx(1.0, abs=1e-14)
-        p2, y2 = tg.pitch_yaw_of(r, v, d)
+        p2, y2 = pitch_yaw_of(r, v, d)
         assert math.remainder(p2 - pitch, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
         assert y2 == pytest.approx(yaw, abs=1e-12)
         # and the other way round, from a random unit vector
         u = rng.normal(size=3)
         u /= np.linalg.norm(u)
-        np.testing.assert_allclose(
-            tg.thrust_direction(r, v, *tg.pitch_yaw_of(r, v, u)), u, 0, 1e-13
-        )
+        np.testing.assert_allclose(thrust_direction(r, v, *pitch_yaw_of(r, v, u)), u, 0, 1e-13)
 
 
 def test_reference_attitudes():
@@ -321,15 +337,15 @@ def test_reference_attitudes():
         r, v = _random_state(rng)
         v_hat = v / np.linalg.norm(v)
         h_hat = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
-        np.testing.assert_allclose(tg.thrust_direction(r, v, 0.0, 0.0), v_hat, 0, 1e-15)
+        np.testing.assert_allclose(thrust_direction(r, v, 0.0, 0.0), v_hat, 0, 1e-15)
         # pitch 180 deg is retrograde (anti-velocity), either sign
-        np.testing.assert_allclose(tg.thrust_direction(r, v, math.pi, 0.0), -v_hat, 0, 1e-15)
-        np.testing.assert_allclose(tg.thrust_direction(r, v, -math.pi, 0.0), -v_hat, 0, 1e-15)
+        np.testing.assert_allclose(thrust_direction(r, v, math.pi, 0.0), -v_hat, 0, 1e-15)
+        np.testing.assert_allclose(thrust_direction(r, v, -math.pi, 0.0), -v_hat, 0, 1e-15)
         # yaw +90 deg is the orbit normal h = r x v, whatever the pitch
-        np.testing.assert_allclose(tg.thrust_direction(r, v, 1.234, math.pi / 2), h_hat, 0, 1e-15)
+        np.testing.assert_allclose(thrust_direction(r, v, 1.234, math.pi / 2), h_hat, 0, 1e-15)
         # pitch +90 deg: in the plane, normal to v, and "up" (positive radial component; always
         # so, since r . (v_hat x h_hat) = |r x v_hat| > 0)
-        up = tg.thrust_direction(r, v, math.pi / 2, 0.0)
+        up = thrust_direction(r, v, math.pi / 2, 0.0)
         assert abs(up @ v_hat) < 1e-15 and abs(up @ h_hat) < 1e-15
         assert up @ r / np.linalg.norm(r) > 0.0
         assert up @ r / np.linalg.norm(r) == pytest.approx(
@@ -341,7 +357,7 @@ def test_eccentricity_components_square_sum_is_e_squared():
     rng = np.random.default_rng(3)
     for _ in range(50):
         r, v = _random_state(rng)
-        e_r, e_t = tg.eccentricity_components(r, v, MU)
+        e_r, e_t = eccentricity_components(r, v, MU)
         e = state_to_elements(r, v, MU).eccentricity
         assert math.hypot(e_r, e_t) == pytest.approx(e, rel=1e-11, abs=1e-14)
 
@@ -353,7 +369,7 @@ def test_eccentricity_components_square_sum_is_e_squared():
 
 def test_hohmann_first_burn_targeted_from_scratch():
     problem = hohmann_problem()
-    res = tg.solve(problem)
+    res = solve(problem)
     print(
         f"\nHohmann: {res.iterations} it, {res.function_evaluations} fev, pitch "
         f"{math.degrees(res.pitch_rad):.4f} deg, yaw {math.degrees(res.yaw_rad):.4f} deg, "
@@ -389,7 +405,7 @@ def test_fixed_attitude_steering_loss_matches_closed_form():
     by ``(da/dv) dv (nT)^2 / 24``, and it must be reported as not converged.
     """
     problem = hohmann_problem(tolerance=1.0, free=("pitch", "yaw"))
-    res = tg.solve(problem)
+    res = solve(problem)
     shortfall = centred_steering_loss() * semi_major_axis_per_dv()
     print(
         f"\nsteering loss: a short by {res.residuals['semi_major_axis_m']:.4f} m "
@@ -404,7 +420,7 @@ def test_fixed_attitude_steering_loss_matches_closed_form():
     assert abs(res.residuals["periapsis_radius_m"]) < 1e-3
     assert res.pitch_rad == pytest.approx(-0.5 * N1 * BURN_S, abs=math.radians(0.01))
     assert abs(res.yaw_rad) < math.radians(1e-3)
-    with pytest.raises(tg.TargetingError):
+    with pytest.raises(TargetingError):
         res.require_converged()
 
 
@@ -413,7 +429,7 @@ def test_pitch_rate_tracking_the_velocity_removes_the_steering_loss():
     problem = hohmann_problem()
 
     def a_short(pitch: float, rate: float) -> float:
-        el = tg.fly(problem, np.array([0.0, pitch, 0.0, rate])).elements
+        el = fly(problem, np.array([0.0, pitch, 0.0, rate])).elements
         assert el is not None
         return A_TRANSFER - el.semi_major_axis_m
 
@@ -439,21 +455,21 @@ def test_pitch_rate_tracking_the_velocity_removes_the_steering_loss():
 def test_plane_change_yaw_matches_the_node_formula():
     dv, delta_i = 20.0, math.radians(0.1)
     mdot = mass_flow_for(dv)
-    base = tg.TargetingProblem(
+    base = TargetingProblem(
         MU,
         leo_state(),
-        tg.Burn(mdot * C_E, mdot, duration_s=BURN_S),
-        (tg.Constraint("inclination_rad", INCLINATION + delta_i, tolerance=1e-9),),
+        Burn(mdot * C_E, mdot, duration_s=BURN_S),
+        (Constraint("inclination_rad", INCLINATION + delta_i, tolerance=1e-9),),
         ignition_guess_s=-0.5 * BURN_S,  # centred on the ascending node
         pitch_guess_rad=0.0,
         free=("yaw",),
         min_radius_m=R_EARTH,
     )
     # yaw scale 1 rad: the default 0.1 rad W_b scale also converges but needs ~20 iterations
-    settings = tg.MinmaxSettings(step_scales=(1.0, 0.1, 1.0, 1e-3))
-    asc = tg.solve(base, settings)
+    settings = MinmaxSettings(step_scales=(1.0, 0.1, 1.0, 1e-3))
+    asc = solve(base, settings)
     # half a period later: the descending node
-    desc = tg.solve(replace(base, ignition_guess_s=-0.5 * BURN_S + math.pi / N1), settings)
+    desc = solve(replace(base, ignition_guess_s=-0.5 * BURN_S + math.pi / N1), settings)
     print(
         f"\nplane change: yaw {math.degrees(asc.yaw_rad):.5f} / {math.degrees(desc.yaw_rad):.5f}"
         f" deg, {asc.iterations} / {desc.iterations} it"
@@ -478,17 +494,17 @@ def test_every_accepted_step_respects_the_step_bound():
     """MINMAX bound ``dy^T W_b dy <= S0``, checked on the history of a long plane change."""
     dv = 20.0
     mdot = mass_flow_for(dv)
-    problem = tg.TargetingProblem(
+    problem = TargetingProblem(
         MU,
         leo_state(),
-        tg.Burn(mdot * C_E, mdot, duration_s=BURN_S),
-        (tg.Constraint("inclination_rad", INCLINATION + math.radians(0.1)),),
+        Burn(mdot * C_E, mdot, duration_s=BURN_S),
+        (Constraint("inclination_rad", INCLINATION + math.radians(0.1)),),
         ignition_guess_s=-0.5 * BURN_S,
         pitch_guess_rad=0.0,
         free=("yaw",),
     )
-    settings = tg.MinmaxSettings()
-    res = tg.solve(problem, settings)
+    settings = MinmaxSettings()
+    res = solve(problem, settings)
     assert res.converged
     h = np.array(res.history)
     assert len(h) == res.iterations + 1
@@ -509,7 +525,7 @@ def test_every_accepted_step_respects_the_step_bound():
 def test_impossible_apoapsis_is_reported_not_hidden():
     a_far = 0.5 * (R1 + R_EARTH + 40_000e3)  # 40 000 km apoapsis with a 190 m/s burn
     problem = hohmann_problem(a_target=a_far, free=("pitch", "yaw"))
-    res = tg.solve(problem)
+    res = solve(problem)
     assert not res.converged
     assert res.reason  # e.g. "no step decreases the performance index"
     assert res.reason != "constraints met"
@@ -518,34 +534,34 @@ def test_impossible_apoapsis_is_reported_not_hidden():
     assert res.residuals["semi_major_axis_m"] == pytest.approx(a_far - best_a, abs=0.05)
     assert res.pitch_rad == pytest.approx(-0.5 * N1 * BURN_S, abs=math.radians(0.01))
 
-    with pytest.raises(tg.TargetingError) as err:
+    with pytest.raises(TargetingError) as err:
         res.require_converged()
     msg = str(err.value)
     assert "semi_major_axis_m" in msg and "periapsis_radius_m" in msg
     assert res.reason in msg
     assert err.value.result is res
 
-    with pytest.raises(tg.TargetingError) as err2:
-        tg.solve(problem, require_converged=True)
+    with pytest.raises(TargetingError) as err2:
+        solve(problem, require_converged=True)
     assert "semi_major_axis_m" in str(err2.value)
     assert not err2.value.result.converged
     assert err2.value.result.residuals["semi_major_axis_m"] == res.residuals["semi_major_axis_m"]
 
 
 def test_require_converged_returns_self_when_converged():
-    res = tg.solve(hohmann_problem())
+    res = solve(hohmann_problem())
     assert res.require_converged() is res
-    assert tg.solve(hohmann_problem(), require_converged=True).converged
+    assert solve(hohmann_problem(), require_converged=True).converged
 
 
 def test_infeasible_initial_guess_is_reported():
     problem = hohmann_problem(min_radius_m=R1 + 100e3)  # the burn ends "below the surface"
-    res = tg.solve(problem)
+    res = solve(problem)
     assert not res.converged
     assert res.reason.startswith("initial guess infeasible")
     assert res.function_evaluations == 1
     assert all(math.isnan(v) for v in res.residuals.values())
-    with pytest.raises(tg.TargetingError, match="periapsis_radius_m = nan"):
+    with pytest.raises(TargetingError, match="periapsis_radius_m = nan"):
         res.require_converged()
 
 
@@ -557,13 +573,13 @@ def test_infeasible_initial_guess_is_reported():
 def test_rk4_and_dop853_agree_on_the_lunar_insertion():
     rk4 = loi.loi_problem(20.0)
     dop = loi.loi_problem(20.0, integrator="dop853")
-    assert dop == tg.with_integrator(rk4, "dop853")
-    res_rk4 = tg.solve(rk4)
+    assert dop == with_integrator(rk4, "dop853")
+    res_rk4 = solve(rk4)
     y = controls(res_rk4)
-    ref = np.array(tg.fly(dop, y).final_state)
+    ref = np.array(fly(dop, y).final_state)
     errors = []
     for h in (1.0, 0.5):
-        s = np.array(tg.fly(replace(rk4, rk4_step_s=h), y).final_state)
+        s = np.array(fly(replace(rk4, rk4_step_s=h), y).final_state)
         errors.append((np.linalg.norm(s[:3] - ref[:3]), np.linalg.norm(s[3:6] - ref[3:6])))
         assert s[6] == pytest.approx(ref[6], abs=1e-9)  # linear mass: exact in both
     print(f"\nRK4 vs DOP853, 20 s LOI: h=1 s {errors[0]}, h=0.5 s {errors[1]} (m, m/s)")
@@ -571,7 +587,7 @@ def test_rk4_and_dop853_agree_on_the_lunar_insertion():
     (dr, dv), (dr_half, _) = errors
     assert dr < 1e-3 and dv < 1e-5  # far inside centimetres and mm/s
     assert 10.0 < dr / dr_half < 25.0  # fourth order: 2^4 = 16
-    res_dop = tg.solve(dop)
+    res_dop = solve(dop)
     assert res_dop.converged and res_rk4.converged
     assert math.degrees(abs(res_dop.pitch_rad - res_rk4.pitch_rad)) < 1e-4  # measured 1.7e-9
     assert abs(res_dop.ignition_time_s - res_rk4.ignition_time_s) < 1e-4
@@ -580,14 +596,14 @@ def test_rk4_and_dop853_agree_on_the_lunar_insertion():
     )
 
 
-def _free_space_problem(rk4_step_s: float) -> tuple[tg.TargetingProblem, CartesianState]:
+def _free_space_problem(rk4_step_s: float) -> tuple[TargetingProblem, CartesianState]:
     # mu = 1 m^3/s^2 at 1e6 km: gravity 1e-18 m/s^2, i.e. free space, but orbit elements exist.
     state = CartesianState(1e9, 0.0, 0.0, 0.0, 1000.0, 0.0, 1000.0)
-    problem = tg.TargetingProblem(
+    problem = TargetingProblem(
         1.0,
         state,
-        tg.Burn(2.0 * C_E, 2.0, duration_s=20.0),
-        (tg.Constraint("eccentricity", 0.0),),
+        Burn(2.0 * C_E, 2.0, duration_s=20.0),
+        (Constraint("eccentricity", 0.0),),
         ignition_guess_s=0.0,
         pitch_guess_rad=0.0,
         rk4_step_s=rk4_step_s,
@@ -601,9 +617,9 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
     for h in (1.0, 0.5):
         problem, s = _free_space_problem(h)
         r0, v0 = np.array(s[:3]), np.array(s[3:6])
-        flown = tg.fly(problem, np.array([0.0, pitch0, yaw, rate]))
+        flown = fly(problem, np.array([0.0, pitch0, yaw, rate]))
         dv_vec = np.array(flown.final_state[3:6]) - v0
-        v_hat, up, h_hat = tg.attitude_frame(r0, v0)
+        v_hat, up, h_hat = attitude_frame(r0, v0)
 
         def accel(t: float) -> float:
             return mdot * C_E / (m0 - mdot * t)
@@ -617,7 +633,7 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
         zoh = np.zeros(3)
         for k in range(round(duration / h)):
             dvk = C_E * math.log((m0 - mdot * k * h) / (m0 - mdot * (k + 1) * h))
-            zoh += dvk * tg.thrust_direction(r0, v0, pitch0 + rate * (k + 0.5) * h, yaw)
+            zoh += dvk * thrust_direction(r0, v0, pitch0 + rate * (k + 0.5) * h, yaw)
         assert np.linalg.norm(dv_vec - zoh) < 1e-11 * ideal  # measured 1.5e-13 relative
         # The hold shortens each step's chord by sinc(qh/2) ~ 1 - (qh)^2 / 24.
         rel = np.linalg.norm(dv_vec - exact) / np.linalg.norm(exact)
@@ -625,9 +641,7 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
         # A rotation about the ignition normal leaves the normal component alone.
         assert dv_vec @ h_hat == pytest.approx(math.sin(yaw) * ideal, rel=1e-12)
         # The ignition direction is reported.
-        np.testing.assert_allclose(
-            flown.direction, tg.thrust_direction(r0, v0, pitch0, yaw), 0, 1e-15
-        )
+        np.testing.assert_allclose(flown.direction, thrust_direction(r0, v0, pitch0, yaw), 0, 1e-15)
 
 
 def test_zero_pitch_rate_reproduces_the_fixed_attitude_burn_exactly():
@@ -635,8 +649,8 @@ def test_zero_pitch_rate_reproduces_the_fixed_attitude_burn_exactly():
     # identical to the fixed one: the states must agree bit for bit.
     for problem in (_free_space_problem(1.0)[0], loi.loi_problem(20.0), hohmann_problem()):
         y = problem.guess
-        fixed = tg.fly(problem, y)
-        stepped = tg.fly(problem, y + np.array([0.0, 0.0, 0.0, 5e-324]))
+        fixed = fly(problem, y)
+        stepped = fly(problem, y + np.array([0.0, 0.0, 0.0, 5e-324]))
         assert stepped.final_state == fixed.final_state
         assert stepped.burn_duration_s == fixed.burn_duration_s
 
@@ -645,24 +659,24 @@ def test_zero_pitch_rate_reproduces_the_fixed_attitude_burn_exactly():
 # Objectives, ignition bounds, weights, determinism
 # --------------------------------------------------------------------------------------------
 
-SIVB_SETTINGS = tg.MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3))
+SIVB_SETTINGS = MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3))
 
 
-def sivb_problem(objective: bool, tolerance: float | None = None) -> tg.TargetingProblem:
+def sivb_problem(objective: bool, tolerance: float | None = None) -> TargetingProblem:
     sc = SCENARIOS["sivb-parking185"]
     engine = sc.vehicle.engine
     rp = sc.target.periapsis_radius_m(sc.body)
     ra = sc.target.apoapsis_radius_m(sc.body)
-    constraints: tuple[tg.Constraint, ...] = (
-        tg.Constraint("periapsis_radius_m", rp, tolerance),
-        tg.Constraint("semi_major_axis_m", 0.5 * (rp + ra), tolerance),
+    constraints: tuple[Constraint, ...] = (
+        Constraint("periapsis_radius_m", rp, tolerance),
+        Constraint("semi_major_axis_m", 0.5 * (rp + ra), tolerance),
     )
     if objective:
-        constraints += (tg.Constraint("min_burn_duration"),)
-    return tg.TargetingProblem(
+        constraints += (Constraint("min_burn_duration"),)
+    return TargetingProblem(
         sc.body.mu_m3_s2,
         sc.initial_cartesian_state(),
-        tg.Burn(
+        Burn(
             engine.thrust_n,
             engine.mass_flow_kg_s,
             cutoff=sc.cutoff_rule,
@@ -679,8 +693,8 @@ def sivb_problem(objective: bool, tolerance: float | None = None) -> tg.Targetin
 
 
 @pytest.fixture(scope="module")
-def sivb_solutions() -> tuple[tg.TargetingResult, tg.TargetingResult]:
-    return tg.solve(sivb_problem(False), SIVB_SETTINGS), tg.solve(sivb_problem(True), SIVB_SETTINGS)
+def sivb_solutions() -> tuple[TargetingResult, TargetingResult]:
+    return solve(sivb_problem(False), SIVB_SETTINGS), solve(sivb_problem(True), SIVB_SETTINGS)
 
 
 def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
@@ -715,7 +729,7 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="BUG targeting.py solve(): with min_burn_duration the iteration stops 'objective "
+    reason="BUG solver.py solve(): with min_burn_duration the iteration stops 'objective "
     "stationary' at t0 = 39.5 s and 127.890 s of burn (667549c: 41.1 s, 127.979 s), while t0 = "
     "0 (inside the bounds) meets the constraints to 2 mm with 127.143 s and a lower J (1.6165 "
     "vs 1.6356): Gauss-Newton steps along the curved constraint valley are rejected",
@@ -723,20 +737,20 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
 def test_min_burn_duration_reaches_the_shorter_burn_at_the_ignition_bound(sivb_solutions):
     _, objective = sivb_solutions
     # The same constraints with ignition fixed at the lower bound, met to 1 cm.
-    at_bound = tg.solve(
+    at_bound = solve(
         replace(sivb_problem(False, tolerance=0.01), free=("pitch", "pitch_rate")), SIVB_SETTINGS
     )
     assert at_bound.converged
     assert at_bound.flown.burn_duration_s == pytest.approx(127.143, abs=0.01)  # measured
     y = controls(at_bound)
-    rho = tg.residuals(sivb_problem(True), y)
+    rho = residuals(sivb_problem(True), y)
     assert rho is not None
-    j_at_bound = float(rho @ (tg.residual_weights(sivb_problem(True)) * rho))
+    j_at_bound = float(rho @ (residual_weights(sivb_problem(True)) * rho))
     assert j_at_bound < objective.performance_index  # a better feasible point exists
     assert objective.flown.burn_duration_s <= at_bound.flown.burn_duration_s + 0.05
 
 
-def _bounded_loi() -> tuple[tg.TargetingProblem, float]:
+def _bounded_loi() -> tuple[TargetingProblem, float]:
     problem = loi.loi_problem(20.0)
     g = problem.ignition_guess_s
     return replace(problem, ignition_bounds_s=(g - 0.1, g + 0.1)), g
@@ -744,11 +758,11 @@ def _bounded_loi() -> tuple[tg.TargetingProblem, float]:
 
 def test_ignition_bounds_are_respected():
     problem = loi.loi_problem(20.0)
-    free_t0 = tg.solve(problem).ignition_time_s - problem.ignition_guess_s
+    free_t0 = solve(problem).ignition_time_s - problem.ignition_guess_s
     # measured -0.446 s (667549c: -0.443 s); the report's t0 moved by at most 0.4 s
     assert free_t0 == pytest.approx(-0.444, abs=0.01)
     bounded_problem, g = _bounded_loi()
-    bounded = tg.solve(bounded_problem)
+    bounded = solve(bounded_problem)
     assert g - 0.1 <= bounded.ignition_time_s <= g + 0.1
     # The solution wants to go earlier: it ends on the lower bound, and never left the interval.
     assert bounded.ignition_time_s == pytest.approx(g - 0.1, abs=1e-9)
@@ -769,9 +783,9 @@ def test_ignition_bounds_are_respected():
 
 def test_solution_on_an_ignition_bound_converges():
     bounded_problem, g = _bounded_loi()
-    bounded = tg.solve(bounded_problem)
+    bounded = solve(bounded_problem)
     # The same problem with t0 held at the bound converges (measured: 7 iterations, 20 fev).
-    held = tg.solve(replace(bounded_problem, ignition_guess_s=g - 0.1, free=("pitch", "yaw")))
+    held = solve(replace(bounded_problem, ignition_guess_s=g - 0.1, free=("pitch", "yaw")))
     assert held.converged
     assert bounded.converged, bounded.reason
     assert bounded.function_evaluations <= 80  # 667549c: 9 iterations, 72 integrations
@@ -781,17 +795,17 @@ def test_transverse_weight_speeds_up_table_i(monkeypatch):
     problem = loi.loi_problem(20.0)
     tol_i, tol_r = math.radians(1e-3), 10.0
     np.testing.assert_allclose(
-        tg.residual_weights(problem), [1 / tol_i**2, 1 / tol_r**2, 1e6, 1e6], rtol=1e-12
+        residual_weights(problem), [1 / tol_i**2, 1 / tol_r**2, 1e6, 1e6], rtol=1e-12
     )
     np.testing.assert_allclose(
-        tg.residual_weights(problem, tg.TRANSVERSE_WEIGHT),
-        [1 / tol_i**2, 1 / tol_r**2, 1e6, tg.TRANSVERSE_WEIGHT * 1e6],
+        residual_weights(problem, TRANSVERSE_WEIGHT),
+        [1 / tol_i**2, 1 / tol_r**2, 1e6, TRANSVERSE_WEIGHT * 1e6],
         rtol=1e-12,
     )
     durations = (5.0, 20.0, 60.0)
-    weighted = [tg.solve(loi.loi_problem(d)).iterations for d in durations]
-    monkeypatch.setattr(tg, "TRANSVERSE_WEIGHT", 1.0)
-    plain = [tg.solve(loi.loi_problem(d)).iterations for d in durations]
+    weighted = [solve(loi.loi_problem(d)).iterations for d in durations]
+    monkeypatch.setattr(solver, "TRANSVERSE_WEIGHT", 1.0)
+    plain = [solve(loi.loi_problem(d)).iterations for d in durations]
     print(f"\niterations with TRANSVERSE_WEIGHT 100: {weighted}, with 1: {plain}")
     # measured at HEAD 667549c: [3, 4, 5] and [4, 4, 8]; with the Broyden/stationarity rework
     # in progress in the working tree: [5, 5, 8] and [12, 21, 40] (the comment's "7-40").
@@ -799,7 +813,7 @@ def test_transverse_weight_speeds_up_table_i(monkeypatch):
     assert sum(weighted) <= sum(plain)
 
 
-def _result_fields_equal(a: tg.TargetingResult, b: tg.TargetingResult) -> bool:
+def _result_fields_equal(a: TargetingResult, b: TargetingResult) -> bool:
     for f in fields(a):
         x, y = getattr(a, f.name), getattr(b, f.name)
         if f.name == "direction":
@@ -816,7 +830,7 @@ def _result_fields_equal(a: tg.TargetingResult, b: tg.TargetingResult) -> bool:
 
 def test_solving_twice_gives_identical_results():
     for problem, settings in ((loi.loi_problem(20.0), None), (hohmann_problem(), None)):
-        a, b = tg.solve(problem, settings), tg.solve(problem, settings)
+        a, b = solve(problem, settings), solve(problem, settings)
         assert _result_fields_equal(a, b)
         assert a.history == b.history and a.achieved == b.achieved
 
@@ -825,10 +839,10 @@ def test_results_compare_with_equals():
     # Fixed in the working tree after 41b0ca8 (direction: field(compare=False)); == raised
     # "truth value of an array is ambiguous" before.
     problem = hohmann_problem()
-    a, b = tg.solve(problem), tg.solve(problem)
+    a, b = solve(problem), solve(problem)
     assert a == b
     assert a.flown == b.flown
-    assert tg.solve(replace(problem, pitch_guess_rad=0.2)) != a
+    assert solve(replace(problem, pitch_guess_rad=0.2)) != a
 
 
 @pytest.mark.parametrize(
@@ -845,7 +859,7 @@ def test_results_compare_with_equals():
     ],
 )
 def test_minmax_settings_refuse_what_the_iteration_cannot_use(field, value, message):
-    from ascent_gym.envs.targeting.targeting import MinmaxSettings
+    from ascent_gym.envs.targeting.problem import MinmaxSettings
 
     with pytest.raises(ValueError, match=message):
         MinmaxSettings(**{field: value})

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from ascent_gym.envs.physics.orbits import kepler_propagate, state_to_elements
+from ascent_gym.envs.targeting.attitude import attitude_frame
 from ascent_gym.envs.targeting.dispersions import Dispersions, apply_state_offset, draw
-from ascent_gym.envs.targeting.targeting import attitude_frame
 from ascent_gym.envs.task.ignition import (
     MAX_COAST_S,
     episode_start,

@@ -14,8 +14,8 @@ from ascent_gym.baselines.open_loop import OpenLoopBurn, OpenLoopPolicy
 from ascent_gym.baselines.optimal import OptimalPlayback
 from ascent_gym.envs.physics.bodies import EARTH
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
-from ascent_gym.envs.targeting import targeting
-from ascent_gym.envs.targeting.targeting import fly
+from ascent_gym.envs.targeting import flight, solver
+from ascent_gym.envs.targeting.flight import fly
 from ascent_gym.envs.task import ignition
 from ascent_gym.envs.task.config import CONTROL_INTERVAL_RANGE_S, make_config
 from ascent_gym.envs.task.ignition import (
@@ -138,7 +138,7 @@ def test_a_finer_targeting_step_leaves_the_burnout_inside_the_tolerances(name):
 
 def _count_integrations(monkeypatch):
     calls = {"fly": 0, "rk4_steps": 0}
-    real_fly, real_prop = targeting.fly, targeting.propagate_cartesian
+    real_fly, real_prop = solver.fly, flight.propagate_cartesian
 
     def counting_fly(*args, **kwargs):
         calls["fly"] += 1
@@ -148,9 +148,9 @@ def _count_integrations(monkeypatch):
         calls["rk4_steps"] += kwargs.get("substeps", 1)
         return real_prop(*args, **kwargs)
 
-    monkeypatch.setattr(targeting, "fly", counting_fly)
+    monkeypatch.setattr(solver, "fly", counting_fly)
     monkeypatch.setattr(ignition, "fly", counting_fly)
-    monkeypatch.setattr(targeting, "propagate_cartesian", counting_prop)
+    monkeypatch.setattr(flight, "propagate_cartesian", counting_prop)
     return calls
 
 

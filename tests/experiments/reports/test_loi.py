@@ -54,7 +54,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
-from ascent_gym.envs.targeting import targeting as tg
+from ascent_gym.envs.targeting.attitude import pitch_yaw_of
+from ascent_gym.envs.targeting.constraints import eccentricity_components
+from ascent_gym.envs.targeting.flight import FlownBurn, fly
+from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.experiments.reports import loi
 
 REPORT = {row.burn_duration_s: row for row in loi.TABLE_I}
@@ -115,7 +118,7 @@ def test_5s_row_reproduces_the_report(rows):
     h = np.cross(r, v)
     t_hat = np.cross(h / np.linalg.norm(h), r / np.linalg.norm(r))
     dv = V_CIRC * t_hat - v
-    pitch_imp, yaw_imp = tg.pitch_yaw_of(r, v, dv / np.linalg.norm(dv))
+    pitch_imp, yaw_imp = pitch_yaw_of(r, v, dv / np.linalg.norm(dv))
     assert math.degrees(pitch_imp) == pytest.approx(-178.444, abs=1e-3)
     assert abs(yaw_imp) < 1e-12
     assert row["pitch_deg"] == pytest.approx(math.degrees(pitch_imp), abs=0.1)
@@ -218,7 +221,7 @@ def test_budget_rule_is_the_speed_difference():
 def test_eccentricity_grows_by_2_over_v_circ_per_m_s_of_shortfall():
     budget = loi.speed_difference_dv_m_s()
     e = [
-        tg.solve(loi.loi_problem(20.0, budget_dv_m_s=x)).achieved["min_eccentricity"]
+        solve(loi.loi_problem(20.0, budget_dv_m_s=x)).achieved["min_eccentricity"]
         for x in (budget, budget - 1.0)
     ]
     slope = e[1] - e[0]
@@ -259,20 +262,20 @@ def test_gravity_loss_grows_with_burn_duration(rows, exact_60):
 def _true_minimum_eccentricity(duration: float) -> tuple[float, float]:
     """Minimum of e itself (not e_r^2 + 100 e_t^2) on the constraints, by SLSQP from MINMAX."""
     problem = loi.loi_problem(duration)
-    res = tg.solve(problem)
+    res = solve(problem)
     y0 = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad])
     scale = np.array([1.0, 1e-3, 1e-3])
-    cache: dict[bytes, tg.FlownBurn] = {}
+    cache: dict[bytes, FlownBurn] = {}
 
-    def flown(x: np.ndarray) -> tg.FlownBurn:
+    def flown(x: np.ndarray) -> FlownBurn:
         key = np.asarray(x, dtype=float).tobytes()
         if key not in cache:
-            cache[key] = tg.fly(problem, np.array([*(y0 + x * scale), 0.0]))
+            cache[key] = fly(problem, np.array([*(y0 + x * scale), 0.0]))
         return cache[key]
 
     def e2(x: np.ndarray) -> float:
         s = flown(x).final_state
-        e_r, e_t = tg.eccentricity_components(np.array(s[:3]), np.array(s[3:6]), MU_MOON)
+        e_r, e_t = eccentricity_components(np.array(s[:3]), np.array(s[3:6]), MU_MOON)
         return 1e6 * (e_r * e_r + e_t * e_t)
 
     def constraints(x: np.ndarray) -> np.ndarray:
@@ -471,9 +474,7 @@ def test_holding_t0_at_the_midpoint_guess_costs_eccentricity(rows):
     """t0 is observable: had the report's iteration not moved it from t_c - T/2, e would show it."""
     held = []
     for d in TABLE_I_DURATIONS:
-        res = tg.solve(
-            replace(loi.loi_problem(d, ignition_guess="midpoint"), free=("pitch", "yaw"))
-        )
+        res = solve(replace(loi.loi_problem(d, ignition_guess="midpoint"), free=("pitch", "yaw")))
         assert res.converged
         held.append(res.achieved["min_eccentricity"])
     free = [rows[d]["eccentricity"] for d in TABLE_I_DURATIONS]

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from ascent_gym.envs.targeting import targeting
+from ascent_gym.envs.targeting import solver
 from ascent_gym.experiments.benchmarks import targeting_solvers as ts
 from ascent_gym.experiments.reports.loi import loi_problem
 
@@ -64,7 +64,7 @@ def test_ascent_problem_and_lm_applicability():
     problem = ts.ascent_problem()
     assert problem.free == ("ignition_time", "pitch", "pitch_rate")
     assert problem.ignition_bounds_s == (0.0, 600.0)
-    assert targeting.residuals(problem, problem.guess) is not None
+    assert solver.residuals(problem, problem.guess) is not None
     assert ts.applicability(problem, ts.Variant("trf", "jac")) == ""
     assert "bounds" in ts.applicability(problem, ts.Variant("lm", "jac"))
 
