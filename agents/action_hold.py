@@ -25,6 +25,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ascent_gym.baselines.policy import rows_to_reset
+
 #: Slack on the decision instants (the observation carries time in float32).
 _TIME_SLACK_S = 1e-3
 
@@ -108,24 +110,25 @@ class DecisionClock:
         self.schedule = schedule
         self.codec = codec
         self._next: np.ndarray | None = None
-        self._last_t: np.ndarray | None = None
 
-    def reset(self) -> None:
-        """Forget every row."""
-        self._next = self._last_t = None
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Forget the rows in ``mask`` (every row for None): they decide at their next call."""
+        if self._next is None:
+            return
+        rows = rows_to_reset(mask, self._next.shape[0])
+        if rows is None:
+            self._next = None
+        else:
+            self._next[rows] = 0.0
 
     def due(self, observation: np.ndarray) -> np.ndarray:
         """Which rows decide on ``observation`` now (and when each decides next)."""
         obs = np.atleast_2d(observation)
         t = self.codec.decode(obs).time_since_ignition_s
-        if self._next is None or self._next.shape != t.shape or self._last_t is None:
+        if self._next is None or self._next.shape != t.shape:
             self._next = np.zeros_like(t)
-            self._last_t = np.full_like(t, np.inf)
-        restarted = t < self._last_t - _TIME_SLACK_S  # a new episode in this row
-        self._next = np.where(restarted, 0.0, self._next)
         due = t >= self._next - _TIME_SLACK_S
         # the next instant on the decision grid: a multiple of the hold after this decision
         hold = hold_seconds(self.schedule, self.codec, obs)
         self._next = np.where(due, self._next + hold, self._next)
-        self._last_t = t
         return due

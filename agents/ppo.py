@@ -31,7 +31,10 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.residual import residual_action
+from ascent_gym.baselines.policy import task_of
+from ascent_gym.envs.shells.spaces import action_space, observation_space
 from ascent_gym.envs.task.files import read_bounded, write_bytes_atomic, write_json_atomic
+from ascent_gym.envs.task.task import AscentTask
 
 FORMAT = "ascent-gym-ppo-1"
 #: Rows per network call when acting (see :meth:`PPOAgent._network`).
@@ -241,14 +244,14 @@ def export_agent(
 class PPOAgent:
     """A loaded agent as a policy (``batched`` like every policy; deterministic actions)."""
 
-    def __init__(self, folder: str | Path, env: Any, *, batched: bool = False) -> None:
+    def __init__(self, folder: str | Path, task: Any, *, batched: bool = False) -> None:
         folder = Path(folder)
         metadata_json, weights = read_agent_files(folder)
-        self._load(metadata_json, io.BytesIO(weights), env, batched, str(folder))
+        self._load(metadata_json, io.BytesIO(weights), task_of(task), batched, str(folder))
 
     @classmethod
     def from_contents(
-        cls, metadata_json: str, weights: bytes, env: Any, *, batched: bool = False, label: str
+        cls, metadata_json: str, weights: bytes, task: Any, *, batched: bool = False, label: str
     ) -> PPOAgent:
         """The agent from its two files' contents (how workers get it: no files written).
 
@@ -257,11 +260,16 @@ class PPOAgent:
         if len(metadata_json) > MAX_METADATA_BYTES or len(weights) > MAX_WEIGHTS_BYTES:
             raise ValueError(f"{label}: agent files over their size limits")
         agent = cls.__new__(cls)
-        agent._load(metadata_json, io.BytesIO(weights), env, batched, label)
+        agent._load(metadata_json, io.BytesIO(weights), task_of(task), batched, label)
         return agent
 
     def _load(
-        self, metadata_json: str, weights: Path | io.BytesIO, env: Any, batched: bool, folder: str
+        self,
+        metadata_json: str,
+        weights: Path | io.BytesIO,
+        task: AscentTask,
+        batched: bool,
+        folder: str,
     ) -> None:
         try:
             metadata = json.loads(metadata_json)
@@ -276,14 +284,7 @@ class PPOAgent:
         check_architecture(arch, folder)
         if arch.get("activation") not in ACTIVATIONS:
             raise ValueError(f"{folder}: unknown activation {arch.get('activation')!r}")
-        obs_space = (
-            env.single_observation_space
-            if hasattr(env, "single_observation_space")
-            else env.observation_space
-        )
-        act_space = (
-            env.single_action_space if hasattr(env, "single_action_space") else env.action_space
-        )
+        obs_space, act_space = observation_space(), action_space()
         if arch.get("observation_size") != obs_space.shape[0]:
             raise ValueError(
                 f"{folder}: agent expects {arch.get('observation_size')} "
@@ -335,12 +336,12 @@ class PPOAgent:
                 ):
                     raise ValueError(f"{folder}: {name} must be a positive number")
             self.window_s = math.inf if window is None else float(window)
-            self.base = MassLawGuidance(env, batched=True)
+            self.base = MassLawGuidance(task, batched=True)
         interval = metadata.get("decision_interval_s")
         try:
             self.clock = (
                 DecisionClock(
-                    HoldSchedule(interval, **(metadata.get("fine_decisions") or {})), env.codec
+                    HoldSchedule(interval, **(metadata.get("fine_decisions") or {})), task.codec
                 )
                 if interval is not None
                 else None
@@ -348,15 +349,15 @@ class PPOAgent:
         except (TypeError, ValueError) as err:
             raise ValueError(f"{folder}: bad decision schedule ({err})") from None
         self._held: np.ndarray | None = None
-        self.codec = env.codec
+        self.codec = task.codec
         self.metadata = metadata
 
-    def reset(self, seed: int | None = None) -> None:
-        """Reset the residual's base guidance and the decision clock, if any."""
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Reset the rows in ``mask`` (every row for None): base guidance, clock, held action."""
         if self.base is not None:
-            self.base.reset()
+            self.base.reset(mask)
         if self.clock is not None:
-            self.clock.reset()
+            self.clock.reset(mask)
 
     def _network(self, normed: np.ndarray) -> np.ndarray:
         """The policy mean for each row, in padded blocks of :data:`NETWORK_BLOCK` rows.

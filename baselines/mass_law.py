@@ -114,6 +114,7 @@ from typing import Any
 
 import numpy as np
 
+from ascent_gym.baselines.policy import rows_to_reset, task_of
 from ascent_gym.envs.task.codec import ObservationCodec
 
 #: The document's inner-loop rate and terminal switch.
@@ -303,9 +304,6 @@ _ROW_FIELDS = (
 #: Slack of the inner-loop clock against the policy's own time ``calls * dt``: far below any
 #: control interval, far above the rounding of that product (1e-13 s at 1000 s).
 _CLOCK_SLACK_S = 1e-9
-#: Standard deviations of the decoded time by which a batched row's observation must fall
-#: behind its own clock to count as an autoreset (a false restart: 1e-9 per call).
-RESTART_SIGMAS = 6.0
 
 
 class MassLawGuidance:
@@ -318,27 +316,14 @@ class MassLawGuidance:
     the decoded time with a 1e-6 s tolerance, below its ~1e-5 s float32 error, and 81 of the
     347 updates of falcon9-leo200 were skipped.) Call the policy once per environment step.
 
-    A new episode: unbatched, only :meth:`reset` starts one (call it at each single-env reset;
-    the time in a noisy observation is never trusted for it). Batched, a vector env autoresets
-    its rows by itself, so a row restarts when its decoded time ``t`` reads exactly 0 (the reset
-    observation without noise) or lies far behind the row's own clock ``T = calls * dt``::
-
-        t < T - (1.5 dt + 6 sigma_t),   sigma_t = observation_noise * planned burn time
-
-    (``sigma_t`` is the standard deviation of the decoded time; 3.5 s at noise 0.01 on
-    falcon9-leo200, more than the 1 s interval.) Within an episode the true time is ``T``, or
-    ``T - dt`` to ``T`` on the final observation, whose last step ends early at cutoff: the
-    rule needs a 6-sigma negative draw to fire (1e-9 per call). After an autoreset the true time
-    is 0, so every restart of a row whose episode ran longer than ``1.5 dt + 6 sigma_t`` is
-    caught at its first observation (22.5 s at noise 0.01 on falcon9-leo200); a shorter episode
-    (an early re-entry) keeps counting on the row's old clock until the next restart is caught.
-    The old rule, "the decoded time went back by half an interval", fired on noise alone (142
-    false restarts in one noisy falcon9-leo200 episode).
+    A new episode starts only at :meth:`reset` (``reset(mask)`` for the rows of a batch that
+    start one; :mod:`ascent_gym.baselines.policy`): the time in an observation is never read to
+    guess it.
 
     Parameters
     ----------
-    env : AscentEnv or AscentVectorEnv
-        The environment it flies (``env.unwrapped`` for a wrapped one): its codec, scenario,
+    task : AscentTask or an ascent env
+        The task it flies (:func:`~ascent_gym.baselines.policy.task_of`): its codec, scenario,
         control interval and pitch limit. The engine data are the scenario's nominal values.
     batched : bool
         Take ``(N, 8)`` observations (vector env) instead of one ``(8,)``.
@@ -358,7 +343,7 @@ class MassLawGuidance:
 
     def __init__(
         self,
-        env: Any,
+        task: Any,
         *,
         batched: bool = False,
         terminal_switch_s: float = TERMINAL_SWITCH_S,
@@ -387,12 +372,13 @@ class MassLawGuidance:
             raise ValueError(f"gravity_radius = {gravity_radius!r} must be one of {GRAVITY_RADII}")
         if burn_time not in BURN_TIME_READINGS:
             raise ValueError(f"burn_time = {burn_time!r} must be one of {BURN_TIME_READINGS}")
+        task = task_of(task)
         self.batched = batched
-        self.codec: ObservationCodec = env.codec
-        sc = env.config.scenario
+        self.codec: ObservationCodec = task.codec
+        sc = task.scenario
         self.scenario = sc
         self.control_interval_s = sc.control_interval_s
-        self.pitch_limit_rad = env.config.pitch_limit_rad
+        self.pitch_limit_rad = task.config.pitch_limit_rad
         engine = sc.vehicle.engine
         self.mass_flow = engine.mass_flow_kg_s
         self.exhaust_velocity = engine.exhaust_velocity_m_s
@@ -401,15 +387,20 @@ class MassLawGuidance:
         self.quadrature_points = int(quadrature_points)
         self.gravity_radius = gravity_radius
         self.burn_time = burn_time
-        #: How far a batched row's decoded time must fall behind its own clock to count as a
-        #: restart (see the class docstring): 1.5 intervals plus 6 sigma of the decoded time.
-        sigma_t = float(env.config.observation_noise) * self.codec.planned_burn_time_s
-        self.restart_margin_s = 1.5 * self.control_interval_s + RESTART_SIGMAS * sigma_t
         self._memory: _Memory | None = None
 
-    def reset(self, seed: int | None = None) -> None:
-        """Forget the previous episode."""
-        self._memory = None
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Forget the rows in ``mask`` (every row for None): they start a new episode."""
+        mem = self._memory
+        if mem is None:
+            return
+        rows = rows_to_reset(mask, mem.calls.shape[0])
+        if rows is None:
+            self._memory = None
+            return
+        fresh = self._fresh(rows.size)
+        for f in _ROW_FIELDS:
+            getattr(mem, f)[rows] = getattr(fresh, f)
 
     def _fresh(self, n: int) -> _Memory:
         return _Memory(
@@ -428,20 +419,10 @@ class MassLawGuidance:
         obs = np.atleast_2d(observation)
         n = obs.shape[0]
         phys = self.codec.decode(obs)
-        t = phys.time_since_ignition_s
         dt = self.control_interval_s
         mem = self._memory
         if mem is None or mem.thbar.shape[0] != n:
             mem = self._memory = self._fresh(n)
-        if self.batched:
-            # A row whose decoded time reads 0 again, or lies far behind its own clock, has
-            # been autoreset by the vector env (the rule: see the class docstring).
-            behind = t < mem.calls * dt - self.restart_margin_s
-            restarted = (mem.calls > 0) & ((t == 0.0) | behind)
-            if np.any(restarted):
-                fresh = self._fresh(n)
-                for f in _ROW_FIELDS:
-                    getattr(mem, f)[restarted] = getattr(fresh, f)[restarted]
         owned = mem.calls * dt  # the row's time since its reset, counted by the policy
         due = ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
         if np.any(due):
@@ -494,9 +475,9 @@ class MassLawGuidance:
         return self._memory.updates.copy()
 
     @classmethod
-    def tuned(cls, env: Any, *, batched: bool = False) -> MassLawGuidance:
+    def tuned(cls, task: Any, *, batched: bool = False) -> MassLawGuidance:
         """The document's law with the departures of :data:`TUNED_SETTINGS` (``mass-law-tuned``)."""
-        return cls(env, batched=batched, **TUNED_SETTINGS)
+        return cls(task, batched=batched, **TUNED_SETTINGS)
 
     @property
     def time_to_go_s(self) -> np.ndarray:

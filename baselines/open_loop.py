@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ascent_gym.baselines.policy import rows_to_reset, task_of
 from ascent_gym.envs.task.ignition import IgnitionPlan, require_ignition_plan
 from ascent_gym.envs.task.scenarios import Scenario
 
@@ -64,22 +65,31 @@ class OpenLoopPolicy:
     The planned attitude is fixed in inertial space (turning at the planned rate), so its pitch
     above the local horizontal needs the downrange angle travelled; the observation does not
     carry it, so the policy integrates ``v_h / r`` (decoded) over the control intervals
-    (trapezoidal rule), as a strapdown navigator would.
+    (trapezoidal rule), as a strapdown navigator would; a row's integral starts at its reset.
     """
 
-    def __init__(self, env: Any, *, batched: bool = False) -> None:
+    def __init__(self, task: Any, *, batched: bool = False) -> None:
+        task = task_of(task)
         self.batched = batched
-        self.codec = env.codec
-        self.steering = OpenLoopBurn(env.config.scenario)
-        self.pitch_limit_rad = env.config.pitch_limit_rad
-        self.control_interval_s = env.config.scenario.control_interval_s
+        self.codec = task.codec
+        self.steering = OpenLoopBurn(task.scenario)
+        self.pitch_limit_rad = task.config.pitch_limit_rad
+        self.control_interval_s = task.control_interval_s
         self._downrange: np.ndarray | None = None
         self._rate: np.ndarray | None = None
         self._time: np.ndarray | None = None
+        self._fresh: np.ndarray | None = None  # rows whose next call is their episode's first
 
-    def reset(self, seed: int | None = None) -> None:
-        """Start a new episode at zero downrange."""
-        self._downrange = self._rate = self._time = None
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start the rows in ``mask`` (every row for None) at zero downrange."""
+        if self._downrange is None:
+            return
+        rows = rows_to_reset(mask, self._downrange.shape[0])
+        if rows is None:
+            self._downrange = self._rate = self._time = self._fresh = None
+        else:
+            assert self._fresh is not None
+            self._fresh[rows] = True
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The planned pitch for the coming interval, as an action."""
@@ -88,11 +98,14 @@ class OpenLoopPolicy:
         rate = phys.horizontal_speed_m_s / phys.radius_m
         if self._downrange is None or self._downrange.shape != t.shape:
             self._downrange, self._rate, self._time = np.zeros_like(t), rate, t.copy()
-        restarted = t < self._time  # a vector sub-environment began a new episode
+            self._fresh = np.zeros(t.shape, dtype=bool)
+        assert self._fresh is not None and self._rate is not None and self._time is not None
+        restarted = self._fresh
         step = np.where(restarted, 0.0, t - self._time)
         self._downrange = np.where(
             restarted, 0.0, self._downrange + 0.5 * (rate + self._rate) * step
         )
+        self._fresh = np.zeros(t.shape, dtype=bool)
         self._rate, self._time = rate, t.copy()
         mid = 0.5 * self.control_interval_s
         pitch = self.steering.plan.open_loop_pitch_rad(t + mid, self._downrange + rate * mid)

@@ -34,6 +34,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, least_squares, minimize
 
+from ascent_gym.baselines.policy import task_of
 from ascent_gym.envs.physics.dynamics import PlanarState, propagate_planar
 from ascent_gym.envs.task.ignition import plan_ignition, require_ignition_plan
 from ascent_gym.envs.task.scenarios import Scenario
@@ -242,15 +243,16 @@ class OptimalPlayback:
     :class:`~ascent_gym.envs.task.ignition.NoIgnitionPlanError`, one line naming the scenario.
     """
 
-    def __init__(self, env: Any, *, batched: bool = False) -> None:
-        require_ignition_plan(env.config.scenario, "the optimal policy")
+    def __init__(self, task: Any, *, batched: bool = False) -> None:
+        task = task_of(task)
+        require_ignition_plan(task.scenario, "the optimal-open-loop policy")
         self.batched = batched
-        self.codec = env.codec
-        self.solution = optimal_from_plan(env.config.scenario)
-        self.pitch_limit_rad = env.config.pitch_limit_rad
-        self.control_interval_s = env.config.scenario.control_interval_s
+        self.codec = task.codec
+        self.solution = optimal_from_plan(task.scenario)
+        self.pitch_limit_rad = task.config.pitch_limit_rad
+        self.control_interval_s = task.control_interval_s
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, mask: np.ndarray | None = None) -> None:
         """Nothing to forget: the program depends on time only."""
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:

@@ -1,26 +1,63 @@
-"""The one policy interface every baseline and agent implements.
+"""The one policy interface every baseline, agent and submitted policy implements.
 
-A policy is a callable from an observation to an action, with a ``reset``. ``batched`` policies
-take ``(N, 8)`` observations from the vector environment and return ``(N, 1)`` actions; the
-others take one ``(8,)`` observation and return a ``(1,)`` action. Policies that need physical
-units decode observations through the environment's codec (``env.unwrapped.codec``).
+A policy is built from the task it flies (:class:`~ascent_gym.envs.task.task.AscentTask`: its
+codec, scenario, control interval and pitch limit), never from an env's internals, by a factory
+``factory(task, batched=...)``. It is a callable from observation to action: ``batched``
+policies take ``(N, 8)`` observations and return ``(N, 1)`` actions, the others one ``(8,)``
+observation and a ``(1,)`` action. Memory between calls is per row, and ``reset(mask)`` forgets
+the rows that start a new episode (``None``: every row); the caller who starts episodes (the
+evaluation loop, the training env) calls it, so no policy infers a new episode from the clock.
 """
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from ascent_gym.envs.task.task import AscentTask
 
 
 @runtime_checkable
 class Policy(Protocol):
-    """Observation in, action out."""
+    """Observation in, action out, with per-row memory that :meth:`reset` clears."""
 
     batched: bool
 
-    def reset(self, seed: int | None = None) -> None:
-        """Forget the previous episode (called at every environment reset)."""
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Forget the rows in ``mask`` (a bool array over the batch), or every row for None."""
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The action for ``observation``."""
+
+
+def task_of(source: Any) -> AscentTask:
+    """The task a policy is built from: a task, or the task of an ascent env (wrapped or not).
+
+    Raises
+    ------
+    TypeError
+        If ``source`` is neither a task nor an env over one.
+    """
+    if isinstance(source, AscentTask):
+        return source
+    task = getattr(getattr(source, "unwrapped", source), "task", None)
+    if isinstance(task, AscentTask):
+        return task
+    raise TypeError(f"policies are built from an AscentTask or an ascent env, got {source!r}")
+
+
+def rows_to_reset(mask: np.ndarray | None, n: int) -> np.ndarray | None:
+    """The row indices ``mask`` selects in a memory of ``n`` rows (None: forget all).
+
+    Raises
+    ------
+    ValueError
+        If ``mask`` is not a bool vector of ``n`` rows.
+    """
+    if mask is None:
+        return None
+    m = np.asarray(mask)
+    if m.dtype != bool or m.shape != (n,):
+        raise ValueError(f"reset mask must be a bool array of shape ({n},), got {m.dtype}{m.shape}")
+    return np.flatnonzero(m)

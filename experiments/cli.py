@@ -250,8 +250,9 @@ _progress = _progress_bar("episodes")
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.evaluation.protocol import EvaluationError, Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import EvaluationError, evaluate
     from ascent_gym.experiments.evaluation.results_files import write_results
+    from ascent_gym.experiments.evaluation.suite import Suite
 
     suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
     path = args.json or _results_path(args.results, args.spec, suite)
@@ -401,8 +402,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import read_results, write_results
+    from ascent_gym.experiments.evaluation.suite import Suite
     from ascent_gym.experiments.reports import leaderboard
 
     scenario = resolve_scenario(args.scenario)
@@ -442,7 +444,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.evaluation.protocol import shipped_agent_folder
+    from ascent_gym.agents.registry import shipped_agent_folder
     from ascent_gym.experiments.training.sweep import parse_seeds
     from ascent_gym.experiments.training.train import TrainConfig, ship, train, train_seeds
 

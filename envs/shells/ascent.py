@@ -1,4 +1,4 @@
-"""``AscentEnv``: the Gymnasium shell around the dynamics core for upper-stage powered ascent."""
+"""``AscentEnv``: the Gymnasium shell over one :class:`~ascent_gym.envs.task.task.AscentTask`."""
 
 from __future__ import annotations
 
@@ -7,28 +7,16 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
 
-from ascent_gym.envs.physics.dynamics import PlanarState, propagate_planar
 from ascent_gym.envs.shells.render import FrameRenderer, speed
-from ascent_gym.envs.shells.spaces import observation_space
-from ascent_gym.envs.task.codec import OBSERVATION_SIZE, ObservationCodec
-from ascent_gym.envs.task.config import AscentConfig, make_config
-from ascent_gym.envs.task.episode import (
-    cos_sin,
-    end_of_episode,
-    initial_command,
-    pitch_command,
-    reset_info,
-    start_episode,
-    step_info,
-    step_limit_warning,
-    termination_of,
-    thrust_acceleration,
-)
-from ascent_gym.envs.task.ignition import EpisodeStart, plan_ignition
+from ascent_gym.envs.shells.spaces import action_space, observation_space
+from ascent_gym.envs.task.codec import ObservationCodec
+from ascent_gym.envs.task.config import AscentConfig
+from ascent_gym.envs.task.episode import step_limit_warning
+from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.inputs import require_action_value, require_seed
+from ascent_gym.envs.task.task import AscentTask, Episode
 
 
 class AscentEnv(gym.Env):
@@ -156,43 +144,28 @@ class AscentEnv(gym.Env):
                 f"{self.metadata['render_modes']} or None"
             )
         self.render_mode = render_mode
-        self.config: AscentConfig = make_config(options)
-        sc = self.config.scenario
-        self.plan = plan_ignition(sc)
-        self.codec = ObservationCodec.for_scenario(
-            sc, self.config.pitch_limit_rad, self.plan.burn_time_s
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        #: The task this env is a shell over (policies are built from it).
+        self.task = AscentTask.from_options(**options)
+        self.action_space = action_space()
         self.observation_space = observation_space()
-        self._cutoff = sc.cutoff_rule
-        self._mu = sc.body.mu_m3_s2
-        self._dry = sc.vehicle.dry_mass_kg
-        self._dt = sc.control_interval_s
-        self._start: EpisodeStart | None = None
-        self._state: PlanarState | None = None
-        self._time = 0.0
-        self._command = 0.0
-        self._done = True
+        self._episode: Episode | None = None
         self._history: list[tuple[float, float, float, float, float]] = []
         self._renderer: FrameRenderer | None = None
 
-    # --------------------------------------------------------------------------------------
-    def _observe(self, engine_on: bool) -> np.ndarray:
-        s = self._state
-        assert s is not None and self._start is not None
-        obs = self.codec.encode(
-            s[0],
-            s[2],
-            s[3],
-            s[4],
-            thrust_acceleration(self._start.thrust_n, s[4], engine_on),
-            self._command,
-            self._time,
-        )
-        if self.config.observation_noise > 0.0:
-            noise = self.np_random.normal(0.0, self.config.observation_noise, OBSERVATION_SIZE)
-            obs = (obs + noise).astype(np.float32)
-        return obs
+    @property
+    def config(self) -> AscentConfig:
+        """The task's resolved options."""
+        return self.task.config
+
+    @property
+    def codec(self) -> ObservationCodec:
+        """The task's observation codec."""
+        return self.task.codec
+
+    @property
+    def plan(self) -> IgnitionPlan:
+        """The task's ignition plan."""
+        return self.task.plan
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -202,61 +175,40 @@ class AscentEnv(gym.Env):
         if not self._step_limit_checked:
             self._step_limit_checked = True
             _warn_if_truncating(self, _enclosing_step_limit(self))
-        self._start = start_episode(self.config, self.np_random, options)
-        self._state = self._start.state
-        self._time = 0.0
-        self._command = initial_command(self.config, self._start)
-        self._done = False
-        pitch = self._command + self._start.pointing_error_rad
-        info = step_info(self.config, 0.0, self._state, pitch)
-        info.update(reset_info(self._start))
-        self._history = [self._history_row(pitch)] if self.render_mode else []
-        return self._observe(True), info
+        task = self.task
+        episode = self._episode = task.begin(task.start(self.np_random, task.dispersed(options)))
+        info = task.reset_info(episode)
+        self._history = [self._history_row()] if self.render_mode else []
+        return task.observe(episode, self.np_random), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Hold the commanded pitch for one control interval (see the class docstring)."""
-        if self._done or self._start is None:
+        episode = self._episode
+        if episode is None or not episode.engine_on:
             raise RuntimeError("the episode has ended (or never started): call reset()")
-        value = require_action_value(action)
-        self._command = pitch_command(value, self.config.pitch_limit_rad)
-        pitch = self._command + self._start.pointing_error_rad
-        c, s = cos_sin(pitch)
-        res = propagate_planar(
-            self._state,
-            self._dt,
-            thrust_n=self._start.thrust_n,
-            mass_flow_kg_s=self._start.mass_flow_kg_s,
-            dry_mass_kg=self._dry,
-            cos_pitch=c,
-            sin_pitch=s,
-            mu_m3_s2=self._mu,
-            substeps=self.config.substeps,
-            cutoff=self._cutoff,
-        )
-        self._state = res.state
-        self._time += res.elapsed_s
-        termination = termination_of(self.config, res.event, res.state[0])
-        info = step_info(self.config, self._time, self._state, pitch)
+        task = self.task
+        termination = task.step(episode, require_action_value(action))
+        info = task.step_info(episode)
         reward = 0.0
         if termination is not None:
-            self._done = True
-            reward, end = end_of_episode(self.config, self._state, self._time, termination)
+            reward, end = task.outcome(episode, termination)
             info.update(end)
         if self.render_mode:
-            self._history.append(self._history_row(pitch))
+            self._history.append(self._history_row())
             if self.render_mode == "human":
                 self.render()
-        return self._observe(termination is None), reward, termination is not None, False, info
+        return task.observe(episode, self.np_random), reward, termination is not None, False, info
 
     # --------------------------------------------------------------------------------------
-    def _history_row(self, pitch: float) -> tuple[float, float, float, float, float]:
-        s = self._state
-        assert s is not None
+    def _history_row(self) -> tuple[float, float, float, float, float]:
+        episode = self._episode
+        assert episode is not None
+        s = episode.state
         return (
-            self._time,
+            episode.time_s,
             s[1],
-            s[0] - self.config.scenario.body.radius_m,
-            pitch,
+            s[0] - self.task.scenario.body.radius_m,
+            episode.pitch_rad,
             speed(s[2], s[3]),
         )
 
@@ -266,12 +218,14 @@ class AscentEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
             return None
         if self._renderer is None:
-            sc = self.config.scenario
+            sc = self.task.scenario
             self._renderer = FrameRenderer(
                 self.render_mode, sc.body.radius_m, sc.target.periapsis_altitude_m
             )
-        title = f"{self.config.scenario.name}: t = {self._time:.1f} s"
-        return self._renderer.render(self._history or [self._history_row(self._command)], title)
+        if self._episode is None:
+            return self._renderer.render([], f"{self.task.scenario.name}: not started")
+        title = f"{self.task.scenario.name}: t = {self._episode.time_s:.1f} s"
+        return self._renderer.render(self._history or [self._history_row()], title)
 
     def close(self) -> None:
         """Release the render window."""

@@ -24,36 +24,17 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ascent_gym.envs.physics.dynamics import PlanarState, propagate_planar_batch
-from ascent_gym.envs.shells.spaces import observation_space
-from ascent_gym.envs.task.codec import OBSERVATION_SIZE, ObservationCodec
-from ascent_gym.envs.task.config import AscentConfig, make_config
-from ascent_gym.envs.task.episode import (
-    cos_sin_batch,
-    end_of_episode,
-    initial_command,
-    reset_info,
-    start_episode,
-    step_limit_warning,
-    termination_of,
-)
-from ascent_gym.envs.task.ignition import EpisodeStart, plan_ignition
-from ascent_gym.envs.task.inputs import require_actions, require_seed
-
-_STEP_KEYS = (
-    "time_s",
-    "altitude_m",
-    "downrange_rad",
-    "radial_speed_m_s",
-    "horizontal_speed_m_s",
-    "mass_kg",
-    "pitch_rad",
-)
+from ascent_gym.envs.shells.spaces import action_space, observation_space
+from ascent_gym.envs.task.codec import ObservationCodec
+from ascent_gym.envs.task.config import AscentConfig
+from ascent_gym.envs.task.episode import reset_info, step_limit_warning
+from ascent_gym.envs.task.ignition import IgnitionPlan
+from ascent_gym.envs.task.inputs import require_actions, require_positive_int, require_seed
+from ascent_gym.envs.task.task import STEP_KEYS, AscentTask
 
 
 def _add(info: dict[str, Any], key: str, index: int, value: Any, n: int) -> None:
@@ -94,86 +75,52 @@ class AscentVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **options: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"option num_envs = {num_envs!r} must be a positive integer")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int)
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"option max_episode_steps = {max_episode_steps!r} must be a positive integer"
-            )
+        require_positive_int("option num_envs", num_envs)
+        if max_episode_steps is not None:
+            require_positive_int("option max_episode_steps", max_episode_steps)
         if render_mode is not None:
             raise ValueError("option render_mode: the vector env does not render; use AscentEnv")
         self.render_mode = None
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
-        self.config: AscentConfig = make_config(options)
-        sc = self.config.scenario
-        self.plan = plan_ignition(sc)
+        #: The task this env is a shell over (policies are built from it).
+        self.task = AscentTask.from_options(**options)
         message = step_limit_warning(self.config, max_episode_steps, self.plan.burn_time_s)
         if message:
             gym.logger.warn("%s", message)  # the message is not a format string
-        self.codec = ObservationCodec.for_scenario(
-            sc, self.config.pitch_limit_rad, self.plan.burn_time_s
-        )
-        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.single_action_space = action_space()
         self.single_observation_space = observation_space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self._cutoff = sc.cutoff_rule
-        n = num_envs
-        self._states = np.zeros((n, 5))
-        self._time = np.zeros(n)
-        self._steps = np.zeros(n, dtype=np.int64)
-        self._command = np.zeros(n)
-        self._thrust = np.zeros(n)
-        self._mdot = np.zeros(n)
-        self._pointing = np.zeros(n)
-        self._engine_on = np.ones(n, dtype=bool)
-        self._autoreset = np.zeros(n, dtype=bool)
-        self._started = np.zeros(n, dtype=bool)  # stepping before reset is an error
-        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self._batch = self.task.batch(num_envs)
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+        self._started = np.zeros(num_envs, dtype=bool)  # stepping before reset is an error
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
+
+    @property
+    def config(self) -> AscentConfig:
+        """The task's resolved options."""
+        return self.task.config
+
+    @property
+    def codec(self) -> ObservationCodec:
+        """The task's observation codec."""
+        return self.task.codec
+
+    @property
+    def plan(self) -> IgnitionPlan:
+        """The task's ignition plan."""
+        return self.task.plan
 
     # --------------------------------------------------------------------------------------
     def _start(self, i: int, options: dict[str, Any] | None, info: dict[str, Any]) -> None:
-        start: EpisodeStart = start_episode(self.config, self._rngs[i], options)
-        self._states[i] = start.state
-        self._time[i] = 0.0
-        self._steps[i] = 0
-        self._command[i] = initial_command(self.config, start)
-        self._thrust[i] = start.thrust_n
-        self._mdot[i] = start.mass_flow_kg_s
-        self._pointing[i] = start.pointing_error_rad
-        self._engine_on[i] = True
+        start = self.task.start(self._rngs[i], self.task.dispersed(options))
+        self.task.begin_row(self._batch, i, start)
         for key, value in reset_info(start).items():
             _add(info, key, i, value, self.num_envs)
 
-    def _observe(self) -> np.ndarray:
-        s = self._states
-        accel = np.where(self._engine_on, self._thrust / s[:, 4], 0.0)
-        obs = self.codec.encode_batch(
-            s[:, 0], s[:, 2], s[:, 3], s[:, 4], accel, self._command, self._time
-        )
-        sigma = self.config.observation_noise
-        if sigma > 0.0:
-            noise = np.stack([rng.normal(0.0, sigma, OBSERVATION_SIZE) for rng in self._rngs])
-            obs = (obs + noise).astype(np.float32)
-        return obs
-
-    def _step_info(self, info: dict[str, Any], pitch: np.ndarray) -> None:
-        s = self._states
-        values = (
-            self._time,
-            s[:, 0] - self.config.scenario.body.radius_m,
-            s[:, 1],
-            s[:, 2],
-            s[:, 3],
-            s[:, 4],
-            pitch,
-        )
-        for key, value in zip(_STEP_KEYS, values, strict=True):
+    def _step_info(self, info: dict[str, Any]) -> None:
+        for key, value in zip(STEP_KEYS, self.task.step_columns(self._batch), strict=True):
             info[key] = np.array(value, dtype=np.float64)
             info["_" + key] = np.ones(self.num_envs, dtype=bool)
 
@@ -210,9 +157,8 @@ class AscentVectorEnv(VectorEnv):
             self._start(int(i), options, info)
             self._autoreset[i] = False
             self._started[i] = True
-        pitch = self._command + self._pointing
-        self._step_info(info, pitch)
-        return self._observe(), info
+        self._step_info(info)
+        return self.task.observe_rows(self._batch, self._rngs), info
 
     def step(
         self, actions: np.ndarray
@@ -230,50 +176,19 @@ class AscentVectorEnv(VectorEnv):
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         resetting = self._autoreset.copy()
-        active = ~resetting
-        idx = np.flatnonzero(active)
-        limit = self.config.pitch_limit_rad
-        self._command[idx] = np.clip(a[idx, 0], -1.0, 1.0) * limit
-        pitch = self._command + self._pointing
-        if idx.size:
-            cos_p, sin_p = cos_sin_batch(pitch[idx])
-            res = propagate_planar_batch(
-                self._states[idx],
-                self.config.scenario.control_interval_s,
-                thrust_n=self._thrust[idx],
-                mass_flow_kg_s=self._mdot[idx],
-                dry_mass_kg=self.config.scenario.vehicle.dry_mass_kg,
-                cos_pitch=cos_p,
-                sin_pitch=sin_p,
-                mu_m3_s2=self.config.scenario.body.mu_m3_s2,
-                substeps=self.config.substeps,
-                cutoff=self._cutoff,
-            )
-            self._states[idx] = res.states
-            self._time[idx] += res.elapsed_s
-            self._steps[idx] += 1
-            # The same expression as episode.termination_of, so both envs round alike.
-            altitude = res.states[:, 0] - self.config.scenario.body.radius_m
-            ended = (res.events != 0) | (altitude < self.config.altitude_floor_m)
-            for j in np.flatnonzero(ended):
-                i = int(idx[j])
-                termination = termination_of(self.config, int(res.events[j]), res.states[j, 0])
-                assert termination is not None
-                terminated[i] = True
-                self._engine_on[i] = False
-                reward, end = end_of_episode(
-                    self.config, PlanarState(*self._states[i]), float(self._time[i]), termination
-                )
-                rewards[i] = reward
-                for key, value in end.items():
-                    _add(info, key, i, value, n)
-            if self.max_episode_steps is not None:
-                # As TimeLimit: a step that ends the episode on the limit step is both.
-                truncated[idx] = self._steps[idx] >= self.max_episode_steps
+        rows = np.flatnonzero(~resetting)
+        report = self.task.step_rows(self._batch, a[:, 0], rows)
+        for i, termination in zip(report.ended.tolist(), report.terminations, strict=True):
+            terminated[i] = True
+            rewards[i], end = self.task.row_outcome(self._batch, i, termination)
+            for key, value in end.items():
+                _add(info, key, i, value, n)
+        if self.max_episode_steps is not None and rows.size:
+            # As TimeLimit: a step that ends the episode on the limit step is both.
+            truncated[rows] = self._batch.steps[rows] >= self.max_episode_steps
         for i in np.flatnonzero(resetting):
             self._start(int(i), None, info)  # as SyncVectorEnv: autoreset without options
-        pitch = self._command + self._pointing
-        self._step_info(info, pitch)
-        obs = self._observe()
+        self._step_info(info)
+        obs = self.task.observe_rows(self._batch, self._rngs)
         self._autoreset = terminated | truncated
         return obs, rewards, terminated, truncated, info

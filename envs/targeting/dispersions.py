@@ -17,9 +17,11 @@ Conventions
   fixed), and pitch and yaw pointing errors ``sigma z`` added to the commanded attitude.
 * Draw order per sample, always all nine normals (so a zero sigma leaves the other draws
   unchanged): six state, then thrust, pitch, yaw.
-* Sample ``i`` of a run with base seed ``s`` uses ``SeedSequence(s, spawn_key=(i,))``, the same
-  stream as ``SeedSequence(s).spawn(n)[i]``: a run of N samples is reproducible and any subset
-  can be re-run alone.
+* Seeding, the one scheme of the project: sample ``i`` of a run with base seed ``s`` draws from
+  the generator that ``env.reset(seed=episode_seed(s, i))`` gives the environment
+  (:func:`sample_generator`), so the Monte Carlo's sample ``i``, the evaluation protocol's
+  episode ``i`` and an env reset with that seed draw the same dispersions. A run of N samples
+  is reproducible and any subset can be re-run alone.
 """
 
 from __future__ import annotations
@@ -144,9 +146,23 @@ class DispersionSample:
     engine: EngineErrors
 
 
+def episode_seed(base_seed: int, index: int) -> int:
+    """The reset seed of episode (or sample) ``index`` of a run seeded ``base_seed``.
+
+    It depends on the base seed and the index only, so a campaign that grows keeps its old
+    episodes and any one of them can be flown alone.
+    """
+    return int(np.random.SeedSequence(base_seed, spawn_key=(index,)).generate_state(1)[0])
+
+
+def seeded_generator(seed: int) -> np.random.Generator:
+    """The generator an environment reset with ``seed`` draws from (Gymnasium's ``np_random``)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+
+
 def sample_generator(base_seed: int, index: int) -> np.random.Generator:
-    """Generator of sample ``index`` of a run seeded with ``base_seed``."""
-    return np.random.default_rng(np.random.SeedSequence(base_seed, spawn_key=(index,)))
+    """Generator of sample ``index`` of a run seeded with ``base_seed`` (the one scheme)."""
+    return seeded_generator(episode_seed(base_seed, index))
 
 
 def draw(dispersions: Dispersions, rng: np.random.Generator) -> DispersionSample:

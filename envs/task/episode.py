@@ -1,18 +1,21 @@
-"""Episode bookkeeping shared by ``AscentEnv`` and ``AscentVectorEnv``.
+"""The episode rules of the ascent task, one definition each, on floats and arrays alike.
 
-One definition of the action mapping, termination, end-of-episode info and reward.
+The action-to-pitch rule, the reset option that switches dispersions, termination (cutoff,
+propellant exhaustion, re-entry), the end-of-episode reward and ``info``, and the step-limit
+warning. :class:`~ascent_gym.envs.task.task.AscentTask` applies them to one episode and to a batch.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, EVENT_PROPELLANT_EXHAUSTED
+from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, EVENT_NONE, EVENT_PROPELLANT_EXHAUSTED
 from ascent_gym.envs.task.config import AscentConfig
-from ascent_gym.envs.task.ignition import EpisodeStart, episode_start
+from ascent_gym.envs.task.ignition import EpisodeStart
 from ascent_gym.envs.task.insertion import insertion
 from ascent_gym.envs.task.reward import energy_progress, terminal_terms, weighted_sum
 
@@ -24,20 +27,32 @@ def pitch_command(action: float, limit_rad: float) -> float:
     return min(max(action, -1.0), 1.0) * limit_rad
 
 
-def start_episode(
-    config: AscentConfig, rng: np.random.Generator, options: dict | None
-) -> EpisodeStart:
-    """Initial conditions of an episode: dispersed unless disabled by config or options."""
-    dispersed = config.dispersions
-    if options:
-        unknown = sorted(set(options) - {"dispersions"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; options: ['dispersions']")
-        if "dispersions" in options:
-            if not isinstance(options["dispersions"], bool):
-                raise ValueError("reset option dispersions must be True or False")
-            dispersed = options["dispersions"]
-    return episode_start(config.scenario, rng if dispersed else None)
+def pitch_command_batch(actions: np.ndarray, limit_rad: float) -> np.ndarray:
+    """:func:`pitch_command` of each action (the same arithmetic on arrays)."""
+    return np.clip(actions, -1.0, 1.0) * limit_rad
+
+
+def dispersed_for_reset(default: bool, options: Mapping[str, Any] | None) -> bool:
+    """Whether an episode reset with ``options`` is dispersed: the one on/off switch.
+
+    The env option ``dispersions`` (``default``) holds unless the reset options override it
+    with ``{"dispersions": bool}``.
+
+    Raises
+    ------
+    ValueError
+        On an unknown reset option or a ``dispersions`` that is not a bool.
+    """
+    if not options:
+        return default
+    unknown = sorted(set(options) - {"dispersions"})
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; options: ['dispersions']")
+    if "dispersions" not in options:
+        return default
+    if not isinstance(options["dispersions"], bool):
+        raise ValueError("reset option dispersions must be True or False")
+    return options["dispersions"]
 
 
 def initial_command(config: AscentConfig, start: EpisodeStart) -> float:
@@ -75,8 +90,19 @@ def step_info(config: AscentConfig, time_s: float, state: Any, pitch_rad: float)
     }
 
 
+def ends(config: AscentConfig, event: Any, radius_m: Any) -> Any:
+    """Whether a step ends the episode (floats or arrays alike): an event or re-entry.
+
+    Re-entry, the one definition: the altitude below the ``altitude_floor_m`` option (default
+    50 km, far above any atmosphere-free ascent's path and well clear of the surface).
+    """
+    return (event != EVENT_NONE) | (
+        radius_m - config.scenario.body.radius_m < config.altitude_floor_m
+    )
+
+
 def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | None:
-    """Why the episode ends after a step, or None if it goes on."""
+    """Why the episode ends after a step, or None if it goes on (see :func:`ends`)."""
     if event == EVENT_CUTOFF:
         return "cutoff"
     if event == EVENT_PROPELLANT_EXHAUSTED:

@@ -580,7 +580,7 @@ def scenario_file_cases() -> list[Case]:
 
 # --- agent folders ------------------------------------------------------------------------
 def _agent_dir(work: Path) -> Path:
-    from ascent_gym.experiments.evaluation.protocol import shipped_agent
+    from ascent_gym.agents.registry import shipped_agent
 
     folder = work / "agent"
     shutil.copytree(shipped_agent("ppo"), folder)
@@ -592,7 +592,7 @@ def _agent(edit: Callable[[Path], None], via: str = "folder") -> Callable[[Path]
         folder = _agent_dir(work)
         edit(folder)
         if via == "spec":
-            from ascent_gym.experiments.evaluation.protocol import portable
+            from ascent_gym.experiments.evaluation.flights import portable
 
             return portable(f"ppo:{folder}")
         return PPOAgent(folder, _single())
@@ -820,8 +820,9 @@ _RESULTS: dict[str, Any] = {}
 
 def _valid_results() -> dict[str, Any]:
     if "doc" not in _RESULTS:
-        from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+        from ascent_gym.experiments.evaluation.protocol import evaluate
         from ascent_gym.experiments.evaluation.results_files import write_results
+        from ascent_gym.experiments.evaluation.suite import Suite
 
         results = evaluate("mass-law", Suite(episodes=8, seed=1), executor="serial")
         with tempfile.TemporaryDirectory() as tmp:

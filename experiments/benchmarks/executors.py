@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.experiments.evaluation.executors import chunked, ensure_ray, map_chunks
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import write_results
+from ascent_gym.experiments.evaluation.suite import Suite
 
 
 def _noop(chunk: list[int]) -> int:

@@ -13,7 +13,7 @@ scenario this script measures, in this run:
   ``gym.make("AscentEnv-v0", scenario=...)``, plan included (a fresh plan: the cache is cleared
   first; the time depends on the machine and its load, the integrations do not);
 * the mass-law guidance's nominal periapsis and apoapsis height errors, flown through the
-  protocol's :func:`~ascent_gym.experiments.evaluation.protocol.fly_episode` (one undispersed
+  protocol's :func:`~ascent_gym.experiments.evaluation.flights.trace_episode` (one undispersed
   episode).
 
 Each scenario is written as a scenario file and flown from that file, as a user would. The
@@ -43,7 +43,8 @@ from ascent_gym.envs.task.files import replace_section
 from ascent_gym.envs.task.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.suite import Suite
 
 _KM = 1000.0
 DOCS_PAGE = Path(__file__).resolve().parents[2] / "docs" / "ignition.md"

@@ -40,7 +40,7 @@ from typing import Any, NoReturn
 from ascent_gym.envs.task.files import read_bounded, write_json_atomic
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.metrics import success
-from ascent_gym.experiments.evaluation.protocol import (
+from ascent_gym.experiments.evaluation.suite import (
     PROTOCOL_VERSION,
     Results,
     episode_seed,

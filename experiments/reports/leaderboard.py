@@ -28,8 +28,8 @@ from ascent_gym.experiments.evaluation.metrics import (
     SUCCESS_TOLERANCE_KM,
     paired_comparison,
 )
-from ascent_gym.experiments.evaluation.protocol import PROTOCOL_VERSION
 from ascent_gym.experiments.evaluation.results_files import ResultsFileError, read_results
+from ascent_gym.experiments.evaluation.suite import PROTOCOL_VERSION
 from ascent_gym.experiments.reports.tables import format_table
 
 BEGIN = "<!-- leaderboard:begin -->"
@@ -99,7 +99,7 @@ def _training_notes(documents: list[dict[str, Any]]) -> list[str]:
     """One line per shipped agent on the board: its training budget and wall time."""
     import json
 
-    from ascent_gym.experiments.evaluation.protocol import SHIPPED_AGENTS, shipped_agent
+    from ascent_gym.agents.registry import SHIPPED_AGENTS, shipped_agent
 
     lines = []
     for name in SHIPPED_AGENTS:
@@ -124,7 +124,7 @@ def shipped_policies(scenario: str) -> list[str]:
     """The baselines, and the shipped agents trained on ``scenario`` (agents fly only there)."""
     import json
 
-    from ascent_gym.experiments.evaluation.protocol import SHIPPED_AGENTS, shipped_agent
+    from ascent_gym.agents.registry import SHIPPED_AGENTS, shipped_agent
 
     policies = list(BASELINES)
     for name in SHIPPED_AGENTS:
@@ -150,8 +150,9 @@ def run(
     ``executor_options`` (``executor``, ``address``, ``workers``) go to the protocol's
     :func:`~ascent_gym.experiments.evaluation.protocol.evaluate`.
     """
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import results_path, write_results
+    from ascent_gym.experiments.evaluation.suite import Suite
 
     paths = []
     for scenario in scenarios:
@@ -194,7 +195,7 @@ def load(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
 
 def default_track_fingerprint() -> str:
     """The fingerprint of the default track (``Suite()``) as this package resolves it now."""
-    from ascent_gym.experiments.evaluation.protocol import Suite, suite_identity
+    from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
 
     return fingerprint(suite_identity(Suite())[0])
 

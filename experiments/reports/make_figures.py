@@ -23,7 +23,8 @@ FIGURES = Path(__file__).resolve().parents[1] / "figures"
 def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict[str, float]:
     """Fly one nominal episode with the open-loop plan, save the figure, return its end info."""
     from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, scenario_from_name
-    from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode
+    from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+    from ascent_gym.experiments.evaluation.suite import Suite
 
     sc = scenario_from_name(DEFAULT_SCENARIO)
     steps = fly_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, nominal=True), 0)
@@ -53,7 +54,8 @@ def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict
 
 def leaderboard_figures() -> list[Path]:
     """Evaluate the shipped baselines on the default suite and plot them into FIGURES."""
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
+    from ascent_gym.experiments.evaluation.suite import Suite
     from ascent_gym.experiments.reports.leaderboard import shipped_policies
     from ascent_gym.experiments.reports.plot_results import write_plots
 

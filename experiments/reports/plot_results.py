@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.envs.task.scenario_files import resolve_scenario
+from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
-from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode, suite_identity
+from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
 from ascent_gym.experiments.reports.plots import (
     plot_error_cdf,
     plot_error_scatter,

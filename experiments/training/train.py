@@ -209,8 +209,9 @@ def train(
     from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
     from ascent_gym.envs.task.codec import OBSERVATION_BOUND
     from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import provenance
+    from ascent_gym.experiments.evaluation.suite import Suite
     from ascent_gym.experiments.training.threads import set_torch_threads
 
     if config.tensorboard is not None:
@@ -496,8 +497,9 @@ def ship(
     """
     from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
     from ascent_gym.envs.task.reward import REWARD_REVISION
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import provenance
+    from ascent_gym.experiments.evaluation.suite import Suite
     from ascent_gym.experiments.reports.plots import plot_training_curves
 
     if not records:

@@ -19,7 +19,8 @@ from ascent_gym.agents.ppo import (
     check_architecture,
     read_agent_files,
 )
-from ascent_gym.experiments.evaluation.protocol import portable, shipped_agent
+from ascent_gym.agents.registry import shipped_agent
+from ascent_gym.experiments.evaluation.flights import portable
 
 torch.set_num_threads(1)
 
@@ -57,7 +58,7 @@ def test_a_policy_linked_to_dev_zero_is_refused_without_reading_it(agent):
         f"""
         import resource
         from ascent_gym.agents.ppo import read_agent_files
-        from ascent_gym.experiments.evaluation.protocol import portable
+        from ascent_gym.experiments.evaluation.flights import portable
         size = int(open("/proc/self/statm").read().split()[0]) * resource.getpagesize()
         resource.setrlimit(resource.RLIMIT_AS, (size + (1 << 30), resource.RLIM_INFINITY))
         for call in (lambda: read_agent_files({str(agent)!r}), lambda: portable("ppo:{agent}")):

@@ -15,7 +15,8 @@ from ascent_gym.agents.ppo import PPOAgent, export_agent
 from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.baselines.mass_law import MassLawGuidance
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 
 torch.set_num_threads(1)
 
@@ -189,7 +190,7 @@ def test_weights_that_do_not_fit_and_bad_metadata_are_rejected(trained, tmp_path
 
 def test_agent_bytes_load_in_memory_as_in_a_worker(trained, tmp_path, monkeypatch):
     """What a worker process gets (``portable``/``materialize``): same actions, no files."""
-    from ascent_gym.experiments.evaluation.protocol import fly_chunk, materialize, portable
+    from ascent_gym.experiments.evaluation.flights import fly_chunk, materialize, portable
 
     _, _, folder = trained
     spec = f"ppo:{folder}"

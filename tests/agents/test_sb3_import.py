@@ -12,7 +12,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.agents.ppo import PPOAgent
 from ascent_gym.agents.sb3_import import find_vecnormalize, import_sb3
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 
 torch.set_num_threads(1)
 

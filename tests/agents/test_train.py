@@ -4,7 +4,8 @@ from dataclasses import replace
 import pytest
 import torch
 
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 from ascent_gym.experiments.training.train import (
     TrainConfig,
     build_callbacks,

@@ -9,7 +9,9 @@ from scipy.integrate import solve_ivp
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate, fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
 

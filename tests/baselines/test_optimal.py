@@ -11,7 +11,8 @@ from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, 
 from ascent_gym.baselines.policy import Policy
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.suite import Suite
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185", "centaur-leo185"])

@@ -35,10 +35,10 @@ BAD_KIND = [
 @pytest.mark.parametrize("action", BAD_KIND, ids=lambda a: type(a).__name__ + repr(a)[:20])
 def test_single_env_refuses_actions_that_are_not_real_numbers(single, action):
     single.reset(seed=1)
-    before = single._state
+    before = single._episode.state
     with pytest.raises(TypeError, match="action must hold real numbers"):
         single.step(action)
-    assert single._state == before and single._time == 0.0  # nothing flew
+    assert single._episode.state == before and single._episode.time_s == 0.0  # nothing flew
 
 
 @pytest.mark.parametrize("action", BAD_KIND, ids=lambda a: type(a).__name__ + repr(a)[:20])

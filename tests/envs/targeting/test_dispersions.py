@@ -11,8 +11,10 @@ from ascent_gym.envs.targeting.dispersions import (
     Dispersions,
     apply_state_offset,
     draw,
+    episode_seed,
     local_frame,
     sample_generator,
+    seeded_generator,
 )
 from ascent_gym.envs.task.scenarios import InitialState
 
@@ -153,17 +155,27 @@ def test_zero_sigma_leaves_other_sources_unchanged(zeroed):
                 assert getattr(b.engine, name) == getattr(a.engine, name)
 
 
-def test_sample_generator_is_spawned_stream():
-    base, n = 1234, 10
-    children = np.random.SeedSequence(base).spawn(n)
-    for i in (0, 3, 9):
-        ref = np.random.default_rng(children[i]).standard_normal(20)
-        np.testing.assert_array_equal(sample_generator(base, i).standard_normal(20), ref)
-    # Beyond the spawned range the stream is still defined by (base, i) alone.
-    np.testing.assert_array_equal(
-        sample_generator(base, 500).standard_normal(5),
-        np.random.default_rng(np.random.SeedSequence(base).spawn(501)[500]).standard_normal(5),
-    )
+def test_sample_generator_is_the_envs_generator_for_the_protocol_seed():
+    """One seeding scheme: Monte Carlo sample i draws what reset(seed=episode_seed(s, i)) draws."""
+    import gymnasium as gym
+
+    import ascent_gym.envs  # noqa: F401
+
+    env = gym.make("AscentEnv-v0")
+    for base, i in ((1234, 0), (1234, 9), (0, 500)):
+        seed = episode_seed(base, i)
+        assert seed == int(np.random.SeedSequence(base, spawn_key=(i,)).generate_state(1)[0])
+        env.reset(seed=seed)
+        ref = env.unwrapped.np_random.bit_generator.state
+        assert (
+            sample_generator(base, i).bit_generator.state
+            == seeded_generator(seed).bit_generator.state
+        )
+        # the env has drawn its dispersion sample since: replay it from a fresh generator
+        fresh = seeded_generator(seed)
+        sample = draw(env.unwrapped.task.scenario.dispersions, fresh)
+        assert fresh.bit_generator.state == ref
+        assert sample == draw(env.unwrapped.task.scenario.dispersions, sample_generator(base, i))
 
 
 def test_subset_rerun_and_distinct_streams():

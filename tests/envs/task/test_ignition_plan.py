@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
+from ascent_gym.agents.registry import build_policy as resolve_policy
 from ascent_gym.baselines.mass_law import MassLawGuidance
 from ascent_gym.baselines.open_loop import OpenLoopBurn, OpenLoopPolicy
 from ascent_gym.baselines.optimal import OptimalPlayback
@@ -30,7 +31,8 @@ from ascent_gym.envs.task.ignition import (
 )
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.protocol import Suite, fly_episode, resolve_policy
+from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.suite import Suite
 
 # The presets' plans as shipped (recorded before the plan got its own step and fallback):
 # (ignition time s, initial pitch rad, pitch rate rad/s, burn time s). The leaderboard and the

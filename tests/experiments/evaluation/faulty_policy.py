@@ -1,7 +1,7 @@
 """A test policy that raises on one episode of the executor tests' suite (workers import it)."""
 
 from ascent_gym.baselines.mass_law import MassLawGuidance
-from ascent_gym.experiments.evaluation.protocol import Suite
+from ascent_gym.experiments.evaluation.suite import Suite
 
 SUITE = Suite(episodes=12, seed=21)
 BAD_INDEX = 5

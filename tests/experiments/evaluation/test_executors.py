@@ -6,8 +6,9 @@ from pathlib import Path
 import pytest
 
 from ascent_gym.experiments.evaluation.executors import chunked, map_chunks
-from ascent_gym.experiments.evaluation.protocol import EvaluationError, Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import EvaluationError, evaluate
 from ascent_gym.experiments.evaluation.results_files import read_results, write_results
+from ascent_gym.experiments.evaluation.suite import Suite
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # faulty_policy, for local worker processes

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 
 GOLDEN = Path(__file__).resolve().parents[2] / "golden"
 

@@ -80,8 +80,9 @@ def test_one_summary_peaks_at_a_few_kilobytes_per_episode():
 
 def _peak_bytes(n: int, folder) -> int:
     """Peak traced memory of evaluating, writing and reading back a mass-law suite of ``n``."""
-    from ascent_gym.experiments.evaluation.protocol import Suite, evaluate
+    from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import read_results, write_results
+    from ascent_gym.experiments.evaluation.suite import Suite
 
     tracemalloc.start()
     try:

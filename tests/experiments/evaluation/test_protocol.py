@@ -5,19 +5,16 @@ import os
 import numpy as np
 import pytest
 
+from ascent_gym.agents.registry import build_policy as resolve_policy
 from ascent_gym.experiments.evaluation.metrics import (
     interquartile_mean,
     paired_comparison,
     success,
     summarize,
 )
-from ascent_gym.experiments.evaluation.protocol import (
-    PROTOCOL_VERSION,
-    Suite,
-    evaluate,
-    resolve_policy,
-)
+from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import read_results, write_results
+from ascent_gym.experiments.evaluation.suite import PROTOCOL_VERSION, Suite
 from ascent_gym.experiments.reports import leaderboard
 
 SMALL = Suite(episodes=12, seed=7)

@@ -11,12 +11,7 @@ from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, scenario_from_name
 from ascent_gym.experiments.cli import main
 from ascent_gym.experiments.evaluation.identity import canonical_json, fingerprint, short
-from ascent_gym.experiments.evaluation.protocol import (
-    Suite,
-    evaluate,
-    suite_identity,
-    summarize_records,
-)
+from ascent_gym.experiments.evaluation.protocol import evaluate, summarize_records
 from ascent_gym.experiments.evaluation.results_files import (
     PartialResultsError,
     ResultsFileError,
@@ -26,6 +21,7 @@ from ascent_gym.experiments.evaluation.results_files import (
     scenario_label,
     write_results,
 )
+from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
 from ascent_gym.experiments.reports import leaderboard
 
 SMALL = Suite(episodes=8, seed=3)

@@ -8,11 +8,8 @@ import pytest
 from processes import children  # tests/, on sys.path (beside conftest.py)
 
 from ascent_gym.experiments.evaluation.executors import Chunks, chunked, map_chunks
-from ascent_gym.experiments.evaluation.protocol import (
-    BYTES_PER_EPISODE,
-    Suite,
-    check_episode_memory,
-)
+from ascent_gym.experiments.evaluation.protocol import BYTES_PER_EPISODE, check_episode_memory
+from ascent_gym.experiments.evaluation.suite import Suite
 
 
 class _Enough(Exception):

@@ -8,12 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from ascent_gym.experiments.evaluation.protocol import (
-    Suite,
-    declares_batched,
-    evaluate,
-    submitted_policy,
-)
+from ascent_gym.agents.registry import declares_batched, submitted_policy
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 
 SUITE = Suite(episodes=6, seed=11)
 

@@ -1,0 +1,327 @@
+"""``AscentTask``: the gymnasium-free core of the ascent task, under both Gymnasium shells.
+
+A task is frozen: the resolved options (:class:`~ascent_gym.envs.task.config.AscentConfig`,
+which carries the scenario), the ignition plan, the observation codec and the reward weights.
+Episode state lives outside it, in an :class:`Episode` (one episode, Python floats: the single
+env and one-at-a-time flights) or an :class:`EpisodeBatch` (``N`` episodes, arrays: the vector
+env and batched flights). The task starts episodes from a generator, steps them under an action,
+observes them and scores their end; the rules of each (action to pitch, termination, reward,
+``info``) are defined once, in :mod:`ascent_gym.envs.task.episode`, and both paths call them, so
+row ``i`` of a batch reproduces the same episode flown alone bit for bit.
+
+Why two state layouts: on one episode numpy's per-call cost dominates (a batch of one steps 20x
+slower than the float path), and the single env must stay as fast as CartPole-v1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from ascent_gym.envs.physics.dynamics import (
+    PlanarState,
+    propagate_planar,
+    propagate_planar_batch,
+)
+from ascent_gym.envs.task.codec import OBSERVATION_SIZE, ObservationCodec
+from ascent_gym.envs.task.config import AscentConfig, make_config
+from ascent_gym.envs.task.episode import (
+    cos_sin,
+    cos_sin_batch,
+    dispersed_for_reset,
+    end_of_episode,
+    ends,
+    initial_command,
+    pitch_command,
+    pitch_command_batch,
+    reset_info,
+    step_info,
+    termination_of,
+    thrust_acceleration,
+)
+from ascent_gym.envs.task.ignition import EpisodeStart, IgnitionPlan, episode_start, plan_ignition
+
+#: The ``info`` keys of every step, in order (the vector env's arrays).
+STEP_KEYS = (
+    "time_s",
+    "altitude_m",
+    "downrange_rad",
+    "radial_speed_m_s",
+    "horizontal_speed_m_s",
+    "mass_kg",
+    "pitch_rad",
+)
+
+
+class Episode:
+    """One episode's state in Python floats (what the float path steps)."""
+
+    __slots__ = ("command_rad", "engine_on", "pitch_rad", "start", "state", "steps", "time_s")
+
+    def __init__(self, start: EpisodeStart, command_rad: float) -> None:
+        self.start = start
+        self.state: PlanarState = start.state
+        self.time_s = 0.0
+        self.command_rad = command_rad
+        #: The actual thrust pitch: the command plus the episode's pointing error.
+        self.pitch_rad = command_rad + start.pointing_error_rad
+        self.engine_on = True
+        self.steps = 0
+
+
+class EpisodeBatch:
+    """``N`` episodes' state in arrays, one row per episode (what the array path steps)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.states = np.zeros((n, 5))
+        self.time_s = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.command_rad = np.zeros(n)
+        self.thrust_n = np.zeros(n)
+        self.mass_flow_kg_s = np.zeros(n)
+        self.pointing_error_rad = np.zeros(n)
+        self.engine_on = np.ones(n, dtype=bool)
+        self.starts: list[EpisodeStart | None] = [None] * n
+
+    @property
+    def pitch_rad(self) -> np.ndarray:
+        """The actual thrust pitch of every row."""
+        return self.command_rad + self.pointing_error_rad
+
+    def row(self, i: int) -> PlanarState:
+        """Row ``i``'s state as a :class:`PlanarState` of floats."""
+        return PlanarState(*self.states[i].tolist())
+
+
+@dataclass(frozen=True)
+class BatchStep:
+    """What one array step did: the rows that ended and why, in row order."""
+
+    ended: np.ndarray
+    terminations: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class AscentTask:
+    """The ascent task (see the module docstring); build it with :meth:`from_options`."""
+
+    config: AscentConfig
+    plan: IgnitionPlan
+    codec: ObservationCodec
+    #: The float path's constants, looked up once (the single env steps in ~10 us).
+    _constants: tuple[Any, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        sc = self.config.scenario
+        constants = (
+            sc.control_interval_s,
+            sc.vehicle.dry_mass_kg,
+            sc.body.mu_m3_s2,
+            self.config.substeps,
+            sc.cutoff_rule,
+            self.config.pitch_limit_rad,
+        )
+        object.__setattr__(self, "_constants", constants)
+
+    @classmethod
+    def from_options(cls, **options: Any) -> AscentTask:
+        """The task of the env options (``scenario=``, ``dispersions=``, ...; see ``AscentEnv``).
+
+        Raises
+        ------
+        ValueError
+            Naming the option (:func:`~ascent_gym.envs.task.config.make_config`).
+        """
+        return cls.from_config(make_config(options))
+
+    @classmethod
+    def from_config(cls, config: AscentConfig) -> AscentTask:
+        """The task of resolved options (the plan is cached per scenario)."""
+        return _task_of(config)
+
+    # ---- what the task is ------------------------------------------------------------------
+    @property
+    def scenario(self) -> Any:
+        """The resolved scenario (control interval and cutoff rule included)."""
+        return self.config.scenario
+
+    @property
+    def control_interval_s(self) -> float:
+        """How long each action is held, s."""
+        return self.config.scenario.control_interval_s
+
+    @property
+    def reward_weights(self) -> Mapping[str, float]:
+        """The validated weights of the reward terms."""
+        return self.config.reward_weights
+
+    def dispersed(self, options: Mapping[str, Any] | None = None) -> bool:
+        """Whether an episode started with reset ``options`` is dispersed (the one switch)."""
+        return dispersed_for_reset(self.config.dispersions, options)
+
+    # ---- one episode, floats ---------------------------------------------------------------
+    def start(self, rng: np.random.Generator, dispersed: bool | None = None) -> EpisodeStart:
+        """An episode's initial conditions, drawn from ``rng`` when dispersed."""
+        if dispersed is None:
+            dispersed = self.config.dispersions
+        return episode_start(self.config.scenario, rng if dispersed else None)
+
+    def begin(self, start: EpisodeStart) -> Episode:
+        """A new episode at ignition."""
+        return Episode(start, initial_command(self.config, start))
+
+    def step(self, episode: Episode, action: float) -> str | None:
+        """Hold ``action`` (a finite float) for one interval; why the episode ended, or None."""
+        dt, dry, mu, substeps, cutoff, limit = self._constants
+        start = episode.start
+        command = episode.command_rad = pitch_command(action, limit)
+        pitch = episode.pitch_rad = command + start.pointing_error_rad
+        c, s = cos_sin(pitch)
+        res = propagate_planar(
+            episode.state,
+            dt,
+            thrust_n=start.thrust_n,
+            mass_flow_kg_s=start.mass_flow_kg_s,
+            dry_mass_kg=dry,
+            cos_pitch=c,
+            sin_pitch=s,
+            mu_m3_s2=mu,
+            substeps=substeps,
+            cutoff=cutoff,
+        )
+        episode.state = res.state
+        episode.time_s += res.elapsed_s
+        episode.steps += 1
+        termination = termination_of(self.config, res.event, res.state[0])
+        if termination is not None:
+            episode.engine_on = False
+        return termination
+
+    def observe(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
+        """The observation of ``episode`` (noise, if any, drawn from ``rng``)."""
+        s = episode.state
+        obs = self.codec.encode(
+            s[0],
+            s[2],
+            s[3],
+            s[4],
+            thrust_acceleration(episode.start.thrust_n, s[4], episode.engine_on),
+            episode.command_rad,
+            episode.time_s,
+        )
+        sigma = self.config.observation_noise
+        if sigma > 0.0:
+            obs = (obs + rng.normal(0.0, sigma, OBSERVATION_SIZE)).astype(np.float32)
+        return obs
+
+    def step_info(self, episode: Episode) -> dict[str, Any]:
+        """The per-step ``info`` of ``episode``."""
+        return step_info(self.config, episode.time_s, episode.state, episode.pitch_rad)
+
+    def reset_info(self, episode: Episode) -> dict[str, Any]:
+        """The ``info`` at an episode's start (per-step keys and start keys)."""
+        info = self.step_info(episode)
+        info.update(reset_info(episode.start))
+        return info
+
+    def outcome(self, episode: Episode, termination: str) -> tuple[float, dict[str, Any]]:
+        """Reward and end-of-episode ``info`` of an episode that ended with ``termination``."""
+        return end_of_episode(self.config, episode.state, episode.time_s, termination)
+
+    # ---- a batch, arrays -------------------------------------------------------------------
+    def batch(self, n: int) -> EpisodeBatch:
+        """An empty batch of ``n`` rows (start each with :meth:`begin_row`)."""
+        return EpisodeBatch(n)
+
+    def begin_row(self, batch: EpisodeBatch, i: int, start: EpisodeStart) -> None:
+        """Start a new episode in row ``i``."""
+        batch.states[i] = start.state
+        batch.time_s[i] = 0.0
+        batch.steps[i] = 0
+        batch.command_rad[i] = initial_command(self.config, start)
+        batch.thrust_n[i] = start.thrust_n
+        batch.mass_flow_kg_s[i] = start.mass_flow_kg_s
+        batch.pointing_error_rad[i] = start.pointing_error_rad
+        batch.engine_on[i] = True
+        batch.starts[i] = start
+
+    def step_rows(self, batch: EpisodeBatch, actions: np.ndarray, rows: np.ndarray) -> BatchStep:
+        """Hold ``actions[rows]`` (finite, shape ``(N,)``) for one interval on those rows."""
+        sc = self.config.scenario
+        if rows.size == 0:
+            return BatchStep(rows, ())
+        batch.command_rad[rows] = pitch_command_batch(actions[rows], self.config.pitch_limit_rad)
+        cos_p, sin_p = cos_sin_batch(batch.command_rad[rows] + batch.pointing_error_rad[rows])
+        res = propagate_planar_batch(
+            batch.states[rows],
+            sc.control_interval_s,
+            thrust_n=batch.thrust_n[rows],
+            mass_flow_kg_s=batch.mass_flow_kg_s[rows],
+            dry_mass_kg=sc.vehicle.dry_mass_kg,
+            cos_pitch=cos_p,
+            sin_pitch=sin_p,
+            mu_m3_s2=sc.body.mu_m3_s2,
+            substeps=self.config.substeps,
+            cutoff=sc.cutoff_rule,
+        )
+        batch.states[rows] = res.states
+        batch.time_s[rows] += res.elapsed_s
+        batch.steps[rows] += 1
+        where = np.flatnonzero(ends(self.config, res.events, res.states[:, 0]))
+        terminations = tuple(
+            termination_of(self.config, int(res.events[j]), float(res.states[j, 0])) for j in where
+        )
+        ended_rows = rows[where]
+        batch.engine_on[ended_rows] = False
+        return BatchStep(ended_rows, terminations)  # type: ignore[arg-type]
+
+    def observe_rows(self, batch: EpisodeBatch, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Observations ``(N, 8)`` of every row (noise from each row's generator)."""
+        s = batch.states
+        accel = np.where(batch.engine_on, batch.thrust_n / s[:, 4], 0.0)
+        obs = self.codec.encode_batch(
+            s[:, 0], s[:, 2], s[:, 3], s[:, 4], accel, batch.command_rad, batch.time_s
+        )
+        sigma = self.config.observation_noise
+        if sigma > 0.0:
+            noise = np.stack([rng.normal(0.0, sigma, OBSERVATION_SIZE) for rng in rngs])
+            obs = (obs + noise).astype(np.float32)
+        return obs
+
+    def step_columns(self, batch: EpisodeBatch) -> tuple[np.ndarray, ...]:
+        """The per-step ``info`` values of every row, as columns in :data:`STEP_KEYS` order."""
+        s = batch.states
+        return (
+            batch.time_s,
+            s[:, 0] - self.config.scenario.body.radius_m,
+            s[:, 1],
+            s[:, 2],
+            s[:, 3],
+            s[:, 4],
+            batch.pitch_rad,
+        )
+
+    def row_info(self, batch: EpisodeBatch, i: int) -> dict[str, Any]:
+        """The per-step ``info`` of row ``i`` (as :meth:`step_info` of that episode alone)."""
+        return step_info(
+            self.config, float(batch.time_s[i]), batch.row(i), float(batch.pitch_rad[i])
+        )
+
+    def row_outcome(
+        self, batch: EpisodeBatch, i: int, termination: str
+    ) -> tuple[float, dict[str, Any]]:
+        """Reward and end-of-episode ``info`` of row ``i`` (as :meth:`outcome`)."""
+        return end_of_episode(self.config, batch.row(i), float(batch.time_s[i]), termination)
+
+
+@lru_cache(maxsize=64)
+def _task_of(config: AscentConfig) -> AscentTask:
+    sc = config.scenario
+    plan = plan_ignition(sc)
+    codec = ObservationCodec.for_scenario(sc, config.pitch_limit_rad, plan.burn_time_s)
+    return AscentTask(config=config, plan=plan, codec=codec)

@@ -1,0 +1,179 @@
+"""The evaluation suite: what every policy is flown on, and the identity of its results.
+
+A :class:`Suite` is (scenario, dispersions on/off, episode count, base seed, control interval).
+Episode ``i`` is reset with the seed ``episode_seed(seed, i)``
+(:func:`ascent_gym.envs.targeting.dispersions.episode_seed`, the project's one seeding scheme,
+also the Monte Carlo's): it depends only on the suite seed and the index, so every policy flies
+the same dispersed episodes and a suite that grows keeps its old ones.
+
+:data:`PROTOCOL_VERSION` changes whenever anything that affects results changes (environment,
+seeding, metrics); results of different versions are never compared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from ascent_gym.envs.targeting.dispersions import episode_seed
+from ascent_gym.envs.task.scenario_files import resolve_scenario
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO
+from ascent_gym.experiments.evaluation.identity import fingerprint, to_plain
+from ascent_gym.experiments.evaluation.metrics import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    SUCCESS_TOLERANCE_KM,
+)
+
+PROTOCOL_VERSION = "3"
+__all__ = ["PROTOCOL_VERSION", "Results", "Suite", "episode_seed", "suite_identity"]
+
+
+#: The step limit every protocol episode runs under (a wrapper setting, not an env option).
+MAX_EPISODE_STEPS = 100_000
+#: How episode ``i`` of a suite is seeded (part of a results file's identity).
+EPISODE_SEEDING = "SeedSequence(suite seed, spawn_key=(i,)).generate_state(1)[0]"
+
+
+def env_options(suite: Suite) -> dict[str, Any]:
+    """The task options of ``suite`` (the step limit is the protocol's, not the task's)."""
+    return {
+        "scenario": suite.scenario,
+        "dispersions": not suite.nominal,
+        "control_interval_s": suite.control_interval_s,
+    }
+
+
+def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
+    """What the episodes of ``suite`` depend on, fully resolved, and the ignition plan status.
+
+    The identity has three blocks: ``scenario`` (every field of the resolved scenario,
+    recursively: a scenario file is read now, so an edited file gives another identity),
+    ``environment`` (every other field of the env's resolved
+    :class:`~ascent_gym.envs.task.config.AscentConfig`: dispersions on/off, observation noise,
+    pitch limit, altitude floor, reward weights, substeps, and any option added later) and
+    ``protocol`` (version, episodes, suite seed, nominal flag, step limit, seeding scheme,
+    success tolerance, bootstrap settings). Its fingerprint
+    (:func:`~ascent_gym.experiments.evaluation.identity.fingerprint`) is what the leaderboard
+    groups by.
+
+    A fourth block, ``plan``, is the ignition plan the episodes start from (its status, coast
+    time, ignition state, initial pitch and rate, planned burn and the targeter's RK4 step): the
+    plan follows from the scenario, but a targeter change or a borderline convergence elsewhere
+    would move every episode's start without touching the other blocks.
+
+    The status is ``"converged"`` when the env's open-loop ignition plan converged and
+    ``"fallback"`` when the env ignites at the staging state instead.
+    """
+    from ascent_gym.envs.task.config import make_config
+    from ascent_gym.envs.task.ignition import PLAN_RK4_STEP_S, plan_ignition
+
+    config = make_config(env_options(suite))
+    environment = {
+        f.name: to_plain(getattr(config, f.name)) for f in fields(config) if f.name != "scenario"
+    }
+    plan = plan_ignition(config.scenario)
+    identity = {
+        "scenario": to_plain(config.scenario),
+        "environment": environment,
+        "protocol": {
+            "version": PROTOCOL_VERSION,
+            "env_id": "AscentEnv-v0",
+            "episodes": suite.episodes,
+            "seed": suite.seed,
+            "nominal": suite.nominal,
+            "max_episode_steps": MAX_EPISODE_STEPS,
+            "episode_seeding": EPISODE_SEEDING,
+            "success_tolerance_km": SUCCESS_TOLERANCE_KM,
+            "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+            "bootstrap_seed": BOOTSTRAP_SEED,
+        },
+        "plan": {
+            "status": plan.status,
+            "ignition_time_s": plan.ignition_time_s,
+            "ignition_state": list(plan.ignition_state),
+            "initial_pitch_rad": plan.initial_pitch_rad,
+            "pitch_rate_rad_s": plan.pitch_rate_rad_s,
+            "burn_time_s": plan.burn_time_s,
+            "rk4_step_s": PLAN_RK4_STEP_S,
+        },
+    }
+    return identity, plan.status
+
+
+def scenario_fingerprint(scenario: Any) -> str:
+    """Fingerprint of a resolved scenario alone (what a chunk flew, checked by :func:`evaluate`)."""
+    return fingerprint(to_plain(scenario))
+
+
+@dataclass(frozen=True)
+class Suite:
+    """What every policy is flown on.
+
+    ``control_interval_s`` overrides the scenario's control interval (``None`` keeps it); it
+    changes results, so it is part of the suite and of its results files.
+    """
+
+    scenario: str = DEFAULT_SCENARIO
+    episodes: int = 200
+    seed: int = 0
+    nominal: bool = False
+    control_interval_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.episodes, bool)
+            or not isinstance(self.episodes, int)
+            or (self.episodes < 1)
+        ):
+            raise ValueError(f"Suite.episodes = {self.episodes!r} must be a positive integer")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"Suite.seed = {self.seed!r} must be a non-negative integer")
+        resolve_scenario(self.scenario)
+
+    def episode_seed(self, index: int) -> int:
+        """The reset seed of episode ``index``."""
+        return episode_seed(self.seed, index)
+
+    def to_json(self) -> dict[str, Any]:
+        """The suite as the results file stores it."""
+        return {**asdict(self), "protocol_version": PROTOCOL_VERSION}
+
+
+@dataclass(frozen=True)
+class Results:
+    """Per-episode records and their summaries."""
+
+    policy: str
+    suite: Suite
+    episodes: list[dict[str, Any]]
+    summary: dict[str, Any] = field(default_factory=dict)
+    timing: dict[str, Any] = field(default_factory=dict)
+    errors: list[dict[str, Any]] = field(default_factory=list)
+    #: The suite's identity as it was flown (:func:`suite_identity`); ``None``: resolve it now.
+    identity: dict[str, Any] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The public results document (schema: ``docs/results.md``).
+
+        The suite carries the ``fingerprint`` of the ``identity`` block (the resolved scenario,
+        env options and protocol settings, :func:`suite_identity`) and the ignition plan's
+        status, so files of different content are never ranked or paired together.
+        """
+        identity = self.identity if self.identity is not None else suite_identity(self.suite)[0]
+        plan = identity["plan"]["status"]
+        doc = {
+            "policy": self.policy,
+            "suite": {
+                **self.suite.to_json(),
+                "fingerprint": fingerprint(identity),
+                "ignition_plan": plan,
+            },
+            "identity": identity,
+            "summary": self.summary,
+            "episodes": self.episodes,
+            "timing": self.timing,
+        }
+        if self.errors:
+            doc["errors"] = self.errors
+        return doc
