@@ -50,6 +50,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.physics.orbits import planar_orbit
 from ascent_gym.envs.task.files import check_writable
 from ascent_gym.envs.task.scenario_files import FORMATS, dumps_scenario, resolve_scenario
@@ -608,7 +609,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "spec",
         help=(
-            "mass-law, mass-law-tuned, open-loop, optimal, ppo, ppo-residual, ppo:AGENT_DIR "
+            f"{', '.join(POLICIES)}, ppo:AGENT_DIR "
             "(also from ascent import-sb3) or python:module:attr (a module in the current "
             "folder or installed; flown in the vector env if it declares batched = True)"
         ),

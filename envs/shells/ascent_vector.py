@@ -94,6 +94,9 @@ class AscentVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._batch = self.task.batch(num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
+        #: Rows whose last returned observation starts a new episode (an autoreset): the rows
+        #: of a stateful policy to ``reset(mask)`` before it acts on that observation.
+        self.restarted = np.zeros(num_envs, dtype=bool)
         self._started = np.zeros(num_envs, dtype=bool)  # stepping before reset is an error
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
 
@@ -157,6 +160,7 @@ class AscentVectorEnv(VectorEnv):
             self._start(int(i), options, info)
             self._autoreset[i] = False
             self._started[i] = True
+        self.restarted = mask.copy()
         self._step_info(info)
         return self.task.observe_rows(self._batch, self._rngs), info
 
@@ -191,4 +195,5 @@ class AscentVectorEnv(VectorEnv):
         self._step_info(info)
         obs = self.task.observe_rows(self._batch, self._rngs)
         self._autoreset = terminated | truncated
+        self.restarted = resetting
         return obs, rewards, terminated, truncated, info

@@ -21,6 +21,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.task.files import replace_section
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.metrics import (
@@ -34,15 +35,15 @@ from ascent_gym.experiments.reports.tables import format_table
 
 BEGIN = "<!-- leaderboard:begin -->"
 END = "<!-- leaderboard:end -->"
-BASELINES = ("mass-law", "mass-law-tuned", "open-loop", "optimal")
+BASELINES = tuple(name for name, entry in POLICIES.items() if entry.kind == "baseline")
 #: Every row is compared with this policy on identical episodes (paired differences).
 PAIRED_REFERENCE = "mass-law"
 
 
 def _kind(policy: str) -> str:
-    if policy in BASELINES:
-        return "baseline"
-    return "agent" if policy.startswith("ppo") else "submitted"
+    if policy in POLICIES:
+        return POLICIES[policy].kind
+    return "agent" if policy.startswith("ppo:") else "submitted"
 
 
 def _errors(doc: dict[str, Any]) -> list[float]:

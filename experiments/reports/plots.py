@@ -11,6 +11,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult
 from ascent_gym.envs.task.files import write_bytes_atomic
 
@@ -52,21 +53,10 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return write_bytes_atomic(path, buffer.getvalue())
 
 
-#: Names people read in legends, for the built-in policy specs.
-POLICY_LABELS = {
-    "mass-law": "mass-law guidance",
-    "mass-law-tuned": "mass-law guidance, tuned",
-    "open-loop": "open-loop targeted burn",
-    "optimal": "optimal open-loop playback",
-    "ppo": "PPO agent",
-    "ppo-residual": "PPO residual on the mass-law",
-}
-
-
 def policy_label(spec: str) -> str:
     """A legend name for a policy spec (``ppo:DIR`` -> ``PPO agent (DIR)``)."""
-    if spec in POLICY_LABELS:
-        return POLICY_LABELS[spec]
+    if spec in POLICIES:
+        return spec
     if spec.startswith("ppo:"):
         return f"PPO agent ({spec[4:]})"
     if spec.startswith("python:"):

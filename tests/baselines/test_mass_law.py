@@ -115,7 +115,7 @@ def test_nominal_insertion_within_0_1_km(name):
 
 @functools.lru_cache(maxsize=8)
 def _optimal_propellant(name):
-    optimal = evaluate("optimal", Suite(name, episodes=1, nominal=True), batched=False)
+    optimal = evaluate("optimal-open-loop", Suite(name, episodes=1, nominal=True), batched=False)
     return optimal.episodes[0]["propellant_used_kg"]
 
 

@@ -180,8 +180,8 @@ def test_inner_loop_runs_once_per_second_at_any_control_interval(name, dt):
     assert oracle.time_s - 11.0 < updates - 1 <= oracle.time_s - 9.0
 
 
-def test_vector_autoreset_restarts_the_inner_loop_per_row():
-    """A row that autoresets gets a fresh clock; the others keep theirs (vector env)."""
+def test_vector_autoreset_restarts_the_inner_loop_of_the_rows_reset_only():
+    """``reset(env.restarted)`` gives an autoreset row a fresh clock; the others keep theirs."""
     envs = gym.make_vec(
         "AscentEnv-v0",
         num_envs=2,
@@ -199,10 +199,29 @@ def test_vector_autoreset_restarts_the_inner_loop_per_row():
         if step < 125:  # until the first episode ends, row 0 is the single env's path
             assert single(obs[0])[0] == action[0, 0]
         obs, *_ = envs.step(action)
+        policy.reset(envs.restarted)
     drop = next(i for i in range(1, len(counts)) if counts[i][0] < counts[i - 1][0])
     # both rows end together (same nominal start): 119 updates, then a fresh count of 1
     assert list(counts[drop - 1]) == [119, 119]
     assert list(counts[drop]) == [1, 1]
+
+
+def test_the_guidance_never_guesses_a_new_episode_from_the_clock():
+    """Without ``reset(mask)`` an autoreset row keeps its memory: nothing is inferred."""
+    envs = gym.make_vec(
+        "AscentEnv-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        scenario="sivb-parking185",
+        dispersions=False,
+    )
+    policy = ml.MassLawGuidance(envs, batched=True)
+    obs, _ = envs.reset(seed=[1, 2])
+    counts = []
+    for _ in range(140):
+        obs, *_ = envs.step(policy(obs))
+        counts.append(policy.update_count.copy())
+    assert all(b[0] >= a[0] for a, b in zip(counts, counts[1:], strict=False))
 
 
 def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
@@ -307,9 +326,8 @@ def test_noisy_single_env_counts_one_update_per_second_and_never_restarts():
 def test_noisy_vector_autoreset_restarts_each_row_once_at_its_reset_observation():
     """Batched, with noise: a row restarts at the observation after its episode ends, only there.
 
-    Dispersions make the two rows' burns end at different steps. The rule (decoded time more
-    than 1.5 intervals plus 6 sigma behind the row's own clock) must not fire on noise (sigma of
-    the decoded time 1.2 s on sivb-parking185 at 0.01) and must fire at each autoreset.
+    Dispersions make the two rows' burns end at different steps; ``env.restarted`` names the
+    rows to reset, whatever the noise does to the decoded time.
     """
     envs = gym.make_vec(
         "AscentEnv-v0",
@@ -334,5 +352,7 @@ def test_noisy_vector_autoreset_restarts_each_row_once_at_its_reset_observation(
         previous = count
         obs, _, terminated, truncated, _ = envs.step(action)
         resetting, ended = ended, terminated | truncated
+        assert np.array_equal(envs.restarted, resetting)
+        policy.reset(envs.restarted)
     assert len({row for _, row in expected}) == 2 and len(expected) >= 3
     assert restarts == expected

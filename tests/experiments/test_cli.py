@@ -31,7 +31,14 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
     assert "10 dispersed episodes" in out and "| rank |" in out
     # the baselines and the two shipped agents (trained on this, the default, scenario)
     names = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.json"))
-    assert names == ["mass-law", "mass-law-tuned", "open-loop", "optimal", "ppo", "ppo-residual"]
+    assert names == [
+        "mass-law",
+        "mass-law-tuned",
+        "open-loop",
+        "optimal-open-loop",
+        "ppo",
+        "ppo-residual",
+    ]
     assert "Training budget: `ppo`" in out
 
 
@@ -147,7 +154,14 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "6 results files written" in out
     rows = {line.split("|")[2].strip() for line in out.splitlines() if line.startswith("|    ")}
-    assert rows == {"mass-law", "mass-law-tuned", "open-loop", "optimal", "ppo", "ppo-residual"}
+    assert rows == {
+        "mass-law",
+        "mass-law-tuned",
+        "open-loop",
+        "optimal-open-loop",
+        "ppo",
+        "ppo-residual",
+    }
     assert "vs mass-law" in out
     # agents fly only the scenario they were trained on
     other = tmp_path / "sivb"
@@ -172,5 +186,5 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
         "mass-law",
         "mass-law-tuned",
         "open-loop",
-        "optimal",
+        "optimal-open-loop",
     ]

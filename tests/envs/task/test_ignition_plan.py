@@ -272,7 +272,7 @@ def test_reset_info_reports_the_plan_in_both_envs():
     assert list(preset_vec.reset(seed=0)[1]["ignition_plan"]) == ["converged"] * 2
 
 
-@pytest.mark.parametrize("spec", ["open-loop", "optimal"])
+@pytest.mark.parametrize("spec", ["open-loop", "optimal-open-loop"])
 def test_playback_policies_refuse_a_scenario_without_a_plan(spec):
     sc = _small_stage("small-stage-refuse")
     with warnings.catch_warnings():

@@ -139,7 +139,15 @@ def test_cli_evaluate_and_leaderboard(tmp_path, capsys):
     assert main(["evaluate", "mass-law", "--episodes", "5", "--results", str(out)]) == 0
     assert (
         main(
-            ["evaluate", "optimal", "--episodes", "5", "--nominal", "--json", str(out / "opt.json")]
+            [
+                "evaluate",
+                "optimal-open-loop",
+                "--episodes",
+                "5",
+                "--nominal",
+                "--json",
+                str(out / "opt.json"),
+            ]
         )
         == 0
     )

@@ -381,7 +381,7 @@ def test_figure_titles_and_legends_use_names_people_read(runs):
     assert DEFAULT_SCENARIO not in title and "__" not in title
     assert "Falcon-9-like second stage" in title and "200 x 200 km orbit" in title
     assert "8 dispersed episodes" in title
-    assert policy_label("mass-law") == "mass-law guidance"
+    assert policy_label("mass-law") == "mass-law"  # registered names are the leaderboard's
     assert policy_label("ppo:runs/x/best") == "PPO agent (runs/x/best)"
     assert policy_label("python:mypol:policy") == "policy (mypol)"
 
