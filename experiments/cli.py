@@ -315,7 +315,7 @@ def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
         default="local",
         help="where the chunks of work run: serial (this process), local (a pool of processes "
         "here; the default, except that a job of one chunk runs in this process and is reported "
-        "as serial) or ray (see docs/usage.md)",
+        "as serial) or ray (see docs/scaling.md)",
     )
     p.add_argument(
         "--address",
@@ -688,7 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cpus-per-trial", type=int, default=1, help="CPUs Ray reserves per trial")
     p.add_argument(
         "--address",
-        help="Ray cluster to join (see docs/usage.md for token authentication); "
+        help="Ray cluster to join (see docs/scaling.md for token authentication); "
         "default: a local instance",
     )
     _add_torch_threads_argument(p)

@@ -126,9 +126,7 @@ def main() -> None:
             task_overhead_ms(executor, args.tasks, args.workers) if executor != "serial" else 0.0
         )
         t = results.timing
-        rows.append(
-            (executor, t["wall_s"], t["episodes_per_s"], t["chunks"], cold, overhead)
-        )
+        rows.append((executor, t["wall_s"], t["episodes_per_s"], t["chunks"], cold, overhead))
         print(
             f"{executor:>6}: {t['wall_s']:7.2f} s, {t['episodes_per_s']:7.1f} episodes/s, "
             f"{t['chunks']} chunks (first run, cold: {cold:.2f} s); "

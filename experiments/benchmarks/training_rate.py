@@ -84,9 +84,7 @@ def measure(make_env: Callable[[], Any], hp: dict[str, Any], rollouts: int, sde:
     return per_rollout * rollouts / wall, _StepCounter.count / wall
 
 
-def docs_text(
-    heading: str, cartpole_steps: float, rows: list[tuple[str, float, str, str]]
-) -> str:
+def docs_text(heading: str, cartpole_steps: float, rows: list[tuple[str, float, str, str]]) -> str:
     """The generated section of ``docs/benchmarks.md``: the run's rates, ratios and machine.
 
     ``rows`` holds (set-up, decisions/s, env-steps/s and ratio to CartPole as printed), since

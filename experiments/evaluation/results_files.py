@@ -1,6 +1,6 @@
 """Results files: one JSON document per policy x suite, written atomically, validated on read.
 
-The schema is written down in ``docs/results.md``; in short: ``policy``, ``suite`` (``scenario``,
+The schema is written down in ``docs/protocol.md``; in short: ``policy``, ``suite`` (``scenario``,
 ``episodes``, ``seed``, ``nominal``, ``control_interval_s``, ``protocol_version``,
 ``fingerprint``, ``ignition_plan``), ``identity`` (the resolved ``scenario``, ``environment``
 and ``protocol`` blocks the fingerprint is the SHA-256 of), ``summary``, ``episodes``,
@@ -383,7 +383,7 @@ def _close(a: float, b: float) -> bool:
 
 
 def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool = False) -> None:
-    """Check a results document against the schema and for consistency (docs/results.md).
+    """Check a results document against the schema and for consistency (docs/protocol.md).
 
     Keys the schema does not name are ignored (later versions may add some); every key it
     names must be present with its type and range.
