@@ -8,6 +8,7 @@ presets and the vehicles below; the tests allow 1 m.
 """
 
 import dataclasses
+import itertools
 import math
 
 import gymnasium as gym
@@ -221,7 +222,7 @@ def test_the_guidance_never_guesses_a_new_episode_from_the_clock():
     for _ in range(140):
         obs, *_ = envs.step(policy(obs))
         counts.append(policy.update_count.copy())
-    assert all(b[0] >= a[0] for a, b in zip(counts, counts[1:], strict=False))
+    assert all(b[0] >= a[0] for a, b in itertools.pairwise(counts))
 
 
 def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
