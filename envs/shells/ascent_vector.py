@@ -11,8 +11,11 @@ actions bit for bit.
 Semantics (Gymnasium 1.x): autoreset mode ``NEXT_STEP`` (the step after an episode ends resets
 that sub-environment, ignores its action and returns reward 0); ``info`` in the vector-dict
 convention (``info[key]`` an array, ``info["_" + key]`` the mask of sub-environments that report
-it); ``reset(seed=[s0, s1, ...])`` seeds sub-environment ``i`` with ``s_i`` and
-``reset(seed=s)`` with ``s + i``, as ``SyncVectorEnv`` does; truncation after
+it); ``reset(seed=[s0, s1, ...])`` seeds sub-environment ``i`` with ``s_i``, and
+``reset(seed=s)`` with ``episode_seed(s, i)``, the project's one seeding scheme
+(:func:`ascent_gym.envs.targeting.dispersions.episode_seed`): row ``i`` then flies episode ``i``
+of the evaluation suite seeded ``s`` and draws what Monte Carlo sample ``i`` draws (not
+``SyncVectorEnv``'s ``s + i``, which would be a second scheme); truncation after
 ``max_episode_steps`` (the registration's 1500; a limit that can cut a burn short, as at
 control intervals below 1 s, warns at construction with the limit that covers every burn).
 Rendering is not supported in the batch.
@@ -29,6 +32,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ascent_gym.envs.shells.spaces import action_space, observation_space
+from ascent_gym.envs.targeting.dispersions import episode_seed
 from ascent_gym.envs.task.codec import ObservationCodec
 from ascent_gym.envs.task.config import AscentConfig
 from ascent_gym.envs.task.episode import reset_info, step_limit_warning
@@ -137,7 +141,7 @@ class AscentVectorEnv(VectorEnv):
         elif isinstance(seed, int | np.integer) and not isinstance(seed, bool | np.bool_):
             first = require_seed(seed)
             assert first is not None
-            seeds = [first + i for i in range(n)]
+            seeds = [episode_seed(first, i) for i in range(n)]
         else:
             try:
                 seeds = [require_seed(s) for s in seed]

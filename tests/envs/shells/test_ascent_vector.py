@@ -118,20 +118,22 @@ def test_vector_env_reproduces_single_envs_bit_for_bit_through_autoresets():
     assert kinds == set(TERMINATIONS)  # every path was compared at least once
 
 
-def test_integer_seed_seeds_sub_env_i_with_seed_plus_i_including_observation_noise():
+def test_integer_seed_seeds_sub_env_i_with_episode_seed_including_observation_noise():
+    from ascent_gym.envs.targeting.dispersions import episode_seed
+
     n = 3
     kw = {"control_interval_s": 5.0, "observation_noise": 0.05}
     venv = _make_vec(n, **kw)
     singles = [gym.make(ENV_ID, **kw) for _ in range(n)]
+    seeds = [episode_seed(7, i) for i in range(n)]
     ends, autoresets = _side_by_side(
-        venv, singles, 7, [7, 8, 9], 120, _Policy(n, 1, biases=(-1.0, 0.15, 1.0))
+        venv, singles, 7, seeds, 120, _Policy(n, 1, biases=(-1.0, 0.15, 1.0))
     )
     assert all(a >= 1 for a in autoresets), ends
-    # ... and the seeds matter: another base seed gives other starts.
+    # ... and the seeds matter: another base seed gives other starts in every row.
     other, _ = _make_vec(n, **kw).reset(seed=8)
     first, _ = _make_vec(n, **kw).reset(seed=7)
-    assert np.array_equal(other[:2], first[1:])
-    assert not np.array_equal(other[2], first[2])
+    assert all(not np.array_equal(other[i], first[i]) for i in range(n))
 
 
 @pytest.mark.filterwarnings("ignore:.*max_episode_steps")  # a short limit on purpose

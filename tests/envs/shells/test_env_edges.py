@@ -74,10 +74,20 @@ def test_stepping_the_vector_env_before_reset_raises():
 def test_numpy_integer_seeds_give_the_python_int_episode(vector, single):
     a, _ = vector.reset(seed=np.int64(7))
     b, _ = vector.reset(seed=7)
+    assert np.array_equal(a, b)
     c, _ = vector.reset(seed=[np.int64(7), np.uint32(8), np.int32(9)])
-    assert np.array_equal(a, b) and np.array_equal(a, c)
     d, _ = single.reset(seed=np.int64(8))
-    assert np.array_equal(d, b[1])  # sub-environment i is seeded with seed + i
+    assert np.array_equal(d, c[1])
+
+
+def test_an_integer_seed_seeds_row_i_with_the_projects_one_scheme(vector, single):
+    """reset(seed=s): row i flies episode i of the suite seeded s (and Monte Carlo sample i)."""
+    from ascent_gym.envs.targeting.dispersions import episode_seed
+
+    rows, _ = vector.reset(seed=11)
+    for i in range(len(rows)):
+        alone, _ = single.reset(seed=episode_seed(11, i))
+        assert np.array_equal(rows[i], alone)
 
 
 @pytest.mark.parametrize("seed", ["7", 7.0, [1, 2, "x"], True, -3])
