@@ -298,7 +298,7 @@ def vector_cases() -> list[Case]:
         Case(
             "vector-env",
             "seed list of numpy ints",
-            _vsame_episode([np.int64(4), np.int32(5)], 4),
+            _vsame_episode([np.int64(4), np.int32(5)], [4, 5]),
             accept=True,
         ),
         Case("vector-env", "seed list too short", lambda _: _vector().reset(seed=[1])),
