@@ -17,7 +17,11 @@ only in the window, every decision matters. The same rule applies at evaluation
 :class:`ResidualWindowEnv` wraps one ``AscentEnv``: ``reset`` flies the guidance alone up to
 the window and returns the first observation in it, so SB3 sees only the agent's decisions
 (an episode that ends before its window, which the guidance's nominal flights never do, is
-flown again from the next seed of the env's generator).
+flown again from the env's generator). That pre-window flight is the project's one episode
+loop, :func:`~ascent_gym.envs.task.flight.fly_episode`, on the env's own task, episode and
+generator, so the env stays in step with it. Its steps bypass the ``TimeLimit`` wrapper's
+counter (the step limit counts the agent's decisions), which never matters at the default
+control interval: the whole burn is far shorter than the limit.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.envs.task.flight import fly_episode
 from ascent_gym.envs.task.inputs import require_actions
 
 #: Default window: the mass-law document's 10 s hold and 10 s of closed-loop flight before it.
@@ -48,7 +53,7 @@ class ResidualWindowEnv(gym.Wrapper):
             raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
         self.residual_scale = float(residual_scale)
         self.window_s = float(window_s)
-        self.base = MassLawGuidance(env.unwrapped, batched=False)
+        self.base = MassLawGuidance(env.unwrapped.task, batched=False)
         self._base_action: np.ndarray | None = None
 
     def _in_window(self) -> bool:
@@ -56,17 +61,24 @@ class ResidualWindowEnv(gym.Wrapper):
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Fly the guidance alone to the window; the first observation inside it."""
+        shell = self.env.unwrapped
         while True:
             obs, info = self.env.reset(**kwargs)
             kwargs.pop("seed", None)  # a re-flown episode draws from the env's generator
             self.base.reset()
-            while True:
-                self._base_action = self.base(obs)
-                if self._in_window():
-                    return obs, info
-                obs, _, terminated, truncated, info = self.env.step(self._base_action)
-                if terminated or truncated:
-                    break
+            flight = fly_episode(
+                shell.task,
+                shell.episode,
+                self.base,
+                shell.np_random,
+                observation=obs,
+                stop=self._in_window,
+            )
+            if flight.termination is None:
+                self._base_action = flight.action
+                if flight.steps:
+                    info = shell.task.step_info(shell.episode)
+                return flight.observation, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step with the guidance's action plus the scaled residual.

@@ -167,6 +167,11 @@ class AscentEnv(gym.Env):
         """The task's ignition plan."""
         return self.task.plan
 
+    @property
+    def episode(self) -> Episode | None:
+        """The episode in flight (None before the first reset); wrappers may fly it on."""
+        return self._episode
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
