@@ -1,23 +1,32 @@
 """Training PPO agents (``ascent train ppo``), readable top to bottom.
 
-1. Hyperparameters from ``agents/hyperparams/ppo.yml`` (RL Zoo format, ``yaml.safe_load``),
-   optionally overridden per run (``TrainConfig.overrides``, e.g. by a sweep).
-2. The native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`, with
-   ``VecNormalize`` (observations and returns); for the residual agent, SB3's ``DummyVecEnv``
-   over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
+:func:`train` runs these steps in order, each a function of this module:
+
+1. :func:`agent_settings`: the hyperparameters from ``agents/hyperparams/ppo.yml`` (RL Zoo
+   format, ``yaml.safe_load``), optionally overridden per run (``TrainConfig.overrides``, e.g.
+   by a sweep). The YAML's ``callback:`` entries are instantiated (:func:`build_callbacks`),
+   and its ``env_wrapper:`` entry read (:func:`hold_schedule`), but only from this project's
+   own classes: a hyperparameter file names no other code.
+2. :func:`make_env`: the training env. The plain agent: SB3's ``DummyVecEnv`` over
+   :class:`~ascent_gym.agents.action_hold.HoldActionEnv` (decisions held over 5 s), or the
+   native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv` without a
+   hold; the residual agent: ``DummyVecEnv`` over
+   :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
    terminal window, so one SB3 step is one decision that matters).
-3. stable-baselines3 PPO, seeded; torch on one thread unless told otherwise
+3. :func:`make_model`: ``VecNormalize`` (observations and returns) and stable-baselines3 PPO,
+   seeded, or both loaded from the run's checkpoint; torch on one thread unless told otherwise
    (:mod:`ascent_gym.experiments.training.threads`, ``--torch-threads``), so the same seed and
-   hardware
-   give the same training curve. The YAML's ``callback:`` entries (RL Zoo format) are
-   instantiated, but only from :mod:`ascent_gym.agents.callbacks`: a hyperparameter file names
-   no other code.
-4. Every ``eval_every`` steps: evaluation through the evaluation protocol (insertion error, on a
-   suite seeded apart from the leaderboard's), the best agent exported safely
+   hardware give the same training curve.
+4. ``model.learn`` with :class:`EvaluationCallback`: every ``eval_every`` steps,
+   :func:`evaluate_and_checkpoint`: evaluation through the evaluation protocol (insertion
+   error, on a suite seeded apart from the leaderboard's), the best agent exported safely
    (``agents/ppo.py``), the curve written to ``curve.json``, and a checkpoint (SB3 model,
    ``VecNormalize`` statistics, curve and best-so-far) written so that an interrupted run
    resumes from it (``resume=True``). The run directory holds the resolved config, seed,
-   package version and git commit.
+   package version and git commit (``run.json``).
+
+Several seeds train in parallel with :func:`train_seeds`; :func:`ship` picks the best of them
+on the selection suite and writes it as a shipped agent.
 
 A resumed run continues the model, optimizer, normalisation statistics and schedules from the
 checkpoint, but not the environments' random streams nor the episodes in flight, so its curve
@@ -36,13 +45,29 @@ import pickle
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import yaml
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 import ascent_gym.agents
+import ascent_gym.envs  # registers AscentEnv-v0
+from ascent_gym.agents.action_hold import HoldActionEnv
+from ascent_gym.agents.ppo import export_agent
+from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
+from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
+from ascent_gym.envs.task.codec import OBSERVATION_BOUND
+from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.results_files import provenance
+from ascent_gym.experiments.evaluation.suite import Suite
+from ascent_gym.experiments.training.threads import set_torch_threads
 
 HYPERPARAMS = Path(ascent_gym.agents.__file__).resolve().parent / "hyperparams" / "ppo.yml"
 #: Evaluation suite seed for checkpoint selection, apart from the leaderboard's seed 0.
@@ -51,6 +76,8 @@ CALLBACK_MODULE = "ascent_gym.agents.callbacks"
 AGENT_KEYS = {"ppo": "AscentEnv-v0", "ppo-residual": "ascent-gym-residual"}
 CHECKPOINT = "checkpoint"
 HOLD_WRAPPER = "ascent_gym.agents.action_hold.HoldActionEnv"
+#: VecNormalize's observation clip (when observations are normalised).
+CLIP_OBS = 10.0
 
 
 @dataclass(frozen=True)
@@ -180,6 +207,321 @@ def _check_resumable(out: Path, config: TrainConfig) -> dict[str, Any]:
     return state
 
 
+@dataclass(frozen=True)
+class AgentSettings:
+    """The hyperparameter block split into what shapes the env and the agent, and PPO's own.
+
+    ``hold`` is the plain agent's decision schedule (:class:`HoldActionEnv` keyword
+    arguments; None: one decision per env step, on the native vector env);
+    ``residual_scale`` and ``window_s`` are the residual agent's; ``ppo`` holds the arguments
+    left for SB3's ``PPO``.
+    """
+
+    n_envs: int
+    normalize: bool
+    residual_scale: float | None
+    window_s: float | None
+    hold: dict[str, float] | None
+    callbacks: Any
+    ppo: dict[str, Any]
+
+    @property
+    def decision_interval_s(self) -> float | None:
+        """The plain agent's coarse decision interval, if it holds its actions."""
+        return None if self.hold is None else self.hold["decision_interval_s"]
+
+    @property
+    def fine_decisions(self) -> dict[str, float] | None:
+        """The finer schedule near the end (``fine_interval_s``, ``fine_time_to_go_s``), if any."""
+        fine = {k: v for k, v in (self.hold or {}).items() if k != "decision_interval_s"}
+        return fine or None
+
+
+def agent_settings(config: TrainConfig) -> AgentSettings:
+    """The run's :class:`AgentSettings`, from its hyperparameters and ``config.n_envs``.
+
+    Raises
+    ------
+    ValueError
+        For a decision hold asked of the residual agent, or a bad ``env_wrapper`` entry.
+    """
+    hp = hyperparameters(config.agent, config.overrides)
+    n_envs = config.n_envs or int(hp["n_envs"])
+    for key in ("n_envs", "n_timesteps"):
+        hp.pop(key, None)
+    residual = hp.pop("residual_scale", None)
+    normalize = bool(hp.pop("normalize", True))
+    callbacks = hp.pop("callback", None)
+    window = hp.pop("residual_window_s", None)
+    hold = hold_schedule(hp.pop("env_wrapper", None))
+    if hold is not None and residual is not None:
+        raise ValueError("decision_interval_s is for the plain agent, not the residual one")
+    if residual is not None and window is None:
+        window = DEFAULT_WINDOW_S
+    return AgentSettings(n_envs, normalize, residual, window, hold, callbacks, hp)
+
+
+def _single_env(config: TrainConfig, settings: AgentSettings) -> gym.Env:
+    env = gym.make("AscentEnv-v0", scenario=config.scenario)
+    if settings.residual_scale is not None:
+        assert settings.window_s is not None
+        return ResidualWindowEnv(env, settings.residual_scale, settings.window_s)
+    assert settings.hold is not None
+    return HoldActionEnv(env, **settings.hold)
+
+
+def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = None) -> VecEnv:
+    """The SB3 training env of ``config``, seeded with ``seed`` (not yet normalised).
+
+    The plain agent with a decision hold: SB3's ``DummyVecEnv`` over
+    :class:`~ascent_gym.agents.action_hold.HoldActionEnv` (one SB3 step per decision); without
+    one, the native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`.
+    The residual agent: ``DummyVecEnv`` over
+    :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the guidance's
+    terminal window, so one SB3 step is one decision that matters).
+    """
+    settings = settings or agent_settings(config)
+    env: VecEnv
+    if settings.residual_scale is None and settings.hold is None:
+        venv = gym.make_vec(
+            "AscentEnv-v0",
+            num_envs=settings.n_envs,
+            vectorization_mode="vector_entry_point",
+            scenario=config.scenario,
+        )
+        env = AscentSB3VecEnv(venv)
+    else:
+        env = DummyVecEnv([partial(_single_env, config, settings)] * settings.n_envs)
+    env.seed(seed)
+    return env
+
+
+def make_model(
+    config: TrainConfig,
+    env: VecEnv,
+    settings: AgentSettings,
+    saved: Mapping[str, Any] | None = None,
+) -> tuple[PPO, VecNormalize]:
+    """PPO and its ``VecNormalize`` over ``env``: new, or loaded from the checkpoint ``saved``.
+
+    Without observation normalisation the statistics are still kept (and exported as identity
+    statistics): one code path for both.
+    """
+    ppo = dict(settings.ppo)
+    if saved is not None:
+        folder = Path(config.out) / CHECKPOINT
+        norm = VecNormalize.load(str(folder / saved["vecnormalize"]), env)
+        model = PPO.load(
+            folder / saved["model"],
+            env=norm,
+            tensorboard_log=config.tensorboard,
+            custom_objects={
+                "learning_rate": _schedule(ppo["learning_rate"]),
+                "lr_schedule": _schedule(ppo["learning_rate"]),
+                "clip_range": _schedule(ppo["clip_range"]),
+            },
+        )
+        return model, norm
+    norm = VecNormalize(
+        env,
+        norm_obs=settings.normalize,
+        norm_reward=settings.normalize,
+        clip_obs=CLIP_OBS,
+        gamma=float(ppo["gamma"]),
+    )
+    model = PPO(
+        ppo.pop("policy"),
+        norm,
+        seed=config.seed,
+        verbose=0,
+        learning_rate=_schedule(ppo.pop("learning_rate")),
+        clip_range=_schedule(ppo.pop("clip_range")),
+        tensorboard_log=config.tensorboard,
+        **ppo,
+    )
+    return model, norm
+
+
+@dataclass
+class RunState:
+    """A run so far: its curve, best selection median, clock origin, training episodes' errors.
+
+    ``rollout_errors`` holds the insertion errors of the exploring policy's episodes since the
+    previous evaluation.
+    """
+
+    curve: list[dict[str, Any]]
+    best_median_km: float
+    started: float
+    rollout_errors: list[float] = field(default_factory=list)
+
+    @classmethod
+    def begin(cls, saved: Mapping[str, Any] | None) -> RunState:
+        """A new run's state, or the one a checkpoint ``saved`` goes on from."""
+        if saved is None:
+            return cls([], math.inf, time.perf_counter())
+        elapsed = float(saved["wall_s"])
+        return cls(
+            list(saved["curve"]), float(saved["best_median_km"]), time.perf_counter() - elapsed
+        )
+
+    @property
+    def wall_s(self) -> float:
+        """Seconds of training so far (resumed runs included)."""
+        return time.perf_counter() - self.started
+
+
+def export(
+    model: PPO,
+    norm: VecNormalize,
+    settings: AgentSettings,
+    folder: Path,
+    record: dict[str, Any] | None = None,
+) -> None:
+    """Write the model as a safe agent folder (:func:`~ascent_gym.agents.ppo.export_agent`)."""
+    # Without observation normalisation the agent saw raw observations: identity stats.
+    mean = norm.obs_rms.mean if settings.normalize else np.zeros_like(norm.obs_rms.mean)
+    var = norm.obs_rms.var if settings.normalize else np.ones_like(norm.obs_rms.var) - 1e-8
+    export_agent(
+        model,
+        folder,
+        obs_mean=mean,
+        obs_var=var,
+        clip_obs=CLIP_OBS
+        if settings.normalize
+        else OBSERVATION_BOUND,  # VecNormalize clips only then
+        residual_scale=settings.residual_scale,
+        residual_window_s=settings.window_s,
+        decision_interval_s=settings.decision_interval_s,
+        fine_decisions=settings.fine_decisions,
+        record=record,
+    )
+
+
+def save_checkpoint(
+    config: TrainConfig, run: RunState, model: PPO, norm: VecNormalize, step: int
+) -> None:
+    """Write the checkpoint a resumed run starts from; the previous one stays whole until then.
+
+    Files are named by step, then ``state.json`` (the commit point) names them, so an
+    interruption anywhere leaves the previous checkpoint usable.
+    """
+    folder = Path(config.out) / CHECKPOINT
+    model_name, norm_name = f"model-{step}.zip", f"vecnormalize-{step}.pkl"
+    buffer = io.BytesIO()
+    model.save(buffer)
+    write_bytes_atomic(folder / model_name, buffer.getvalue())
+    # VecNormalize.save is pickle.dump(self) (its __getstate__ drops the wrapped env).
+    write_bytes_atomic(folder / norm_name, pickle.dumps(norm))
+    write_json_atomic(
+        folder / "state.json",
+        {
+            "config": asdict(config),
+            "timesteps": step,
+            "model": model_name,
+            "vecnormalize": norm_name,
+            "curve": run.curve,
+            "best_median_km": run.best_median_km if math.isfinite(run.best_median_km) else 1e300,
+            "wall_s": run.wall_s,
+        },
+    )
+    for old in folder.glob("*-*.*"):
+        if old.name not in (model_name, norm_name):
+            old.unlink()
+
+
+def evaluate_and_checkpoint(
+    config: TrainConfig,
+    settings: AgentSettings,
+    run: RunState,
+    model: PPO,
+    norm: VecNormalize,
+    step: int,
+    report: Callable[[dict[str, Any], Path], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate the current agent on the selection suite; keep the best; checkpoint the run.
+
+    The agent is exported to ``out/last`` and flown through the evaluation protocol on
+    ``config.eval_episodes`` episodes of the selection suite (seed :data:`SELECTION_SEED`);
+    a lower median insertion error than any before exports it to ``out/best`` too. The curve
+    point is appended and written to ``curve.json``; returns it.
+    """
+    out = Path(config.out)
+    export(model, norm, settings, out / "last")
+    suite = Suite(config.scenario, config.eval_episodes, SELECTION_SEED)
+    summary = evaluate(f"ppo:{out / 'last'}", suite, executor="serial").summary
+    median = summary["insertion_error_km"]["median"]
+    errors = run.rollout_errors
+    point = {
+        "timesteps": step,
+        "training_insertion_error_median_km": float(np.median(errors)) if errors else None,
+        "insertion_error_median_km": median,
+        "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
+        "success_rate": summary["success_rate"],
+        "wall_s": run.wall_s,
+    }
+    run.curve.append(point)
+    errors.clear()
+    model.logger.record("eval/insertion_error_median_km", median)
+    model.logger.record("eval/success_rate", summary["success_rate"])
+    if median < run.best_median_km:
+        run.best_median_km = median
+        export(model, norm, settings, out / "best", {"timesteps": step, "config": asdict(config)})
+    write_json_atomic(out / "curve.json", run.curve)
+    save_checkpoint(config, run, model, norm, step)
+    if report is not None:
+        report(point, out / "last")
+    return point
+
+
+class EvaluationCallback(BaseCallback):
+    """Every ``config.eval_every`` steps, :func:`evaluate_and_checkpoint`; progress per rollout.
+
+    It also collects the insertion errors of the training episodes that end (the curve's
+    ``training_insertion_error_median_km``).
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        settings: AgentSettings,
+        run: RunState,
+        norm: VecNormalize,
+        report: Callable[[dict[str, Any], Path], None] | None,
+        progress: Callable[[int, int], None] | None,
+    ) -> None:
+        super().__init__()
+        self.config, self.settings, self.run, self.norm = config, settings, run, norm
+        self.report, self.progress = report, progress
+
+    def _on_step(self) -> bool:
+        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+            if done and "insertion_error_km" in info:
+                self.run.rollout_errors.append(float(info["insertion_error_km"]))
+        every, step = self.config.eval_every, self.num_timesteps
+        if step // every > (step - self.settings.n_envs) // every:
+            evaluate_and_checkpoint(
+                self.config, self.settings, self.run, self.model, self.norm, step, self.report
+            )
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.progress is not None:
+            total = self.config.timesteps
+            self.progress(min(self.num_timesteps, total), total)
+
+
+def _require_tensorboard(config: TrainConfig) -> None:
+    if config.tensorboard is None:
+        return
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        raise ValueError(
+            "--tensorboard needs the tensorboard package (pip install tensorboard)"
+        ) from None
+
+
 def train(
     config: TrainConfig,
     *,
@@ -199,237 +541,37 @@ def train(
         Called as ``report(curve_point, agent_folder)`` after each evaluation, with the folder
         of the agent just evaluated (how a Ray Tune trial reports and checkpoints).
     """
-    import gymnasium as gym
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-    from ascent_gym.agents.ppo import export_agent
-    from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
-    from ascent_gym.envs.task.codec import OBSERVATION_BOUND
-    from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
-    from ascent_gym.experiments.evaluation.protocol import evaluate
-    from ascent_gym.experiments.evaluation.results_files import provenance
-    from ascent_gym.experiments.evaluation.suite import Suite
-    from ascent_gym.experiments.training.threads import set_torch_threads
-
-    if config.tensorboard is not None:
-        try:
-            import tensorboard  # noqa: F401
-        except ImportError:
-            raise ValueError(
-                "--tensorboard needs the tensorboard package (pip install tensorboard)"
-            ) from None
+    _require_tensorboard(config)
     out = Path(config.out)
-    state = _check_resumable(out, config) if resume else None
+    saved = _check_resumable(out, config) if resume else None
     started_provenance = provenance()  # the code this run starts with (HEAD may move later)
-    threads = set_torch_threads()  # one unless told otherwise (experiments.threads)
+    threads = set_torch_threads()  # one unless told otherwise (experiments.training.threads)
+    settings = agent_settings(config)
+    callbacks = build_callbacks(settings.callbacks)
+    env = make_env(config, config.seed, settings)
+    model, norm = make_model(config, env, settings, saved)
     hp = hyperparameters(config.agent, config.overrides)
-    n_envs = config.n_envs or int(hp["n_envs"])
-    for key in ("n_envs", "n_timesteps"):
-        hp.pop(key, None)
-    residual = hp.pop("residual_scale", None)
-    normalize = bool(hp.pop("normalize", True))
-    callbacks = build_callbacks(hp.pop("callback", None))
-    window = hp.pop("residual_window_s", None)
-    schedule = hold_schedule(hp.pop("env_wrapper", None))
-    decision = None if schedule is None else schedule["decision_interval_s"]
-    fine = (
-        None
-        if schedule is None
-        else {k: v for k, v in schedule.items() if k != "decision_interval_s"}
-    )
-    if decision is not None and residual is not None:
-        raise ValueError("decision_interval_s is for the plain agent, not the residual one")
-    if residual is not None and window is None:
-        from ascent_gym.agents.residual import DEFAULT_WINDOW_S
+    write_json_atomic(out / "config.json", {"config": asdict(config), "hyperparameters": hp})
 
-        window = DEFAULT_WINDOW_S
-    if decision is not None:
-        # Decisions held over decision_interval_s (agents/action_hold.py): single envs.
-        from stable_baselines3.common.vec_env import DummyVecEnv
-
-        from ascent_gym.agents.action_hold import HoldActionEnv
-
-        def make_held() -> Any:
-            return HoldActionEnv(gym.make("AscentEnv-v0", scenario=config.scenario), **schedule)
-
-        sb3_env: Any = DummyVecEnv([make_held] * n_envs)
-    elif residual is None:
-        venv = gym.make_vec(
-            "AscentEnv-v0",
-            num_envs=n_envs,
-            vectorization_mode="vector_entry_point",
-            scenario=config.scenario,
-        )
-        sb3_env = AscentSB3VecEnv(venv)
-    else:
-        # The residual agent acts in the guidance's terminal window only: single envs that
-        # fly the guidance alone up to it (agents/residual.py), one SB3 step per decision.
-        from stable_baselines3.common.vec_env import DummyVecEnv
-
-        from ascent_gym.agents.residual import ResidualWindowEnv
-
-        def make_env() -> Any:
-            return ResidualWindowEnv(
-                gym.make("AscentEnv-v0", scenario=config.scenario), residual, window
-            )
-
-        sb3_env = DummyVecEnv([make_env] * n_envs)
-    sb3_env.seed(config.seed)
-    checkpoint_dir = out / CHECKPOINT
-    if state is not None:
-        env = VecNormalize.load(str(checkpoint_dir / state["vecnormalize"]), sb3_env)
-        model = PPO.load(
-            checkpoint_dir / state["model"],
-            env=env,
-            tensorboard_log=config.tensorboard,
-            custom_objects={
-                "learning_rate": _schedule(hp["learning_rate"]),
-                "lr_schedule": _schedule(hp["learning_rate"]),
-                "clip_range": _schedule(hp["clip_range"]),
-            },
-        )
-        curve: list[dict[str, float]] = list(state["curve"])
-        best = {"median_km": float(state["best_median_km"])}
-        elapsed = float(state["wall_s"])
-    else:
-        env = VecNormalize(
-            sb3_env,
-            norm_obs=normalize,
-            norm_reward=normalize,
-            clip_obs=10.0,
-            gamma=float(hp["gamma"]),
-        )
-        model = PPO(
-            hp.pop("policy"),
-            env,
-            seed=config.seed,
-            verbose=0,
-            learning_rate=_schedule(hp.pop("learning_rate")),
-            clip_range=_schedule(hp.pop("clip_range")),
-            tensorboard_log=config.tensorboard,
-            **hp,
-        )
-        curve = []
-        best = {"median_km": math.inf}
-        elapsed = 0.0
-    write_json_atomic(
-        out / "config.json",
-        {
-            "config": asdict(config),
-            "hyperparameters": hyperparameters(config.agent, config.overrides),
-        },
-    )
-    started = time.perf_counter() - elapsed
-
-    def export(folder: Path, record: dict[str, Any] | None = None) -> None:
-        # Without observation normalisation the agent saw raw observations: identity stats.
-        mean = env.obs_rms.mean if normalize else np.zeros_like(env.obs_rms.mean)
-        var = env.obs_rms.var if normalize else np.ones_like(env.obs_rms.var) - 1e-8
-        export_agent(
-            model,
-            folder,
-            obs_mean=mean,
-            obs_var=var,
-            clip_obs=10.0 if normalize else OBSERVATION_BOUND,  # VecNormalize clips only then
-            residual_scale=residual,
-            residual_window_s=window,
-            decision_interval_s=decision,
-            fine_decisions=fine or None,
-            record=record,
-        )
-
-    def save_checkpoint(step: int) -> None:
-        # Files named by step, then state.json (the commit point) names them: an interruption
-        # anywhere leaves the previous checkpoint whole.
-        model_name, norm_name = f"model-{step}.zip", f"vecnormalize-{step}.pkl"
-        buffer = io.BytesIO()
-        model.save(buffer)
-        write_bytes_atomic(checkpoint_dir / model_name, buffer.getvalue())
-        # VecNormalize.save is pickle.dump(self) (its __getstate__ drops the wrapped env).
-        write_bytes_atomic(checkpoint_dir / norm_name, pickle.dumps(env))
-        write_json_atomic(
-            checkpoint_dir / "state.json",
-            {
-                "config": asdict(config),
-                "timesteps": step,
-                "model": model_name,
-                "vecnormalize": norm_name,
-                "curve": curve,
-                "best_median_km": best["median_km"] if math.isfinite(best["median_km"]) else 1e300,
-                "wall_s": time.perf_counter() - started,
-            },
-        )
-        for old in checkpoint_dir.glob("*-*.*"):
-            if old.name not in (model_name, norm_name):
-                old.unlink()
-
-    def checkpoint(step: int) -> None:
-        export(out / "last")
-        suite = Suite(config.scenario, config.eval_episodes, SELECTION_SEED)
-        summary = evaluate(f"ppo:{out / 'last'}", suite, executor="serial").summary
-        median = summary["insertion_error_km"]["median"]
-        curve.append(
-            {
-                "timesteps": step,
-                # the exploring policy's episodes since the previous evaluation
-                "training_insertion_error_median_km": float(np.median(rollout_errors))
-                if rollout_errors
-                else None,
-                "insertion_error_median_km": median,
-                "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
-                "success_rate": summary["success_rate"],
-                "wall_s": time.perf_counter() - started,
-            }
-        )
-        rollout_errors.clear()
-        model.logger.record("eval/insertion_error_median_km", median)
-        model.logger.record("eval/success_rate", summary["success_rate"])
-        if median < best["median_km"]:
-            best["median_km"] = median
-            export(out / "best", {"timesteps": step, "config": asdict(config)})
-        write_json_atomic(out / "curve.json", curve)
-        save_checkpoint(step)
-        if report is not None:
-            report(curve[-1], out / "last")
-
-    rollout_errors: list[float] = []
-
-    class Periodic(BaseCallback):
-        def _on_step(self) -> bool:
-            for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
-                if done and "insertion_error_km" in info:
-                    rollout_errors.append(float(info["insertion_error_km"]))
-            if self.num_timesteps // config.eval_every > (self.num_timesteps - n_envs) // (
-                config.eval_every
-            ):
-                checkpoint(self.num_timesteps)
-            return True
-
-        def _on_rollout_end(self) -> None:
-            if progress is not None:
-                progress(min(self.num_timesteps, config.timesteps), config.timesteps)
-
-    remaining = config.timesteps - (state["timesteps"] if state else 0)
+    run = RunState.begin(saved)
     model.learn(
-        remaining,
-        callback=[*callbacks, Periodic()],
-        reset_num_timesteps=state is None,
+        config.timesteps - (saved["timesteps"] if saved else 0),
+        callback=[*callbacks, EvaluationCallback(config, settings, run, norm, report, progress)],
+        reset_num_timesteps=saved is None,
         tb_log_name=config.agent,
     )
-    if not curve or curve[-1]["timesteps"] != model.num_timesteps:
-        checkpoint(model.num_timesteps)
+    if not run.curve or run.curve[-1]["timesteps"] != model.num_timesteps:
+        evaluate_and_checkpoint(config, settings, run, model, norm, model.num_timesteps, report)
+
     record = {
         "config": asdict(config),
-        "hyperparameters": hyperparameters(config.agent, config.overrides),
+        "hyperparameters": hp,
         "timesteps": model.num_timesteps,
-        "wall_s": time.perf_counter() - started,
-        "decisions_per_s": model.num_timesteps / (time.perf_counter() - started),
-        "best_insertion_error_median_km": best["median_km"],
+        "wall_s": run.wall_s,
+        "decisions_per_s": model.num_timesteps / run.wall_s,
+        "best_insertion_error_median_km": run.best_median_km,
         "torch_threads": threads,
-        "curve": curve,
+        "curve": run.curve,
         "provenance": started_provenance,
     }
     write_json_atomic(out / "run.json", record)
@@ -495,11 +637,7 @@ def ship(
     ``curves.json`` (every seed's curve) and ``training_curves.png``. Each file is written
     atomically, ``metadata.json`` last.
     """
-    from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
     from ascent_gym.envs.task.reward import REWARD_REVISION
-    from ascent_gym.experiments.evaluation.protocol import evaluate
-    from ascent_gym.experiments.evaluation.results_files import provenance
-    from ascent_gym.experiments.evaluation.suite import Suite
     from ascent_gym.experiments.reports.plots import plot_training_curves
 
     if not records:

@@ -7,6 +7,7 @@ import torch
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 from ascent_gym.experiments.training.train import (
+    SELECTION_SEED,
     TrainConfig,
     build_callbacks,
     hold_schedule,
@@ -52,8 +53,12 @@ def test_same_seed_same_training_curve(tmp_path):
 
 def test_residual_agent_starts_from_the_mass_law(tmp_path):
     record = _run(tmp_path, "r", agent="ppo-residual")
-    # a residual of at most 0.02 pitch limits (1.8 deg) around the mass-law cannot be far off
-    assert record["curve"][0]["insertion_error_median_km"] < 20.0
+    # the untrained residual's deterministic action is near zero: on the same selection
+    # episodes it is as good as the mass-law alone, give or take; an agent acting like its
+    # exploring policy (a random residual of up to 1.8 deg in the window) is several times worse
+    suite = Suite(record["config"]["scenario"], 3, SELECTION_SEED)
+    mass_law = evaluate("mass-law", suite, executor="serial").summary["insertion_error_km"]
+    assert record["curve"][0]["insertion_error_median_km"] <= 2.0 * mass_law["median"]
 
 
 def test_hyperparameters_are_plain_rl_zoo_data():
