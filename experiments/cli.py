@@ -1,4 +1,4 @@
-"""The ``ascent`` command line: the edge where SI values become km and degrees for people.
+"""The ``ascent`` command line: parsing and dispatch (what it prints is rendered in reports).
 
 Sub-commands (more arrive with later work):
 
@@ -7,9 +7,10 @@ Sub-commands (more arrive with later work):
 * ``ascent target loi|SCENARIO [--json F] [--monte-carlo N] [--seed K] [--plot F]``: the
   finite-burn targeter: Table I of NASA TM-X-66180 reproduced, or an ascent scenario's ignition
   plan, optionally with a Monte Carlo run of the plan (statistics and a histogram plot).
-* ``ascent demo [--scenario S] [--episodes N]``: the quick-start job: the presets, a nominal
-  burn under a targeted linear pitch program, then every shipped policy on the seeded suite
+* ``ascent demo [--scenario S] [--episodes N]``: the quick-start job: the presets, one nominal
+  episode of the mass-law guidance, then every shipped policy on the seeded suite
   (200 dispersed episodes), their results files and the leaderboard.
+* ``ascent policies``: the policy registry (name, kind, description).
 * ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
 * ``ascent leaderboard [--results DIR] [--update-readme README]``: one table per fingerprint;
   the README gets the default track's.
@@ -30,7 +31,9 @@ Sub-commands (more arrive with later work):
 * ``evaluate``, ``demo``, ``leaderboard``, ``train`` and ``sweep`` take ``--torch-threads N``
   (default 1, :mod:`ascent_gym.experiments.training.threads`).
 
-Every option has a help text (``ascent COMMAND --help``; a test walks the parsers).
+This module parses and dispatches; the text it prints is rendered by
+:mod:`ascent_gym.experiments.reports.console` (and the other report modules). Every option has
+a help text (``ascent COMMAND --help``; a test walks the parsers).
 
 Exit codes: 0 success, 2 bad usage, 1 failure (one-line message, no traceback), 130 interrupted
 by SIGINT (Ctrl-C) and 143 by SIGTERM (one line each; local worker processes are stopped with
@@ -42,7 +45,6 @@ the command, see :mod:`ascent_gym.experiments.evaluation.executors`). Output pat
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
@@ -51,154 +53,19 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.agents.registry import POLICIES
-from ascent_gym.envs.physics.orbits import planar_orbit
 from ascent_gym.envs.task.files import check_writable
 from ascent_gym.envs.task.scenario_files import FORMATS, dumps_scenario, resolve_scenario
-from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS
 from ascent_gym.experiments.evaluation.executors import Terminated, raise_terminated
-from ascent_gym.experiments.reports.tables import format_table
-
-M_PER_KM = 1000.0
-
-
-def _km(value_m: float) -> float:
-    return value_m / M_PER_KM
-
-
-def scenarios_table() -> str:
-    """Key figures of every preset, in km, km/s, t and degrees.
-
-    The presets the environment flies come first; presets it cannot fly (not ascents, such as
-    the lunar orbit insertion of NASA TM-X-66180, which only the targeter uses) are listed
-    apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
-    """
-    from ascent_gym.envs.task.ignition import is_ascent
-
-    flown = {n: sc for n, sc in SCENARIOS.items() if is_ascent(sc)}
-    targeting = {n: sc for n, sc in SCENARIOS.items() if not is_ascent(sc)}
-    text = _presets_table(flown)
-    if targeting:
-        text += (
-            "\n\nTargeting-only presets (not flown by AscentEnv, ascent evaluate or demo; "
-            "use ascent target loi):\n\n" + _presets_table(targeting)
-        )
-    return text
-
-
-def _presets_table(presets: dict[str, Scenario]) -> str:
-    rows = []
-    for name, sc in presets.items():
-        v, s, t = sc.vehicle, sc.initial_state, sc.target
-        rows.append(
-            [
-                name + (" (default)" if name == DEFAULT_SCENARIO else ""),
-                sc.body.name,
-                f"{v.gross_mass_kg / 1000:.3f}",
-                f"{v.propellant_mass_kg / 1000:.3f}",
-                f"{v.engine.thrust_n / 1000:.1f}",
-                f"{v.engine.specific_impulse_s:.1f}",
-                f"{v.thrust_to_weight(sc.body.surface_gravity_m_s2):.2f}",
-                f"{v.ideal_delta_v_m_s / 1000:.3f}",
-                f"{_km(s.altitude_m):.1f} / {s.speed_m_s / 1000:.3f} / "
-                f"{math.degrees(s.flight_path_angle_rad):.2f}",
-                f"{_km(t.periapsis_altitude_m):.2f} x {_km(t.apoapsis_altitude_m):.2f}",
-                f"{math.degrees(t.inclination_rad):.2f}",
-            ]
-        )
-    headers = [
-        "scenario",
-        "body",
-        "m0 [t]",
-        "propellant [t]",
-        "thrust [kN]",
-        "Isp [s]",
-        "T/W0",
-        "ideal dv [km/s]",
-        "start h [km] / v [km/s] / fpa [deg]",
-        "target [km]",
-        "incl [deg]",
-    ]
-    return format_table(headers, rows)
-
-
-def nominal_burn_report(scenario: Scenario, every_s: float = 25.0) -> str:
-    """Fly the targeted linear pitch program and tabulate it."""
-    from ascent_gym.baselines.linear_pitch import fly_pitch_program, target_linear_pitch
-
-    program = target_linear_pitch(scenario)
-    flight = fly_pitch_program(scenario, program, record=True)
-    body = scenario.body
-    rows = []
-    next_t = 0.0
-    for i, (t, s, pitch) in enumerate(flight.samples):
-        if t + 1e-9 >= next_t or i == len(flight.samples) - 1:
-            rows.append(
-                [
-                    f"{t:.1f}",
-                    f"{_km(s.radius_m - body.radius_m):.3f}",
-                    f"{_km(s.downrange_rad * body.radius_m):.1f}",
-                    f"{s.radial_speed_m_s:.2f}",
-                    f"{s.horizontal_speed_m_s:.2f}",
-                    f"{s.mass_kg:.0f}",
-                    f"{math.degrees(pitch):.2f}",
-                ]
-            )
-            next_t += every_s
-    end = flight.final_state
-    rp, ra, ecc = planar_orbit(
-        end.radius_m, end.radial_speed_m_s, end.horizontal_speed_m_s, body.mu_m3_s2
-    )
-    used = scenario.vehicle.gross_mass_kg - end.mass_kg
-    lines = [
-        f"Nominal burn of {scenario.name!r}: linear pitch program "
-        f"{math.degrees(program.initial_pitch_rad):.3f} deg "
-        f"{math.degrees(program.pitch_rate_rad_s):+.5f} deg/s, targeted by Newton shooting",
-        "",
-        format_table(
-            [
-                "t [s]",
-                "altitude [km]",
-                "downrange [km]",
-                "v_r [m/s]",
-                "v_h [m/s]",
-                "mass [kg]",
-                "pitch [deg]",
-            ],
-            rows,
-        ),
-        "",
-        f"end of burn: {flight.termination} at t = {flight.burn_time_s:.3f} s",
-        f"achieved orbit: periapsis {_km(rp - body.radius_m):.4f} km, apoapsis "
-        f"{_km(ra - body.radius_m):.4f} km, eccentricity {ecc:.3e} (target "
-        f"{_km(scenario.target.periapsis_altitude_m):.1f} x "
-        f"{_km(scenario.target.apoapsis_altitude_m):.1f} km)",
-        f"propellant used {used:.0f} kg of {scenario.vehicle.propellant_mass_kg:.0f} kg "
-        f"(margin {100 * (1 - used / scenario.vehicle.propellant_mass_kg):.1f} %)",
-    ]
-    return "\n".join(lines)
+from ascent_gym.experiments.reports import console
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     if args.export:
         print(dumps_scenario(resolve_scenario(args.export), args.format), end="")
     else:
-        print(scenarios_table())
+        print(console.scenarios_table())
     return 0
-
-
-def _summary_text(results: Any) -> str:
-    s = results.summary
-    ins = s["insertion_error_km"]
-    suite = results.suite
-    kind = "nominal" if suite.nominal else "dispersed"
-    return (
-        f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
-        f"{suite.seed}): insertion error median {ins['median']:.4f} km "
-        f"[{ins['ci95'][0]:.4f}, {ins['ci95'][1]:.4f}], IQM {ins['iqm']:.4f}, p95 "
-        f"{ins['p95']:.4f}, max {ins['max']:.4f}; success {100 * s['success_rate']:.1f} %; "
-        f"propellant median {s['propellant_used_kg']['median']:.0f} kg; "
-        f"terminations {s['terminations']}"
-    )
 
 
 def _results_path(folder: str, spec: str, suite: Any) -> str:
@@ -267,7 +134,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"episode {e['index']} (seed {e['seed']}): {e['error']}", file=sys.stderr)
         print(f"error: {err}; kept results in {partial}", file=sys.stderr)
         return 1
-    print(_summary_text(results))
+    print(console.summary_text(results))
     t = results.timing
     ran = f"{t['executor']} executor, {t['workers']} workers, {t['chunks']} chunks"
     if args.executor == "local" and t["executor"] == "serial":  # as --help says it does
@@ -391,43 +258,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.reports import leaderboard
 
     doc, reference = leaderboard.load([args.results_file, args.reference_file])
-    cmp = leaderboard.paired(doc, reference)
-    lo, hi = cmp["ci95"]
-    print(
-        f"{doc['policy']} vs {reference['policy']} on {cmp['episodes']} paired episodes of "
-        f"{doc['suite']['scenario']}: median insertion error difference "
-        f"{cmp['median_difference_km']:+.4f} km [{lo:+.4f}, {hi:+.4f}] (negative: "
-        f"{doc['policy']} better); wins {cmp['wins']}, losses {cmp['losses']}, ties {cmp['ties']}"
-    )
+    print(console.comparison_text(doc, reference, leaderboard.paired(doc, reference)))
     return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from ascent_gym.experiments.evaluation.protocol import evaluate
-    from ascent_gym.experiments.evaluation.results_files import read_results, write_results
-    from ascent_gym.experiments.evaluation.suite import Suite
-    from ascent_gym.experiments.reports import leaderboard
-
-    scenario = resolve_scenario(args.scenario)
+    resolve_scenario(args.scenario)  # a bad scenario is refused before anything runs
     check_writable(Path(args.results) / "x.json", "results folder")
-    print("Scenario presets\n")
-    print(scenarios_table())
-    print()
-    print(nominal_burn_report(scenario))
-    print()
-    suite = Suite(args.scenario, args.episodes, 0, False)
-    paths = []
-    for spec in leaderboard.shipped_policies(args.scenario):
-        results = evaluate(spec, suite)
-        print(_summary_text(results))
-        paths.append(write_results(results, _results_path(args.results, spec, suite)))
-    documents = [read_results(p) for p in paths]
-    print()
-    print(leaderboard.render(documents))
-    from ascent_gym.experiments.reports.plot_results import write_plots
+    console.demo(args.scenario, args.episodes, args.results)
+    return 0
 
-    plots = write_plots(documents, args.results)
-    print(f"\nresults files and plots in {args.results}/: " + ", ".join(p.name for p in plots))
+
+def _cmd_policies(args: argparse.Namespace) -> int:
+    print(console.policies_table())
     return 0
 
 
@@ -467,13 +310,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             config, parse_seeds(args.seeds), resume=args.resume, **_executor_options(args)
         )
     for record in records:
-        print(
-            f"trained {config.agent} seed {record['config']['seed']}: {record['timesteps']} "
-            f"steps in {record['wall_s']:.0f} s ({record['decisions_per_s']:.0f} decisions/s); "
-            f"best selection-suite median insertion error "
-            f"{record['best_insertion_error_median_km']:.4f} km; agent in "
-            f"{record['config']['out']}/best"
-        )
+        print(console.training_text(config.agent, record))
     if args.ship:
         dest = shipped_agent_folder(config.agent)
         meta = ship(records, dest, command="ascent " + " ".join(sys.argv[1:]))
@@ -599,6 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_executor_arguments(p)
     p.set_defaults(func=_cmd_target)
+    p = sub.add_parser("policies", help="list the registered policies (name, kind, description)")
+    p.set_defaults(func=_cmd_policies)
     p = sub.add_parser("demo", help="the quick-start job on the default scenario")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
     p.add_argument("--episodes", type=int, default=200, help="dispersed episodes per policy")

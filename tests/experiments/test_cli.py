@@ -1,8 +1,10 @@
+import re
 import subprocess
 import sys
 
 import pytest
 
+from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.task.scenario_files import loads_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.cli import main
@@ -26,8 +28,10 @@ def test_export_round_trips(capsys, fmt):
 def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path):
     assert main(["demo", "--episodes", "10", "--results", str(tmp_path)]) == 0
     out = capsys.readouterr().out
+    # the nominal burn: one nominal mass-law episode, inserted within 50 m of 200 x 200 km
+    assert "the mass-law guidance, one nominal episode" in out
     assert "end of burn: cutoff" in out
-    assert "periapsis 200.0000 km, apoapsis 200.0000 km" in out
+    assert _achieved_orbit_km(out) == pytest.approx((200.0, 200.0), abs=0.05)
     assert "10 dispersed episodes" in out and "| rank |" in out
     # the baselines and the two shipped agents (trained on this, the default, scenario)
     names = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.json"))
@@ -53,7 +57,21 @@ def test_demo_from_an_exported_file(tmp_path, capsys):
         )
         == 0
     )
-    assert "periapsis 185.0000 km" in capsys.readouterr().out
+    assert _achieved_orbit_km(capsys.readouterr().out) == pytest.approx((185.0, 185.0), abs=0.05)
+
+
+def _achieved_orbit_km(out):
+    found = re.search(r"achieved orbit: periapsis ([\d.]+) km, apoapsis ([\d.]+) km", out)
+    assert found, out
+    return float(found[1]), float(found[2])
+
+
+def test_policies_lists_the_registry(capsys):
+    assert main(["policies"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["policy", "kind", "description"]
+    rows = {line.split()[0]: line.split()[1] for line in lines[1:]}
+    assert rows == {name: entry.kind for name, entry in POLICIES.items()}
 
 
 def test_user_errors_exit_1_with_one_line(capsys):

@@ -1,0 +1,225 @@
+"""The text the ``ascent`` command prints: preset and policy tables, summaries, the demo.
+
+The command line (:mod:`ascent_gym.experiments.cli`) only parses and dispatches; what it shows
+people is rendered here, in km, km/s, t and degrees (SI values converted at this edge only).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ascent_gym.agents.registry import describe
+from ascent_gym.envs.task.scenario_files import resolve_scenario
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.experiments.reports.tables import format_table
+
+M_PER_KM = 1000.0
+#: The policy the demo's nominal burn is flown by.
+NOMINAL_POLICY = "mass-law"
+
+
+def _km(value_m: float) -> float:
+    return value_m / M_PER_KM
+
+
+def scenarios_table() -> str:
+    """Key figures of every preset, in km, km/s, t and degrees.
+
+    The presets the environment flies come first; presets it cannot fly (not ascents, such as
+    the lunar orbit insertion of NASA TM-X-66180, which only the targeter uses) are listed
+    apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
+    """
+    from ascent_gym.envs.task.ignition import is_ascent
+
+    flown = {n: sc for n, sc in SCENARIOS.items() if is_ascent(sc)}
+    targeting = {n: sc for n, sc in SCENARIOS.items() if not is_ascent(sc)}
+    text = presets_table(flown)
+    if targeting:
+        text += (
+            "\n\nTargeting-only presets (not flown by AscentEnv, ascent evaluate or demo; "
+            "use ascent target loi):\n\n" + presets_table(targeting)
+        )
+    return text
+
+
+def presets_table(presets: dict[str, Scenario]) -> str:
+    """One row of key figures per scenario of ``presets`` (name -> scenario)."""
+    rows = []
+    for name, sc in presets.items():
+        v, s, t = sc.vehicle, sc.initial_state, sc.target
+        rows.append(
+            [
+                name + (" (default)" if name == DEFAULT_SCENARIO else ""),
+                sc.body.name,
+                f"{v.gross_mass_kg / 1000:.3f}",
+                f"{v.propellant_mass_kg / 1000:.3f}",
+                f"{v.engine.thrust_n / 1000:.1f}",
+                f"{v.engine.specific_impulse_s:.1f}",
+                f"{v.thrust_to_weight(sc.body.surface_gravity_m_s2):.2f}",
+                f"{v.ideal_delta_v_m_s / 1000:.3f}",
+                f"{_km(s.altitude_m):.1f} / {s.speed_m_s / 1000:.3f} / "
+                f"{math.degrees(s.flight_path_angle_rad):.2f}",
+                f"{_km(t.periapsis_altitude_m):.2f} x {_km(t.apoapsis_altitude_m):.2f}",
+                f"{math.degrees(t.inclination_rad):.2f}",
+            ]
+        )
+    headers = [
+        "scenario",
+        "body",
+        "m0 [t]",
+        "propellant [t]",
+        "thrust [kN]",
+        "Isp [s]",
+        "T/W0",
+        "ideal dv [km/s]",
+        "start h [km] / v [km/s] / fpa [deg]",
+        "target [km]",
+        "incl [deg]",
+    ]
+    return format_table(headers, rows)
+
+
+def policies_table() -> str:
+    """The policy registry (:data:`~ascent_gym.agents.registry.POLICIES`): name, kind, what."""
+    rows = [("policy", "kind", "description"), *describe()]
+    name_w = max(len(r[0]) for r in rows)
+    kind_w = max(len(r[1]) for r in rows)
+    return "\n".join(f"{n:<{name_w}}  {k:<{kind_w}}  {d}".rstrip() for n, k, d in rows)
+
+
+def nominal_burn_report(scenario: str, every_s: float = 25.0) -> str:
+    """One nominal episode of the mass-law guidance, through the protocol, tabulated.
+
+    ``scenario`` is a preset name or a scenario file. The episode is episode 0 of the nominal
+    suite (:func:`~ascent_gym.experiments.evaluation.flights.trace_episode`): the flight the
+    leaderboard's ``--nominal`` runs score, every ``every_s`` seconds and at cutoff.
+    """
+    from ascent_gym.experiments.evaluation.flights import trace_episode
+    from ascent_gym.experiments.evaluation.suite import Suite
+
+    sc = resolve_scenario(scenario)
+    radius_m = sc.body.radius_m
+    steps = trace_episode(NOMINAL_POLICY, Suite(scenario, episodes=1, nominal=True), 0)
+    rows = []
+    next_t = 0.0
+    for i, info in enumerate(steps):
+        if info["time_s"] + 1e-9 >= next_t or i == len(steps) - 1:
+            rows.append(
+                [
+                    f"{info['time_s']:.1f}",
+                    f"{_km(info['altitude_m']):.3f}",
+                    f"{_km(info['downrange_rad'] * radius_m):.1f}",
+                    f"{info['radial_speed_m_s']:.2f}",
+                    f"{info['horizontal_speed_m_s']:.2f}",
+                    f"{info['mass_kg']:.0f}",
+                    f"{math.degrees(info['pitch_rad']):.2f}",
+                ]
+            )
+            next_t += every_s
+    end = steps[-1]
+    propellant_kg = sc.vehicle.propellant_mass_kg
+    used = end["propellant_used_kg"]
+    headers = [
+        "t [s]",
+        "altitude [km]",
+        "downrange [km]",
+        "v_r [m/s]",
+        "v_h [m/s]",
+        "mass [kg]",
+        "pitch [deg]",
+    ]
+    lines = [
+        f"Nominal burn of {sc.name!r}: the {NOMINAL_POLICY} guidance, one nominal episode "
+        "through the evaluation protocol",
+        "",
+        format_table(headers, rows),
+        "",
+        f"end of burn: {end['termination']} at t = {end['burn_time_s']:.3f} s",
+        f"achieved orbit: periapsis {_km(end['periapsis_altitude_m']):.3f} km, apoapsis "
+        f"{_km(end['apoapsis_altitude_m']):.3f} km, eccentricity {end['eccentricity']:.3e} "
+        f"(target {_km(sc.target.periapsis_altitude_m):.1f} x "
+        f"{_km(sc.target.apoapsis_altitude_m):.1f} km); insertion error "
+        f"{end['insertion_error_km']:.4f} km",
+        f"propellant used {used:.0f} kg of {propellant_kg:.0f} kg "
+        f"(margin {100 * (1 - used / propellant_kg):.1f} %)",
+    ]
+    return "\n".join(lines)
+
+
+def summary_text(results: Any) -> str:
+    """One line: a results object's suite, insertion-error statistics, success, propellant."""
+    s = results.summary
+    ins = s["insertion_error_km"]
+    suite = results.suite
+    kind = "nominal" if suite.nominal else "dispersed"
+    return (
+        f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
+        f"{suite.seed}): insertion error median {ins['median']:.4f} km "
+        f"[{ins['ci95'][0]:.4f}, {ins['ci95'][1]:.4f}], IQM {ins['iqm']:.4f}, p95 "
+        f"{ins['p95']:.4f}, max {ins['max']:.4f}; success {100 * s['success_rate']:.1f} %; "
+        f"propellant median {s['propellant_used_kg']['median']:.0f} kg; "
+        f"terminations {s['terminations']}"
+    )
+
+
+def comparison_text(doc: dict[str, Any], reference: dict[str, Any], cmp: dict[str, Any]) -> str:
+    """One line: the paired comparison ``cmp`` of results document ``doc`` with ``reference``."""
+    lo, hi = cmp["ci95"]
+    return (
+        f"{doc['policy']} vs {reference['policy']} on {cmp['episodes']} paired episodes of "
+        f"{doc['suite']['scenario']}: median insertion error difference "
+        f"{cmp['median_difference_km']:+.4f} km [{lo:+.4f}, {hi:+.4f}] (negative: "
+        f"{doc['policy']} better); wins {cmp['wins']}, losses {cmp['losses']}, ties {cmp['ties']}"
+    )
+
+
+def training_text(agent: str, record: dict[str, Any]) -> str:
+    """One line: what a training run (its ``run.json`` record) did and where its agent is."""
+    return (
+        f"trained {agent} seed {record['config']['seed']}: {record['timesteps']} "
+        f"steps in {record['wall_s']:.0f} s ({record['decisions_per_s']:.0f} decisions/s); "
+        f"best selection-suite median insertion error "
+        f"{record['best_insertion_error_median_km']:.4f} km; agent in "
+        f"{record['config']['out']}/best"
+    )
+
+
+def demo(
+    scenario: str, episodes: int, results: str | Path, echo: Callable[[str], None] = print
+) -> list[Path]:
+    """The quick-start job, shown through ``echo`` as it goes; the results files written.
+
+    The presets, the nominal burn (:func:`nominal_burn_report`), then every shipped policy on
+    the seeded suite (``episodes`` dispersed episodes, suite seed 0), their results files in
+    ``results``, the leaderboard and the plots.
+    """
+    from ascent_gym.experiments.evaluation.protocol import evaluate
+    from ascent_gym.experiments.evaluation.results_files import (
+        read_results,
+        results_path,
+        write_results,
+    )
+    from ascent_gym.experiments.evaluation.suite import Suite
+    from ascent_gym.experiments.reports import leaderboard
+    from ascent_gym.experiments.reports.plot_results import write_plots
+
+    echo("Scenario presets\n")
+    echo(scenarios_table())
+    echo("")
+    echo(nominal_burn_report(scenario))
+    echo("")
+    suite = Suite(scenario, episodes, 0, False)
+    paths = []
+    for spec in leaderboard.shipped_policies(scenario):
+        flown = evaluate(spec, suite)
+        echo(summary_text(flown))
+        paths.append(write_results(flown, results_path(results, spec, suite)))
+    documents = [read_results(p) for p in paths]
+    echo("")
+    echo(leaderboard.render(documents))
+    plots = write_plots(documents, results)
+    echo(f"\nresults files and plots in {results}/: " + ", ".join(p.name for p in plots))
+    return [Path(p) for p in paths]
