@@ -55,7 +55,7 @@ from typing import Any
 from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.task.files import check_writable
 from ascent_gym.envs.task.scenario_files import FORMATS, dumps_scenario, resolve_scenario
-from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO
 from ascent_gym.experiments.evaluation.executors import Terminated, raise_terminated
 from ascent_gym.experiments.reports import console
 
@@ -344,67 +344,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_target(args: argparse.Namespace) -> int:
-    from ascent_gym.envs.task.files import write_json_atomic
-    from ascent_gym.envs.task.ignition import require_ignition_plan
-    from ascent_gym.experiments.reports import loi, target_report
-    from ascent_gym.experiments.reports.plots import plot_monte_carlo
-    from ascent_gym.experiments.reports.target_campaign import monte_carlo
-
     if args.monte_carlo is not None and args.monte_carlo < 1:
         raise ValueError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
     for option, value in (("--json", args.json), ("--plot", args.plot)):
         if value:
             check_writable(value, f"{option} file")
-    data: dict[str, object]
-    if args.case == "loi":
-        scenario = SCENARIOS[loi.SCENARIO_NAME]
-        rows = loi.reproduce_table(integrator=args.integrator)
-        print(target_report.loi_table_text(rows))
-        data = {
-            "case": "loi",
-            "scenario": scenario.name,
-            "integrator": args.integrator,
-            "rows": rows,
-            "report": [r.__dict__ for r in loi.TABLE_I],
-        }
-        problem, solution = loi.nominal_solution(scenario.vehicle.burn_time_s)
-        title = f"LOI, {scenario.vehicle.burn_time_s:g} s burn"
-    else:
-        scenario = resolve_scenario(args.case)
-        plan = require_ignition_plan(scenario, "'ascent target'")
-        print(target_report.plan_text(scenario, plan))
-        problem, solution = plan.problem, plan.result
-        data = {
-            "case": scenario.name,
-            "ignition_time_s": plan.ignition_time_s,
-            "initial_pitch_rad": plan.initial_pitch_rad,
-            "pitch_rate_rad_s": plan.pitch_rate_rad_s,
-            "burn_time_s": plan.burn_time_s,
-            "iterations": solution.iterations,
-            "function_evaluations": solution.function_evaluations,
-        }
-        title = f"{scenario.name}, open-loop plan"
-    if args.monte_carlo:
-        mc = monte_carlo(
-            problem,
-            solution,
-            scenario.dispersions,
-            args.monte_carlo,
-            args.seed,
-            **_executor_options(args),
-        )
-        print()
-        print(target_report.monte_carlo_text(mc, scenario.body.radius_m))
-        data["monte_carlo"] = target_report.monte_carlo_json(mc)
-        plot_path = (
-            args.plot
-            or f"results/target-{args.case if args.case == 'loi' else scenario.name}-mc.png"
-        )
-        plot_monte_carlo(mc, plot_path, title, scenario.body.radius_m)
-        print(f"\nplot written to {plot_path}")
-    if args.json:
-        write_json_atomic(args.json, data)
-        print(f"JSON written to {args.json}")
+    console.target(
+        args.case,
+        integrator=args.integrator,
+        monte_carlo_samples=args.monte_carlo,
+        seed=args.seed,
+        plot=args.plot,
+        json_path=args.json,
+        **_executor_options(args),
+    )
     return 0
 
 

@@ -1,4 +1,4 @@
-"""The text the ``ascent`` command prints: preset and policy tables, summaries, the demo.
+"""The text the ``ascent`` command prints: tables, summaries, the demo and the targeter jobs.
 
 The command line (:mod:`ascent_gym.experiments.cli`) only parses and dispatches; what it shows
 people is rendered here, in km, km/s, t and degrees (SI values converted at this edge only).
@@ -223,3 +223,73 @@ def demo(
     plots = write_plots(documents, results)
     echo(f"\nresults files and plots in {results}/: " + ", ".join(p.name for p in plots))
     return [Path(p) for p in paths]
+
+
+def target(
+    case: str,
+    *,
+    integrator: str = "rk4",
+    monte_carlo_samples: int | None = None,
+    seed: int = 0,
+    plot: str | None = None,
+    json_path: str | None = None,
+    echo: Callable[[str], None] = print,
+    **executor: Any,
+) -> dict[str, Any]:
+    """The finite-burn targeter's report (``ascent target``), shown through ``echo``.
+
+    ``case`` is ``"loi"`` (Table I of NASA TM-X-66180 reproduced with ``integrator``) or an
+    ascent scenario (its ignition plan). With ``monte_carlo_samples``, a Monte Carlo run of the
+    plan (``executor``: :func:`~ascent_gym.experiments.evaluation.executors.map_chunks`
+    options) and its histogram plot (``plot``, default under ``results/``). Returns the data
+    also written to ``json_path`` if given.
+    """
+    from ascent_gym.envs.task.files import write_json_atomic
+    from ascent_gym.envs.task.ignition import require_ignition_plan
+    from ascent_gym.experiments.reports import loi, target_report
+    from ascent_gym.experiments.reports.plots import plot_monte_carlo
+    from ascent_gym.experiments.reports.target_campaign import monte_carlo
+
+    data: dict[str, Any]
+    if case == "loi":
+        scenario = SCENARIOS[loi.SCENARIO_NAME]
+        rows = loi.reproduce_table(integrator=integrator)
+        echo(target_report.loi_table_text(rows))
+        data = {
+            "case": "loi",
+            "scenario": scenario.name,
+            "integrator": integrator,
+            "rows": rows,
+            "report": [r.__dict__ for r in loi.TABLE_I],
+        }
+        problem, solution = loi.nominal_solution(scenario.vehicle.burn_time_s)
+        title = f"LOI, {scenario.vehicle.burn_time_s:g} s burn"
+    else:
+        scenario = resolve_scenario(case)
+        plan = require_ignition_plan(scenario, "'ascent target'")
+        echo(target_report.plan_text(scenario, plan))
+        problem, solution = plan.problem, plan.result
+        data = {
+            "case": scenario.name,
+            "ignition_time_s": plan.ignition_time_s,
+            "initial_pitch_rad": plan.initial_pitch_rad,
+            "pitch_rate_rad_s": plan.pitch_rate_rad_s,
+            "burn_time_s": plan.burn_time_s,
+            "iterations": solution.iterations,
+            "function_evaluations": solution.function_evaluations,
+        }
+        title = f"{scenario.name}, open-loop plan"
+    if monte_carlo_samples:
+        mc = monte_carlo(
+            problem, solution, scenario.dispersions, monte_carlo_samples, seed, **executor
+        )
+        echo("")
+        echo(target_report.monte_carlo_text(mc, scenario.body.radius_m))
+        data["monte_carlo"] = target_report.monte_carlo_json(mc)
+        plot_path = plot or f"results/target-{case if case == 'loi' else scenario.name}-mc.png"
+        plot_monte_carlo(mc, plot_path, title, scenario.body.radius_m)
+        echo(f"\nplot written to {plot_path}")
+    if json_path:
+        write_json_atomic(json_path, data)
+        echo(f"JSON written to {json_path}")
+    return data
