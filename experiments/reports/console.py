@@ -289,6 +289,19 @@ def target(
         plot_path = plot or f"results/target-{case if case == 'loi' else scenario.name}-mc.png"
         plot_monte_carlo(mc, plot_path, title, scenario.body.radius_m)
         echo(f"\nplot written to {plot_path}")
+        if case != "loi":
+            # The same draws flown as episodes of the task through the evaluation protocol
+            # (sample i is episode i: one seeding scheme), so these figures compare with the
+            # leaderboard's; the 3-D campaign above also carries the out-of-plane errors.
+            from ascent_gym.experiments.evaluation.protocol import evaluate
+            from ascent_gym.experiments.evaluation.suite import Suite
+
+            results = evaluate(
+                "open-loop", Suite(case, episodes=monte_carlo_samples, seed=seed), **executor
+            )
+            echo("\nThe same draws flown as episodes (evaluation protocol, open-loop policy):")
+            echo(summary_text(results))
+            data["protocol"] = results.to_json()["summary"]
     if json_path:
         write_json_atomic(json_path, data)
         echo(f"JSON written to {json_path}")
