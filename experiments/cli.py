@@ -29,7 +29,7 @@ Sub-commands (more arrive with later work):
   (:mod:`ascent_gym.experiments.evaluation.executors`);
   the default, ``local``, runs a job of one chunk in this process (reported as serial).
 * ``evaluate``, ``demo``, ``leaderboard``, ``train`` and ``sweep`` take ``--torch-threads N``
-  (default 1, :mod:`ascent_gym.experiments.training.threads`).
+  (default 1, :mod:`ascent_gym.agents.threads`).
 
 This module parses and dispatches; the text it prints is rendered by
 :mod:`ascent_gym.experiments.reports.console` (and the other report modules). Every option has
@@ -541,7 +541,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:
         if hasattr(args, "torch_threads"):
-            from ascent_gym.experiments.training.threads import set_torch_threads
+            from ascent_gym.agents.threads import set_torch_threads
 
             set_torch_threads(args.torch_threads)
         return args.func(args)

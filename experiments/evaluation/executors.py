@@ -221,7 +221,7 @@ def check_executor(executor: str, workers: int | None) -> None:
 def _guarded(function: Callable[..., Any], args: tuple[Any, ...], chunk: list[int]) -> Any:
     """Worker side: run one chunk; an exception becomes a :class:`ChunkFailure`."""
     try:  # one core per worker unless told otherwise: workers are the parallelism
-        from ascent_gym.experiments.training.threads import set_torch_threads
+        from ascent_gym.agents.threads import set_torch_threads
 
         set_torch_threads()
     except ImportError:  # pragma: no cover (torch is a dependency)

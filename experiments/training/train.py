@@ -15,7 +15,7 @@
    terminal window, so one SB3 step is one decision that matters).
 3. :func:`make_model`: ``VecNormalize`` (observations and returns) and stable-baselines3 PPO,
    seeded, or both loaded from the run's checkpoint; torch on one thread unless told otherwise
-   (:mod:`ascent_gym.experiments.training.threads`, ``--torch-threads``), so the same seed and
+   (:mod:`ascent_gym.agents.threads`, ``--torch-threads``), so the same seed and
    hardware give the same training curve.
 4. ``model.learn`` with :class:`EvaluationCallback`: every ``eval_every`` steps,
    :func:`evaluate_and_checkpoint`: evaluation through the evaluation protocol (insertion
@@ -62,12 +62,12 @@ from ascent_gym.agents.action_hold import HoldActionEnv
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
+from ascent_gym.agents.threads import set_torch_threads
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
 from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import provenance
 from ascent_gym.experiments.evaluation.suite import Suite
-from ascent_gym.experiments.training.threads import set_torch_threads
 
 HYPERPARAMS = Path(ascent_gym.agents.__file__).resolve().parent / "hyperparams" / "ppo.yml"
 #: Evaluation suite seed for checkpoint selection, apart from the leaderboard's seed 0.
@@ -545,7 +545,7 @@ def train(
     out = Path(config.out)
     saved = _check_resumable(out, config) if resume else None
     started_provenance = provenance()  # the code this run starts with (HEAD may move later)
-    threads = set_torch_threads()  # one unless told otherwise (experiments.training.threads)
+    threads = set_torch_threads()  # one unless told otherwise (agents.threads)
     settings = agent_settings(config)
     callbacks = build_callbacks(settings.callbacks)
     env = make_env(config, config.seed, settings)

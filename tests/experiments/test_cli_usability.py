@@ -6,15 +6,15 @@ import os
 import pytest
 import torch
 
-from ascent_gym.envs.task.ignition import is_ascent
-from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.cli import build_parser, main
-from ascent_gym.experiments.evaluation.executors import map_chunks
-from ascent_gym.experiments.training.threads import (
+from ascent_gym.agents.threads import (
     TORCH_THREADS_ENV,
     set_torch_threads,
     torch_threads,
 )
+from ascent_gym.envs.task.ignition import is_ascent
+from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.cli import build_parser, main
+from ascent_gym.experiments.evaluation.executors import map_chunks
 
 
 def _parsers(parser, path=("ascent",)):
