@@ -115,6 +115,7 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.baselines.policy import rows_to_reset, task_of
+from ascent_gym.envs.physics.orbits import periapsis_speed
 from ascent_gym.envs.task.codec import ObservationCodec
 
 #: The document's inner-loop rate and terminal switch.
@@ -230,8 +231,7 @@ def mass_law_update(
     nodes, weights = gauss_legendre(quadrature_points)
     m0, mdot, ce = mass, mass_flow, exhaust_velocity
     periapsis_radius = radius + periapsis_altitude
-    k = 2.0 / periapsis_radius - 2.0 / (2.0 * radius + periapsis_altitude + apoapsis_altitude)
-    target_speed = math.sqrt(mu * k)
+    target_speed = periapsis_speed(periapsis_radius, radius + apoapsis_altitude, mu)
     # A1: R + h ~ R + h_pe in every centrifugal/gravity term (the document), or the current R + h.
     rp = periapsis_radius if gravity_radius == "periapsis" else radius + altitude
     dvh = xp.maximum(target_speed - horizontal_speed, 0.0)

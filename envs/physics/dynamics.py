@@ -43,6 +43,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ascent_gym.envs.physics.orbits import periapsis_speed, specific_energy
 from ascent_gym.envs.physics.validation import require_finite
 
 #: RK4 sub-steps per control interval used by the environment. At 1 s intervals (0.5 s steps)
@@ -133,23 +134,22 @@ class Cutoff:
     ) -> Cutoff:
         """Cutoff at the target orbit's value of ``kind``, for insertion at its periapsis.
 
-        The horizontal speed target is the periapsis speed ``sqrt(mu k)`` with the document's
-        ``k = 2/r_p - 2/(r_p + r_a)`` (vis-viva).
+        The horizontal speed target is the periapsis speed (:func:`~ascent_gym.envs.physics.
+        orbits.periapsis_speed`).
         """
-        k = 2.0 / periapsis_radius_m - 2.0 / (periapsis_radius_m + apoapsis_radius_m)
-        periapsis_speed = math.sqrt(mu_m3_s2 * k)
+        speed = periapsis_speed(periapsis_radius_m, apoapsis_radius_m, mu_m3_s2)
         if kind == "horizontal_speed":
-            return cls(kind, periapsis_speed)
+            return cls(kind, speed)
         if kind == "energy":
             return cls(kind, -mu_m3_s2 / (periapsis_radius_m + apoapsis_radius_m))
-        return cls(kind, periapsis_radius_m * periapsis_speed)
+        return cls(kind, periapsis_radius_m * speed)
 
     def planar_value(self, r: Any, vr: Any, vh: Any, mu: float) -> Any:
         """Value of ``g`` on planar state components (floats or arrays)."""
         if self.kind == "horizontal_speed":
             return vh - self.target
         if self.kind == "energy":
-            return 0.5 * (vr * vr + vh * vh) - mu / r - self.target
+            return specific_energy(r, vr * vr + vh * vh, mu) - self.target
         return r * vh - self.target
 
     def cartesian_value(
@@ -157,9 +157,8 @@ class Cutoff:
     ) -> Any:
         """Value of ``g`` on Cartesian state components (floats or arrays)."""
         if self.kind == "energy":
-            return (
-                0.5 * (vx * vx + vy * vy + vz * vz) - mu / sqrt(x * x + y * y + z * z) - self.target
-            )
+            radius = sqrt(x * x + y * y + z * z)
+            return specific_energy(radius, vx * vx + vy * vy + vz * vz, mu) - self.target
         hx = y * vz - z * vy
         hy = z * vx - x * vz
         hz = x * vy - y * vx

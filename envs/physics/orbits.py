@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, overload
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -63,6 +63,7 @@ __all__ = [
     "flight_path_angle",
     "kepler_propagate",
     "mean_anomaly_from_true",
+    "periapsis_speed",
     "period",
     "planar_orbit",
     "specific_energy",
@@ -361,26 +362,51 @@ def elements_to_state(
     return position, velocity
 
 
-def specific_energy(radius_m: float, speed_m_s: float, mu_m3_s2: float) -> float:
-    """Specific orbital energy ``v**2 / 2 - mu / r``.
+def specific_energy(radius_m: Any, speed_squared_m2_s2: Any, mu_m3_s2: float) -> Any:
+    """Specific orbital energy ``v**2 / 2 - mu / r``, the one definition (floats or arrays).
+
+    It takes the squared speed so that a caller holding velocity components passes their sum of
+    squares (``vr * vr + vh * vh``) without a square root, and every caller (the episode's
+    energy progress, the energy cutoff rule) rounds the same way. Inputs are not checked: it runs
+    inside the integrator's cutoff test.
 
     Parameters
     ----------
-    radius_m : float
+    radius_m : float or ndarray
         Distance from the centre of attraction in metres, ``> 0``.
-    speed_m_s : float
-        Inertial speed in m/s.
+    speed_squared_m2_s2 : float or ndarray
+        Squared inertial speed in m^2/s^2.
+    mu_m3_s2 : float
+        Gravitational parameter in m^3/s^2.
+
+    Returns
+    -------
+    float or ndarray
+        Specific energy in J/kg (m^2/s^2); negative for bound orbits.
+    """
+    return 0.5 * speed_squared_m2_s2 - mu_m3_s2 / radius_m
+
+
+def periapsis_speed(periapsis_radius_m: float, apoapsis_radius_m: float, mu_m3_s2: float) -> float:
+    """Speed at periapsis of the orbit through two apsides, the one definition (vis-viva).
+
+    ``sqrt(mu k)`` with ``k = 2/r_p - 2/(r_p + r_a)``, the mass-law ascent guidance document's
+    form of ``2/r_p - 1/a``; the target orbit, the cutoff rule and the mass-law guidance use it.
+
+    Parameters
+    ----------
+    periapsis_radius_m, apoapsis_radius_m : float
+        Apsis radii in metres, ``0 < r_p <= r_a``.
     mu_m3_s2 : float
         Gravitational parameter in m^3/s^2.
 
     Returns
     -------
     float
-        Specific energy in J/kg (m^2/s^2); negative for bound orbits.
+        Periapsis speed in m/s.
     """
-    radius = _check_radius(radius_m)
-    mu = _check_mu(mu_m3_s2)
-    return 0.5 * float(speed_m_s) ** 2 - mu / radius
+    rp, ra = periapsis_radius_m, apoapsis_radius_m
+    return math.sqrt(mu_m3_s2 * (2.0 / rp - 2.0 / (rp + ra)))
 
 
 def vis_viva_speed(radius_m: float, semi_major_axis_m: float, mu_m3_s2: float) -> float:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, EVENT_NONE, EVENT_PROPELLANT_EXHAUSTED
+from ascent_gym.envs.physics.orbits import specific_energy
 from ascent_gym.envs.task.config import AscentConfig
 from ascent_gym.envs.task.ignition import EpisodeStart
 from ascent_gym.envs.task.insertion import insertion
@@ -120,7 +121,7 @@ def end_of_episode(
     sc = config.scenario
     ins = insertion(sc, r, vr, vh)
     used = sc.vehicle.gross_mass_kg - m
-    energy = 0.5 * (vr * vr + vh * vh) - sc.body.mu_m3_s2 / r
+    energy = specific_energy(r, vr * vr + vh * vh, sc.body.mu_m3_s2)
     sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
     progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
     terms = terminal_terms(

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from ascent_gym.envs.physics.bodies import EARTH, MOON, Body
 from ascent_gym.envs.physics.dynamics import CUTOFF_KINDS, CartesianState, Cutoff, PlanarState
+from ascent_gym.envs.physics.orbits import periapsis_speed
 from ascent_gym.envs.physics.validation import require_range
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.targeting.dispersions import Dispersions
@@ -119,9 +120,10 @@ class TargetOrbit:
         return body.radius_m + self.apoapsis_altitude_m
 
     def periapsis_speed_m_s(self, body: Body) -> float:
-        """Speed at periapsis, ``sqrt(mu k)`` with the mass-law document's vis-viva ``k``."""
-        rp, ra = self.periapsis_radius_m(body), self.apoapsis_radius_m(body)
-        return math.sqrt(body.mu_m3_s2 * (2.0 / rp - 2.0 / (rp + ra)))
+        """Speed at periapsis (:func:`~ascent_gym.envs.physics.orbits.periapsis_speed`)."""
+        return periapsis_speed(
+            self.periapsis_radius_m(body), self.apoapsis_radius_m(body), body.mu_m3_s2
+        )
 
     def eccentricity(self, body: Body) -> float:
         """Eccentricity of the target orbit."""

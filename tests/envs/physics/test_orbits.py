@@ -255,7 +255,7 @@ def test_parabolic() -> None:
     assert el_in.periapsis_radius_m == p / 2
     r, v = orbits.elements_to_state(el_in, MU_EARTH)
     # Escape speed everywhere on a parabola.
-    assert orbits.specific_energy(np.linalg.norm(r), np.linalg.norm(v), MU_EARTH) == (
+    assert orbits.specific_energy(np.linalg.norm(r), np.dot(v, v), MU_EARTH) == (
         pytest.approx(0.0, abs=1e-9 * MU_EARTH / np.linalg.norm(r))
     )
     el = check_round_trip(r, v)
@@ -363,8 +363,6 @@ def test_kepler_rejects_bad_input() -> None:
 def test_scalar_helpers_reject_bad_input() -> None:
     with pytest.raises(ValueError):
         orbits.circular_speed(0.0, MU_EARTH)
-    with pytest.raises(ValueError):
-        orbits.specific_energy(-1.0, 10.0, MU_EARTH)
     with pytest.raises(ValueError, match="apoapsis"):
         orbits.vis_viva_speed(3.0e7, 1.0e7, MU_EARTH)
     with pytest.raises(ValueError):
@@ -380,7 +378,7 @@ def test_scalar_helpers_reject_bad_input() -> None:
 
 def test_scalar_helpers() -> None:
     assert orbits.circular_speed(R_LEO, MU_EARTH) == pytest.approx(7546.0532, rel=1e-7)
-    assert orbits.specific_energy(R_LEO, V_LEO, MU_EARTH) == pytest.approx(
+    assert orbits.specific_energy(R_LEO, V_LEO * V_LEO, MU_EARTH) == pytest.approx(
         -MU_EARTH / (2 * R_LEO), rel=1e-15
     )
     assert orbits.vis_viva_speed(R_LEO, R_LEO, MU_EARTH) == pytest.approx(V_LEO, rel=1e-15)
@@ -663,8 +661,8 @@ def test_kepler_conserves_energy_and_momentum(
     r, v = state
     r1, v1 = orbits.kepler_propagate(r, v, dt, MU_EARTH)
     assert np.all(np.isfinite(r1)) and np.all(np.isfinite(v1))
-    energy0 = orbits.specific_energy(np.linalg.norm(r), np.linalg.norm(v), MU_EARTH)
-    energy1 = orbits.specific_energy(np.linalg.norm(r1), np.linalg.norm(v1), MU_EARTH)
+    energy0 = orbits.specific_energy(np.linalg.norm(r), np.dot(v, v), MU_EARTH)
+    energy1 = orbits.specific_energy(np.linalg.norm(r1), np.dot(v1, v1), MU_EARTH)
     scale = MU_EARTH / np.linalg.norm(r) + 0.5 * np.dot(v, v)
     assert abs(energy1 - energy0) <= 1e-10 * scale
     h0, h1 = np.cross(r, v), np.cross(r1, v1)
