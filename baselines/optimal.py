@@ -296,7 +296,7 @@ def solve_direct(
     tau = np.linspace(0.0, 1.0, nodes + 1)
     mid = (np.arange(chunks) + 0.5) / chunks
 
-    def fly(x: np.ndarray) -> PlanarState:
+    def integrate(x: np.ndarray) -> PlanarState:
         h = x[-1] * t_guess / chunks
         state = start
         for theta in np.interp(mid, tau, x[:-1]):
@@ -314,7 +314,7 @@ def solve_direct(
         return state
 
     def terminal(x: np.ndarray) -> np.ndarray:
-        s = fly(x)
+        s = integrate(x)
         return np.array(
             [
                 (s.radius_m - rp) / 1e3,

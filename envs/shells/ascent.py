@@ -87,9 +87,9 @@ class AscentEnv(gym.Env):
     ## Starting State
 
     ``reset(seed=...)`` draws, through the finite-burn targeter's Monte Carlo machinery
-    (:func:`ascent_gym.envs.task.ignition.episode_start`), a dispersed staging state coasted to the
-    planned ignition time, a thrust magnitude error and pitch/yaw pointing errors; the same seed
-    gives the same episode bit for bit. ``reset(options={"dispersions": False})`` (or
+    (:func:`ascent_gym.envs.task.ignition.draw_episode_start`), a dispersed staging state
+    coasted to the planned ignition time, a thrust magnitude error and pitch/yaw pointing errors;
+    the same seed gives the same episode bit for bit. ``reset(options={"dispersions": False})`` (or
     ``dispersions=False`` at construction) gives the nominal start. Time 0 is ignition.
 
     ## Episode End

@@ -52,7 +52,7 @@ def _burn_chunks(problem: TargetingProblem) -> tuple[float, int]:
     return duration / n, n
 
 
-def _integrate_burn(
+def _propagate_burn(
     problem: TargetingProblem,
     start: CartesianState,
     frame: tuple[np.ndarray, ...],
@@ -171,7 +171,7 @@ def _dop853_segment(
     return CartesianState(*sol.y[:, -1]), float(sol.t[-1]), False
 
 
-def fly(
+def integrate_burn(
     problem: TargetingProblem,
     controls: np.ndarray,
     *,
@@ -182,10 +182,13 @@ def fly(
 ) -> FlownBurn:
     """Coast to ``t0`` (exact Kepler), burn with the planned attitude, return the outcome.
 
-    The keyword arguments fly a dispersed sample with a nominal plan (Monte Carlo mode): another
-    coast state; the attitude frame of the *nominal* ignition state, so the commanded inertial
-    direction is the plan's and not re-derived from the dispersed state; a thrust factor (mass
-    flow scales with it); and pitch/yaw pointing errors added to the commanded angles.
+    The trajectory fails where it passes below ``problem.min_radius_m`` (the surface): the
+    targeter plans one burn, so it needs only a physical bound, not the episode's re-entry rule
+    (:func:`ascent_gym.envs.task.episode.ends`, the altitude floor), which ends an episode a
+    policy flies. The keyword arguments integrate a dispersed sample with a nominal plan (Monte
+    Carlo mode): another coast state; the attitude frame of the *nominal* ignition state, so the
+    commanded inertial direction is the plan's and not re-derived from the dispersed state; a thrust
+    factor (mass flow scales with it); and pitch/yaw pointing errors added to the commanded angles.
     """
     t0, pitch, yaw, pitch_rate = (float(c) for c in controls)
     s0 = problem.coast_state if coast_state is None else coast_state
@@ -209,7 +212,7 @@ def fly(
             ),
         )
     try:
-        final, duration, reason = _integrate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
+        final, duration, reason = _propagate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
     except (RuntimeError, ValueError, ArithmeticError) as err:
         final, duration, reason = ignition, 0.0, f"integration failed: {err}"
     rf, vf = np.array(final[:3]), np.array(final[3:6])

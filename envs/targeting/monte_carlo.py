@@ -23,7 +23,7 @@ from ascent_gym.envs.targeting.dispersions import (
     draw,
     sample_generator,
 )
-from ascent_gym.envs.targeting.flight import FlownBurn, fly
+from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
 from ascent_gym.envs.targeting.problem import TargetingProblem, TargetingResult
 
 #: Achieved quantities recorded per sample (SI units).
@@ -142,7 +142,7 @@ def run_monte_carlo(
             raise ValueError(f"sample index {i} outside 0..{n_samples - 1}")
         smp = draw(dispersions, sample_generator(base_seed, i))
         coast = apply_state_offset(problem.coast_state, smp.state_offset)
-        flown = fly(
+        flown = integrate_burn(
             problem,
             controls,
             coast_state=coast,

@@ -40,7 +40,7 @@ from ascent_gym.envs.targeting.constraints import (
     eccentricity_components,
     residual_weights,
 )
-from ascent_gym.envs.targeting.flight import FlownBurn, fly
+from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
 from ascent_gym.envs.targeting.problem import (
     CONTROL_NAMES,
     MinmaxSettings,
@@ -88,7 +88,7 @@ def residuals(problem: TargetingProblem, controls: np.ndarray) -> np.ndarray | N
     residuals`` is the vector whose squared norm is the performance index ``J``: the form other
     least-squares solvers take, so they can be compared on exactly this model.
     """
-    flown = fly(problem, np.asarray(controls, dtype=float))
+    flown = integrate_burn(problem, np.asarray(controls, dtype=float))
     if not flown.feasible:
         return None
     return _evaluate(problem, flown)[1]
@@ -237,7 +237,7 @@ def _model(
 
     The caller counts it in ``nfev``, since every call costs an integration.
     """
-    flown = fly(problem, y_full)
+    flown = integrate_burn(problem, y_full)
     if not flown.feasible:
         return flown, None, None
     achieved, rho = _evaluate(problem, flown)

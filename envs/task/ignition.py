@@ -13,7 +13,7 @@ the Falcon-9- and Centaur-like staging states: their steering loss exceeds the p
 report's option (iv), an attitude that turns at a constant rate about the orbit normal; the
 S-IVB-like case solves with either.
 
-:func:`episode_start` is what an environment's ``reset`` calls: scenario and generator in, the
+:func:`draw_episode_start` is what an environment's ``reset`` calls: scenario and generator in, the
 state at ignition, the engine of this episode and the plan out. With a generator it draws one
 sample of the scenario's dispersions (:mod:`ascent_gym.envs.targeting.dispersions`): the staging
 state
@@ -42,7 +42,7 @@ from ascent_gym.envs.targeting.dispersions import (
     apply_state_offset,
     draw,
 )
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.targeting.problem import (
     Burn,
     MinmaxSettings,
@@ -291,7 +291,7 @@ def _scan_guesses(scenario: Scenario, budget: int) -> list[tuple[float, float]]:
             budget -= 1
             rate = -turn / turn_time
             problem = ascent_problem(scenario, pitch, rate)
-            flown = fly(problem, problem.guess)
+            flown = integrate_burn(problem, problem.guess)
             if not flown.feasible:
                 continue
             r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
@@ -429,7 +429,7 @@ def require_ignition_plan(scenario: Scenario, user: str) -> IgnitionPlan:
     return plan
 
 
-def episode_start(scenario: Scenario, rng: np.random.Generator | None = None) -> EpisodeStart:
+def draw_episode_start(scenario: Scenario, rng: np.random.Generator | None = None) -> EpisodeStart:
     """Initial state at ignition, engine and plan of one episode.
 
     ``rng=None`` gives the nominal (undispersed) start; otherwise one dispersion sample is drawn

@@ -43,7 +43,12 @@ from ascent_gym.envs.task.episode import (
     termination_of,
     thrust_acceleration,
 )
-from ascent_gym.envs.task.ignition import EpisodeStart, IgnitionPlan, episode_start, plan_ignition
+from ascent_gym.envs.task.ignition import (
+    EpisodeStart,
+    IgnitionPlan,
+    draw_episode_start,
+    plan_ignition,
+)
 
 #: The ``info`` keys of every step, in order (the vector env's arrays).
 STEP_KEYS = (
@@ -169,7 +174,7 @@ class AscentTask:
         """An episode's initial conditions, drawn from ``rng`` when dispersed."""
         if dispersed is None:
             dispersed = self.config.dispersions
-        return episode_start(self.config.scenario, rng if dispersed else None)
+        return draw_episode_start(self.config.scenario, rng if dispersed else None)
 
     def begin(self, start: EpisodeStart) -> Episode:
         """A new episode at ignition."""

@@ -28,11 +28,11 @@ for the
   inferred as ``(integrations - nfev) / (probes per Jacobian)`` and marked ``~``.
 
 Integrations are counted by a wrapper around the residual function that counts every call,
-finite-difference probes included; for MINMAX, by wrapping ``solver.fly`` for the duration of
-the solve (cross-checked against ``function_evaluations``) and replaying the recorded controls
-through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the best ``J``
-seen; the key figure, ``to J*``, is the number of integrations after which a solver has first
-evaluated a point with ``J <= J*`` (to 1e-9 relative), ``J*`` being MINMAX's final ``J``. For
+finite-difference probes included; for MINMAX, by wrapping ``solver.integrate_burn`` for the
+duration of the solve (cross-checked against ``function_evaluations``) and replaying the
+recorded controls through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the
+best ``J`` seen; the key figure, ``to J*``, is the number of integrations after which a solver has
+first evaluated a point with ``J <= J*`` (to 1e-9 relative), ``J*`` being MINMAX's final ``J``. For
 MINMAX itself that is when it first evaluated its final point (or a probe as good), before the
 integrations it spends confirming that it has stopped. ``to met`` is the same count for the
 first point that meets every constraint tolerance (objectives have none). Residuals are in
@@ -342,20 +342,20 @@ def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[
 
 
 @contextlib.contextmanager
-def _counting_fly() -> Iterator[list[np.ndarray]]:
-    """Record the controls of every ``fly`` call the solver makes inside the block."""
+def _counting_integrations() -> Iterator[list[np.ndarray]]:
+    """Record the controls of every ``integrate_burn`` call the solver makes inside the block."""
     calls: list[np.ndarray] = []
-    original = solver.fly
+    original = solver.integrate_burn
 
-    def fly(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
+    def counted(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
         calls.append(np.array(controls, dtype=float))
         return original(problem, controls)
 
-    solver.fly = fly
+    solver.integrate_burn = counted
     try:
         yield calls
     finally:
-        solver.fly = original
+        solver.integrate_burn = original
 
 
 def _shorten(reason: str) -> str:
@@ -377,7 +377,7 @@ def run_minmax(
     problem: TargetingProblem, settings: MinmaxSettings | None = None, repeats: int = 1
 ) -> tuple[Run, TargetingResult]:
     """Solve with MINMAX; the run and the full result (wall time: best of ``repeats``)."""
-    with _counting_fly() as calls:
+    with _counting_integrations() as calls:
         start = time.perf_counter()
         res = solver.solve(problem, settings)
         wall = time.perf_counter() - start

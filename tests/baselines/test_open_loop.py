@@ -6,7 +6,7 @@ import pytest
 from ascent_gym.baselines.open_loop import OpenLoopBurn
 from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, propagate_planar
 from ascent_gym.envs.physics.orbits import planar_orbit
-from ascent_gym.envs.task.ignition import episode_start
+from ascent_gym.envs.task.ignition import draw_episode_start
 from ascent_gym.envs.task.scenarios import SCENARIOS
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
@@ -39,7 +39,7 @@ def test_planar_playback_reproduces_the_3d_plan(name):
     """The planar core flying the plan inserts where the 3-D targeter said it would."""
     sc = SCENARIOS[name]
     steering = OpenLoopBurn(sc)
-    s, t, event = _fly(sc, episode_start(sc), steering)
+    s, t, event = _fly(sc, draw_episode_start(sc), steering)
     assert event == EVENT_CUTOFF
     assert t == pytest.approx(steering.plan.burn_time_s, abs=0.05)
     rp, ra, _ = planar_orbit(
@@ -55,7 +55,7 @@ def test_dispersions_degrade_the_open_loop_burn():
     steering = OpenLoopBurn(sc)
     errors = []
     for seed in range(8):
-        s, _, _ = _fly(sc, episode_start(sc, np.random.default_rng(seed)), steering)
+        s, _, _ = _fly(sc, draw_episode_start(sc, np.random.default_rng(seed)), steering)
         rp, _, _ = planar_orbit(
             s.radius_m, s.radial_speed_m_s, s.horizontal_speed_m_s, sc.body.mu_m3_s2
         )

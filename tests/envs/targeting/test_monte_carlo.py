@@ -15,7 +15,7 @@ from ascent_gym.envs.targeting.dispersions import (
     EngineErrors,
     apply_state_offset,
 )
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.targeting.monte_carlo import (
     ELEMENTS,
     MonteCarloResult,
@@ -212,7 +212,7 @@ def test_pitch_error_moves_transverse_eccentricity(loi, dpitch):
     mu = loi["mu"]
     nominal = loi["solution"].flown.final_state
     e_r0, e_t0 = eccentricity_components(np.array(nominal[:3]), np.array(nominal[3:6]), mu)
-    flown = fly(
+    flown = integrate_burn(
         loi["problem"], loi["controls"], frame=loi["frame"], pointing_error_rad=(dpitch, 0.0)
     )
     fs = flown.final_state
@@ -380,7 +380,7 @@ def test_low_thrust_sample_limited_by_propellant_not_by_nominal_burn_time():
     frame = attitude_frame(np.array(ign[:3]), np.array(ign[3:6]))
     controls = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad, res.pitch_rate_rad_s])
     factor = 0.93
-    flown = fly(plan.problem, controls, frame=frame, thrust_factor=factor)
+    flown = integrate_burn(plan.problem, controls, frame=frame, thrust_factor=factor)
     burned = plan.problem.burn.mass_flow_kg_s * factor * flown.burn_duration_s
     loaded = sc.vehicle.gross_mass_kg - sc.vehicle.dry_mass_kg
     assert flown.feasible or burned >= loaded * (1.0 - 1e-9), (flown.reason, burned, loaded)

@@ -45,7 +45,7 @@ from ascent_gym.envs.targeting.constraints import (
     eccentricity_components,
     residual_weights,
 )
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.targeting.problem import (
     Burn,
     MinmaxSettings,
@@ -285,7 +285,7 @@ def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
 def test_unreachable_cutoff_is_reported_infeasible():
     # An energy cutoff far above escape is never met: the whole 167 t would be burnt.
     problem = _sivb_cutoff_problem(cutoff=Cutoff("energy", 1e12))
-    flown = fly(problem, problem.guess)
+    flown = integrate_burn(problem, problem.guess)
     assert not flown.feasible
     assert flown.reason
 
@@ -293,7 +293,7 @@ def test_unreachable_cutoff_is_reported_infeasible():
 def test_cutoff_burn_stops_on_the_rule_and_the_mass_drop_is_mdot_times_duration():
     sc = SCENARIOS["sivb-parking185"]
     problem = _sivb_cutoff_problem(cutoff=sc.cutoff_rule, max_duration_s=sc.vehicle.burn_time_s)
-    flown = fly(problem, problem.guess)
+    flown = integrate_burn(problem, problem.guess)
     assert flown.feasible
     r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
     v_h = float(np.linalg.norm(np.cross(r, v))) / float(np.linalg.norm(r))
@@ -429,7 +429,7 @@ def test_pitch_rate_tracking_the_velocity_removes_the_steering_loss():
     problem = hohmann_problem()
 
     def a_short(pitch: float, rate: float) -> float:
-        el = fly(problem, np.array([0.0, pitch, 0.0, rate])).elements
+        el = integrate_burn(problem, np.array([0.0, pitch, 0.0, rate])).elements
         assert el is not None
         return A_TRANSFER - el.semi_major_axis_m
 
@@ -576,10 +576,10 @@ def test_rk4_and_dop853_agree_on_the_lunar_insertion():
     assert dop == with_integrator(rk4, "dop853")
     res_rk4 = solve(rk4)
     y = controls(res_rk4)
-    ref = np.array(fly(dop, y).final_state)
+    ref = np.array(integrate_burn(dop, y).final_state)
     errors = []
     for h in (1.0, 0.5):
-        s = np.array(fly(replace(rk4, rk4_step_s=h), y).final_state)
+        s = np.array(integrate_burn(replace(rk4, rk4_step_s=h), y).final_state)
         errors.append((np.linalg.norm(s[:3] - ref[:3]), np.linalg.norm(s[3:6] - ref[3:6])))
         assert s[6] == pytest.approx(ref[6], abs=1e-9)  # linear mass: exact in both
     print(f"\nRK4 vs DOP853, 20 s LOI: h=1 s {errors[0]}, h=0.5 s {errors[1]} (m, m/s)")
@@ -617,7 +617,7 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
     for h in (1.0, 0.5):
         problem, s = _free_space_problem(h)
         r0, v0 = np.array(s[:3]), np.array(s[3:6])
-        flown = fly(problem, np.array([0.0, pitch0, yaw, rate]))
+        flown = integrate_burn(problem, np.array([0.0, pitch0, yaw, rate]))
         dv_vec = np.array(flown.final_state[3:6]) - v0
         v_hat, up, h_hat = attitude_frame(r0, v0)
 
@@ -649,8 +649,8 @@ def test_zero_pitch_rate_reproduces_the_fixed_attitude_burn_exactly():
     # identical to the fixed one: the states must agree bit for bit.
     for problem in (_free_space_problem(1.0)[0], loi.loi_problem(20.0), hohmann_problem()):
         y = problem.guess
-        fixed = fly(problem, y)
-        stepped = fly(problem, y + np.array([0.0, 0.0, 0.0, 5e-324]))
+        fixed = integrate_burn(problem, y)
+        stepped = integrate_burn(problem, y + np.array([0.0, 0.0, 0.0, 5e-324]))
         assert stepped.final_state == fixed.final_state
         assert stepped.burn_duration_s == fixed.burn_duration_s
 

@@ -11,7 +11,7 @@ from ascent_gym.envs.targeting.attitude import attitude_frame
 from ascent_gym.envs.targeting.dispersions import Dispersions, apply_state_offset, draw
 from ascent_gym.envs.task.ignition import (
     MAX_COAST_S,
-    episode_start,
+    draw_episode_start,
     is_ascent,
     plan_ignition,
 )
@@ -88,7 +88,7 @@ def test_plan_ignition_state_is_kepler_coast(name):
 def test_plan_is_cached(name):
     sc = SCENARIOS[name]
     assert plan_ignition(sc) is plan_ignition(sc)
-    assert episode_start(sc).plan is plan_ignition(sc)
+    assert draw_episode_start(sc).plan is plan_ignition(sc)
 
 
 def test_lunar_insertion_is_not_an_ascent():
@@ -98,7 +98,7 @@ def test_lunar_insertion_is_not_an_ascent():
     with pytest.raises(ValueError, match="not an ascent"):
         plan_ignition(sc)
     with pytest.raises(ValueError, match="not an ascent"):
-        episode_start(sc, np.random.default_rng(0))
+        draw_episode_start(sc, np.random.default_rng(0))
 
 
 # --- episode starts --------------------------------------------------------------------------
@@ -107,7 +107,7 @@ def test_lunar_insertion_is_not_an_ascent():
 @pytest.mark.parametrize("name", ASCENTS)
 def test_nominal_start(name):
     sc = SCENARIOS[name]
-    start = episode_start(sc)
+    start = draw_episode_start(sc)
     plan = plan_ignition(sc)
     engine = sc.vehicle.engine
     assert start.state == plan.ignition_state
@@ -122,14 +122,14 @@ def test_nominal_start(name):
 @pytest.mark.parametrize("name", ASCENTS)
 def test_seeded_starts_reproducible_and_distinct(name):
     sc = SCENARIOS[name]
-    a = episode_start(sc, np.random.default_rng(123))
-    b = episode_start(sc, np.random.default_rng(123))
-    c = episode_start(sc, np.random.default_rng(124))
+    a = draw_episode_start(sc, np.random.default_rng(123))
+    b = draw_episode_start(sc, np.random.default_rng(123))
+    c = draw_episode_start(sc, np.random.default_rng(124))
     assert a == b
     assert a.state != c.state
     assert a.thrust_n != c.thrust_n
     assert a.sample != c.sample
-    assert a.state != episode_start(sc).state
+    assert a.state != draw_episode_start(sc).state
 
 
 @pytest.mark.parametrize("name", ASCENTS)
@@ -144,9 +144,9 @@ def test_zero_dispersion_start_is_nominal(name):
         assert getattr(q, field) == getattr(p, field)
     assert q.problem == p.problem
     assert q.result.flown.final_state == p.result.flown.final_state
-    nominal = episode_start(sc)
+    nominal = draw_episode_start(sc)
     for seed in (0, 1, 99):
-        s = episode_start(quiet, np.random.default_rng(seed))
+        s = draw_episode_start(quiet, np.random.default_rng(seed))
         assert s.state == nominal.state == p.ignition_state
         assert s.thrust_n == nominal.thrust_n
         assert s.mass_flow_kg_s == nominal.mass_flow_kg_s
@@ -160,7 +160,7 @@ def test_engine_errors_reach_start(name):
     sc = SCENARIOS[name]
     engine = sc.vehicle.engine
     for seed in range(10):
-        s = episode_start(sc, np.random.default_rng(seed))
+        s = draw_episode_start(sc, np.random.default_rng(seed))
         # The sample is the documented draw from the generator handed in.
         assert s.sample == draw(sc.dispersions, np.random.default_rng(seed))
         e = s.sample.engine
@@ -181,7 +181,7 @@ def test_dispersed_start_state_is_coasted_staging_error(name):
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
     mu = sc.body.mu_m3_s2
-    s = episode_start(sc, np.random.default_rng(7))
+    s = draw_episode_start(sc, np.random.default_rng(7))
     coast = apply_state_offset(sc.initial_cartesian_state(), s.sample.state_offset)
     r, v = kepler_propagate(np.array(coast[:3]), np.array(coast[3:6]), plan.ignition_time_s, mu)
     rn = np.linalg.norm(r)
@@ -229,7 +229,8 @@ def test_dispersed_radius_spread_matches_propagated_covariance(name):
     # >= the 100 m radial sigma itself; a coast of t0 adds ~1 m/s x t0 in quadrature.
     assert 99.0 <= predicted < 1000.0  # 100 m radial 1-sigma, grown by the coast (if any)
     dr = [
-        episode_start(sc, np.random.default_rng(seed)).state.radius_m - plan.ignition_state.radius_m
+        draw_episode_start(sc, np.random.default_rng(seed)).state.radius_m
+        - plan.ignition_state.radius_m
         for seed in range(50)
     ]
     std = float(np.std(dr, ddof=1))

@@ -16,7 +16,7 @@ from ascent_gym.baselines.optimal import OptimalPlayback
 from ascent_gym.envs.physics.bodies import EARTH
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.targeting import flight, solver
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.task import ignition
 from ascent_gym.envs.task.config import CONTROL_INTERVAL_RANGE_S, make_config
 from ascent_gym.envs.task.ignition import (
@@ -25,7 +25,7 @@ from ascent_gym.envs.task.ignition import (
     IgnitionPlanWarning,
     NoIgnitionPlanError,
     ascent_problem,
-    episode_start,
+    draw_episode_start,
     fallback_burn_time_s,
     plan_ignition,
 )
@@ -129,7 +129,9 @@ def test_a_finer_targeting_step_leaves_the_burnout_inside_the_tolerances(name):
     plan = plan_ignition(sc)
     fine = ascent_problem(sc, 0.0, 0.0, rk4_step_s=PLAN_RK4_STEP_S / 4)
     res = plan.result
-    flown = fly(fine, np.array([res.ignition_time_s, res.pitch_rad, 0.0, res.pitch_rate_rad_s]))
+    flown = integrate_burn(
+        fine, np.array([res.ignition_time_s, res.pitch_rad, 0.0, res.pitch_rate_rad_s])
+    )
     r = np.array(flown.final_state[:3])
     v = np.array(flown.final_state[3:6])
     radius = float(np.linalg.norm(r))
@@ -140,18 +142,18 @@ def test_a_finer_targeting_step_leaves_the_burnout_inside_the_tolerances(name):
 
 def _count_integrations(monkeypatch):
     calls = {"fly": 0, "rk4_steps": 0}
-    real_fly, real_prop = solver.fly, flight.propagate_cartesian
+    real_integrate_burn, real_prop = solver.integrate_burn, flight.propagate_cartesian
 
-    def counting_fly(*args, **kwargs):
+    def counting_integrate_burn(*args, **kwargs):
         calls["fly"] += 1
-        return real_fly(*args, **kwargs)
+        return real_integrate_burn(*args, **kwargs)
 
     def counting_prop(*args, **kwargs):
         calls["rk4_steps"] += kwargs.get("substeps", 1)
         return real_prop(*args, **kwargs)
 
-    monkeypatch.setattr(solver, "fly", counting_fly)
-    monkeypatch.setattr(ignition, "fly", counting_fly)
+    monkeypatch.setattr(solver, "integrate_burn", counting_integrate_burn)
+    monkeypatch.setattr(ignition, "integrate_burn", counting_integrate_burn)
     monkeypatch.setattr(flight, "propagate_cartesian", counting_prop)
     return calls
 
@@ -235,7 +237,7 @@ def test_fallback_plan_ignites_at_staging_and_warns_once():
     assert plan.ignition_state.mass_kg == sc.vehicle.gross_mass_kg
     assert plan.initial_pitch_rad == pytest.approx(sc.initial_state.flight_path_angle_rad)
     assert plan.burn_time_s == fallback_burn_time_s(sc)
-    assert episode_start(sc).ignition_time_s == 0.0
+    assert draw_episode_start(sc).ignition_time_s == 0.0
 
 
 def test_fallback_burn_time_is_the_rocket_equation_bounded_by_the_burn():

@@ -56,7 +56,7 @@ from scipy.optimize import minimize
 
 from ascent_gym.envs.targeting.attitude import pitch_yaw_of
 from ascent_gym.envs.targeting.constraints import eccentricity_components
-from ascent_gym.envs.targeting.flight import FlownBurn, fly
+from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
 from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.experiments.reports import loi
 
@@ -270,7 +270,7 @@ def _true_minimum_eccentricity(duration: float) -> tuple[float, float]:
     def flown(x: np.ndarray) -> FlownBurn:
         key = np.asarray(x, dtype=float).tobytes()
         if key not in cache:
-            cache[key] = fly(problem, np.array([*(y0 + x * scale), 0.0]))
+            cache[key] = integrate_burn(problem, np.array([*(y0 + x * scale), 0.0]))
         return cache[key]
 
     def e2(x: np.ndarray) -> float:
