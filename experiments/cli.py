@@ -52,13 +52,12 @@ from typing import Any
 
 from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.physics.orbits import planar_orbit
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.task.files import check_writable
 from ascent_gym.envs.task.scenario_files import FORMATS, dumps_scenario, resolve_scenario
 from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
 from ascent_gym.experiments.evaluation.executors import Terminated, raise_terminated
 from ascent_gym.experiments.reports.tables import format_table
-
-M_PER_KM = 1000.0
 
 
 def _km(value_m: float) -> float:

@@ -8,5 +8,7 @@ import math
 M_PER_KM = 1000.0
 #: Kilograms per tonne.
 KG_PER_T = 1000.0
+#: Newtons per kilonewton.
+N_PER_KN = 1000.0
 #: Radians per degree.
 RAD_PER_DEG = math.pi / 180.0

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-M_PER_KM = 1000.0
+from ascent_gym.envs.physics.units import M_PER_KM
 
 
 def draw(

@@ -91,15 +91,18 @@ def step_info(config: AscentConfig, time_s: float, state: Any, pitch_rad: float)
     }
 
 
-def ends(config: AscentConfig, event: Any, radius_m: Any) -> Any:
-    """Whether a step ends the episode (floats or arrays alike): an event or re-entry.
+def reentered(config: AscentConfig, radius_m: Any) -> Any:
+    """Re-entry, the one definition (floats or arrays): altitude below ``altitude_floor_m``.
 
-    Re-entry, the one definition: the altitude below the ``altitude_floor_m`` option (default
-    50 km, far above any atmosphere-free ascent's path and well clear of the surface).
+    The floor (default 50 km) lies far above any atmosphere-free ascent's path and well clear of
+    the surface, so a trajectory that reaches it is lost.
     """
-    return (event != EVENT_NONE) | (
-        radius_m - config.scenario.body.radius_m < config.altitude_floor_m
-    )
+    return radius_m - config.scenario.body.radius_m < config.altitude_floor_m
+
+
+def ends(config: AscentConfig, event: Any, radius_m: Any) -> Any:
+    """Whether a step ends the episode (floats or arrays alike): an event or re-entry."""
+    return (event != EVENT_NONE) | reentered(config, radius_m)
 
 
 def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | None:
@@ -108,7 +111,7 @@ def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | N
         return "cutoff"
     if event == EVENT_PROPELLANT_EXHAUSTED:
         return "propellant_exhausted"
-    if radius_m - config.scenario.body.radius_m < config.altitude_floor_m:
+    if reentered(config, radius_m):
         return "reentry"
     return None
 

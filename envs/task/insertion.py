@@ -11,9 +11,8 @@ import math
 from dataclasses import dataclass
 
 from ascent_gym.envs.physics.orbits import planar_orbit
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.task.scenarios import Scenario
-
-M_PER_KM = 1000.0
 
 
 @dataclass(frozen=True)

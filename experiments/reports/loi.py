@@ -83,6 +83,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ascent_gym.envs.physics.orbits import kepler_propagate
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.constraints import Constraint, eccentricity_components
 from ascent_gym.envs.targeting.problem import (
     Burn,
@@ -315,7 +316,7 @@ def table_row(
     row: dict[str, float | int | bool | str] = {
         "burn_duration_s": burn_duration_s,
         "inclination_deg": math.degrees(res.achieved["inclination_rad"]),
-        "rca_km": res.achieved["periapsis_radius_m"] / 1e3,
+        "rca_km": res.achieved["periapsis_radius_m"] / M_PER_KM,
         "eccentricity": res.achieved["min_eccentricity"],
         "pitch_deg": math.degrees(math.remainder(res.pitch_rad, 2 * math.pi)),
         "yaw_deg": math.degrees(res.yaw_rad),
@@ -329,11 +330,11 @@ def table_row(
         "t0_from_crossing_s": res.ignition_time_s - crossing_time_s(),
         "converged": res.converged,
         "reason": res.reason,
-        "periapsis_speed_km_s": math.sqrt(mu * p) / res.achieved["periapsis_radius_m"] / 1e3,
+        "periapsis_speed_km_s": math.sqrt(mu * p) / res.achieved["periapsis_radius_m"] / M_PER_KM,
         "mass_flow_kg_s": problem.burn.mass_flow_kg_s,
         "budget_dv_m_s": speed_difference_dv_m_s(),
         "impulsive_dv_m_s": impulsive_dv_m_s(),
-        "burnout_radius_km": float(np.linalg.norm(r)) / 1e3,
+        "burnout_radius_km": float(np.linalg.norm(r)) / M_PER_KM,
     }
     if with_exact_budget:
         exact = exact_budget_dv_m_s(burn_duration_s, ignition_guess=ignition_guess)

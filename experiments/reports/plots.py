@@ -12,10 +12,9 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from ascent_gym.agents.registry import POLICIES
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult
 from ascent_gym.envs.task.files import write_bytes_atomic
-
-M_PER_KM = 1000.0
 
 
 def plot_monte_carlo(
@@ -26,7 +25,7 @@ def plot_monte_carlo(
         ("periapsis_radius_m", "periapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("apoapsis_radius_m", "apoapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("eccentricity", "eccentricity [-]", lambda x: x),
-        ("inclination_rad", "inclination [deg]", lambda x: x * 180.0 / math.pi),
+        ("inclination_rad", "inclination [deg]", math.degrees),
     )
     fig = Figure(figsize=(9, 6.5))
     axes = fig.subplots(2, 2)

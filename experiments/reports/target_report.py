@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.monte_carlo import ELEMENTS, MonteCarloResult
 from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.scenarios import Scenario
@@ -15,8 +16,6 @@ from ascent_gym.experiments.reports.loi import (
     TABLE_I,
 )
 from ascent_gym.experiments.reports.tables import format_table
-
-M_PER_KM = 1000.0
 
 
 def loi_table_text(rows: list[dict[str, Any]]) -> str:
