@@ -11,18 +11,54 @@ A write goes through a temporary file in the target's folder, named
   in it is gone (a live writer's file is never touched).
 
 :func:`check_writable` lets a command fail before a long run rather than after it.
+:func:`encode_non_finite` / :func:`decode_non_finite` are the one spelling of infinities and NaN
+in every JSON file written here (results files, scenario files).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import socket
 import tempfile
 from pathlib import Path
 from typing import Any
+
+#: The strings that stand for the floats JSON has no literal for (``json`` would write the
+#: non-standard ``Infinity``/``NaN``, which strict readers refuse): ``str`` of the float.
+NON_FINITE_STRINGS = ("inf", "-inf", "nan")
+
+
+def encode_non_finite(value: Any) -> Any:
+    """``value`` with each non-finite float, at any depth of dicts, lists and tuples, as a string.
+
+    The string is one of :data:`NON_FINITE_STRINGS`; tuples become lists (as JSON writes them).
+    """
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: encode_non_finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [encode_non_finite(v) for v in value]
+    return value
+
+
+def decode_non_finite(value: Any, keep: tuple[str, ...] = ()) -> Any:
+    """The inverse of :func:`encode_non_finite`: the strings back as floats.
+
+    Values under the keys in ``keep`` (fields that hold text, such as a termination reason) stay
+    as they are, so a name spelt ``"inf"`` is not taken for a number.
+    """
+    if isinstance(value, str) and value in NON_FINITE_STRINGS:
+        return float(value)
+    if isinstance(value, dict):
+        return {k: v if k in keep else decode_non_finite(v, keep) for k, v in value.items()}
+    if isinstance(value, list):
+        return [decode_non_finite(v, keep) for v in value]
+    return value
 
 
 def _umask() -> int:

@@ -31,7 +31,12 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from ascent_gym.envs.task.files import read_bounded
+from ascent_gym.envs.task.files import (
+    NON_FINITE_STRINGS,
+    decode_non_finite,
+    encode_non_finite,
+    read_bounded,
+)
 from ascent_gym.envs.task.scenarios import Scenario
 
 FORMATS = ("toml", "json")
@@ -70,6 +75,7 @@ def _build(cls: type, data: Any, path: str) -> Any:
         elif typing.get_origin(hint) is tuple:
             kwargs[name] = _table_of_numbers(value, sub)
         elif hint is float:
+            value = _non_finite_string(value)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"scenario field {sub!r} must be a number, got {value!r}")
             kwargs[name] = _float(value, sub)
@@ -86,10 +92,24 @@ def _table_of_numbers(value: Any, path: str) -> tuple[tuple[float, ...], ...]:
         raise ValueError(f"scenario field {path!r} must be a table (list of rows), got {value!r}")
     rows = []
     for row in value:
+        row = [_non_finite_string(x) for x in row]
         if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in row):
             raise ValueError(f"scenario field {path!r} must hold numbers only, got row {row!r}")
         rows.append(tuple(_float(x, path) for x in row))
     return tuple(rows)
+
+
+def _non_finite_string(value: Any) -> Any:
+    """A JSON file's ``"inf"``/``"-inf"``/``"nan"`` as the float (the field's check refuses it).
+
+    Files written before these strings hold the literals ``Infinity``/``NaN``, which ``json``
+    still reads.
+    """
+    return (
+        decode_non_finite(value)
+        if isinstance(value, str) and value in NON_FINITE_STRINGS
+        else value
+    )
 
 
 def _float(value: int | float, path: str) -> float:
@@ -173,10 +193,8 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False)
     if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
+        if not math.isfinite(value):
+            return encode_non_finite(value)  # TOML's own literals are the same strings, unquoted
         return repr(value)
     if isinstance(value, bool | int):
         return json.dumps(value)
@@ -203,7 +221,7 @@ def dumps_scenario(scenario: Scenario, fmt: str = "toml") -> str:
     """
     data = scenario_to_dict(scenario)
     if fmt == "json":
-        return json.dumps(data, indent=2) + "\n"
+        return json.dumps(encode_non_finite(data), indent=2, allow_nan=False) + "\n"
     if fmt == "toml":
         lines = [f"# ascent-gym scenario {scenario.name!r}; SI units, angles in radians"]
         _toml_table(data, "", lines)

@@ -37,7 +37,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ascent_gym.envs.task.files import read_bounded, write_json_atomic
+from ascent_gym.envs.task.files import (
+    decode_non_finite,
+    encode_non_finite,
+    read_bounded,
+    write_json_atomic,
+)
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.metrics import success
 from ascent_gym.experiments.evaluation.suite import (
@@ -98,17 +103,6 @@ def provenance() -> dict[str, str]:
         "hardware": f"{platform.machine()} {platform.processor() or ''}".strip()
         + f", Python {platform.python_version()}",
     }
-
-
-def _finite(value: Any) -> Any:
-    """JSON has no inf/NaN: store them as strings ("inf"), documented."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
 
 
 # --------------------------------------------------------------------------- file names
@@ -180,7 +174,7 @@ def write_results(results: Results, path: str | Path) -> Path:
 
     Writing what :func:`read_results` would refuse is a bug here, so it is caught here.
     """
-    doc = _finite({**results.to_json(), "provenance": provenance()})
+    doc = encode_non_finite({**results.to_json(), "provenance": provenance()})
     validate(doc, path, allow_partial=bool(results.errors))
     return write_json_atomic(path, doc)
 
@@ -261,16 +255,6 @@ def read_results(path: str | Path, *, allow_partial: bool = False) -> dict[str, 
     return _decoded(doc)
 
 
-def _number_strings(value: Any, skip: tuple[str, ...] = ()) -> Any:
-    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
-        return float(value)
-    if isinstance(value, dict):
-        return {k: v if k in skip else _number_strings(v, skip) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_number_strings(v, skip) for v in value]
-    return value
-
-
 def _decoded(doc: dict[str, Any]) -> dict[str, Any]:
     """The document with the strings ``"inf"``/``"-inf"`` of its numbers back as floats.
 
@@ -279,9 +263,9 @@ def _decoded(doc: dict[str, Any]) -> dict[str, Any]:
     """
     return {
         **doc,
-        "summary": _number_strings(doc["summary"], ("terminations",)),
-        "episodes": [_number_strings(e, ("termination",)) for e in doc["episodes"]],
-        "timing": _number_strings(doc["timing"], ("executor",)),
+        "summary": decode_non_finite(doc["summary"], ("terminations",)),
+        "episodes": [decode_non_finite(e, ("termination",)) for e in doc["episodes"]],
+        "timing": decode_non_finite(doc["timing"], ("executor",)),
     }
 
 

@@ -218,10 +218,11 @@ def test_an_escape_with_infinite_errors_is_a_valid_file(runs, tmp_path):
     e.update(apoapsis_error_km=float("inf"), insertion_error_km=float("inf"), success=False)
     e.update(apoapsis_altitude_km=float("inf"), termination="exhausted")
     doc["summary"] = summarize_records(doc["episodes"])
-    from ascent_gym.envs.task.files import write_json_atomic
-    from ascent_gym.experiments.evaluation.results_files import _finite, provenance
+    from ascent_gym.envs.task.files import encode_non_finite, write_json_atomic
+    from ascent_gym.experiments.evaluation.results_files import provenance
 
-    path = write_json_atomic(tmp_path / "escape.json", _finite({**doc, "provenance": provenance()}))
+    doc = encode_non_finite({**doc, "provenance": provenance()})
+    path = write_json_atomic(tmp_path / "escape.json", doc)
     back = read_results(path)
     assert back["episodes"][0]["insertion_error_km"] == float("inf")
     assert back["summary"]["insertion_error_km"]["max"] == float("inf")
