@@ -36,7 +36,6 @@ so a batch row equals the single-state result bit for bit.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -44,7 +43,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ascent_gym.envs.physics.orbits import periapsis_speed, specific_energy
-from ascent_gym.envs.physics.validation import require_finite
+from ascent_gym.envs.physics.validation import require_finite, require_positive_int
 
 #: RK4 sub-steps per control interval used by the environment. At 1 s intervals (0.5 s steps)
 #: a 400 s ascent burn agrees with DOP853 (rtol 1e-12) to millimetres; see tests/envs/test_dynamics.
@@ -411,11 +410,7 @@ def _validate_interval(duration_s: float, substeps: int) -> None:
     if type(substeps) is int:  # the common case, checked fast (this runs every env step)
         if substeps >= 1:
             return
-    elif (
-        not isinstance(substeps, bool) and isinstance(substeps, numbers.Integral) and substeps >= 1
-    ):
-        return
-    raise ValueError(f"substeps = {substeps!r} must be a positive integer")
+    require_positive_int("substeps", substeps)
 
 
 def propagate_planar(

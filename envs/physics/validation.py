@@ -7,6 +7,7 @@ mistyped scenario file or keyword points at itself.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 
@@ -91,3 +92,20 @@ def brief(value: Any, limit: int = 80) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters (messages stay one line)."""
     text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def require_positive_int(name: str, value: Any) -> int:
+    """``value`` as a Python ``int`` if it is a positive integer (numpy integers too).
+
+    The one check of counts (episodes, envs, workers, samples, substeps, step limits): a bool, a
+    float such as ``2.0`` or a string is refused rather than converted. It lives in the lowest
+    layer so that physics and targeting use it too.
+
+    Raises
+    ------
+    ValueError
+        ``"{name} = {value!r} must be a positive integer"``.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} = {value!r} must be a positive integer")
+    return int(value)

@@ -28,12 +28,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.shells.spaces import action_space, observation_space
 from ascent_gym.envs.task.codec import ObservationCodec
 from ascent_gym.envs.task.config import AscentConfig
 from ascent_gym.envs.task.episode import reset_info, step_limit_warning
 from ascent_gym.envs.task.ignition import IgnitionPlan
-from ascent_gym.envs.task.inputs import require_actions, require_positive_int, require_seed
+from ascent_gym.envs.task.inputs import require_actions, require_seed
 from ascent_gym.envs.task.task import STEP_KEYS, AscentTask
 
 

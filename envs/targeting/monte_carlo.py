@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.targeting.attitude import attitude_frame
 from ascent_gym.envs.targeting.dispersions import (
     Dispersions,
@@ -128,8 +129,7 @@ def run_monte_carlo(
     """
     if not solution.converged:
         raise ValueError(f"Monte Carlo needs a converged plan; targeting says: {solution.reason}")
-    if n_samples < 1:
-        raise ValueError(f"n_samples = {n_samples!r} must be >= 1")
+    require_positive_int("n_samples", n_samples)
     ign = solution.flown.ignition_state
     frame = attitude_frame(np.array(ign[:3]), np.array(ign[3:6]))
     controls = np.array(

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ascent_gym.envs.physics.dynamics import CartesianState, Cutoff
-from ascent_gym.envs.physics.validation import require_range
+from ascent_gym.envs.physics.validation import require_positive_int, require_range
 from ascent_gym.envs.targeting.constraints import Constraint
 
 if TYPE_CHECKING:
@@ -127,9 +127,7 @@ class MinmaxSettings:
             high_inclusive=False,
         )
         for name in ("max_iterations", "max_function_evaluations"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"MinmaxSettings.{name} must be a positive integer, got {value!r}")
+            require_positive_int(f"MinmaxSettings.{name}", getattr(self, name))
         if self.jacobian_update not in JACOBIAN_UPDATES:
             raise ValueError(
                 f"MinmaxSettings.jacobian_update = {self.jacobian_update!r} is not one of "

@@ -89,19 +89,3 @@ def require_action_value(action: Any) -> float:
         if math.isfinite(value):
             return value
     return float(require_actions(action, (1,))[0])
-
-
-def require_positive_int(name: str, value: Any) -> int:
-    """``value`` as a Python ``int`` if it is a positive integer (numpy integers too).
-
-    The one check of counts (episodes, envs, workers, step limits): a bool, a float such as
-    ``2.0`` or a string is refused rather than converted.
-
-    Raises
-    ------
-    ValueError
-        ``"{name} = {value!r} must be a positive integer"``.
-    """
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} = {value!r} must be a positive integer")
-    return int(value)

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.envs.task.files import replace_section
-from ascent_gym.experiments.benchmarks.machine import DOCS_PAGE, machine_summary
+from ascent_gym.experiments.benchmarks.machine import DOCS_PAGE, machine_summary, require_counts
 from ascent_gym.experiments.evaluation.executors import chunked, ensure_ray, map_chunks
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import write_results
@@ -96,6 +96,7 @@ def main() -> None:
         "--docs", action="store_true", help="also write the figures into docs/benchmarks.md"
     )
     args = parser.parse_args()
+    require_counts(parser, args, "episodes", "chunk", "workers", "tasks")
     suite = Suite(episodes=args.episodes, seed=0)
     out = Path(args.out)
     files = {}

@@ -51,6 +51,7 @@ from ascent_gym.baselines.optimal import (
 )
 from ascent_gym.envs.task.files import replace_section
 from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.benchmarks.machine import require_counts
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -227,6 +228,7 @@ def main() -> None:
         "--docs", action="store_true", help="parts 1-2 only, written into docs/baselines.md"
     )
     args = parser.parse_args()
+    require_counts(parser, args, "episodes")
     if args.docs:
         text = markdown_tables(args.episodes)
         print(text)

@@ -68,6 +68,7 @@ from ascent_gym.envs.targeting.problem import (
     TargetingResult,
 )
 from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.benchmarks.machine import require_counts
 from ascent_gym.experiments.reports.loi import DURATIONS_S, loi_problem
 
 #: Weighted residual returned, per row, for an infeasible trajectory: far above any ``J`` a
@@ -709,6 +710,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--no-ascent", action="store_true", help="skip the ascent problem")
     parser.add_argument("--repeats", type=int, default=3, help="wall time: best of N solves")
     args = parser.parse_args(argv)
+    require_counts(parser, args, "repeats")
     start = time.perf_counter()
     cases = run_all(args.durations, ascent=not args.no_ascent, repeats=args.repeats)
     print(

@@ -54,6 +54,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, overload
 
+from ascent_gym.envs.physics.validation import require_positive_int
+
 EXECUTORS = ("serial", "local", "ray")
 RAY_EXTRA_HINT = "the Ray executor needs the ray extra: pip install 'ascent-gym[ray]'"
 #: Chunks submitted ahead per worker (the rest wait, unbuilt, in the chunk sequence).
@@ -149,7 +151,9 @@ class Chunks(Sequence[list[int]]):
     """``range(count)`` cut into consecutive chunks of at most ``size`` items, built on demand.
 
     A sequence: ``len``, indexing and slicing work as on the list of lists, but no chunk exists
-    until it is asked for, so 10^9 items cost nothing up front.
+    until it is asked for, so 10^9 items cost nothing up front. Not the positive-integer check of
+    user counts: callers validate those; here zero items map to no chunks and a size below 1
+    floors at 1.
     """
 
     def __init__(self, count: int, size: int) -> None:
@@ -212,10 +216,8 @@ def check_executor(executor: str, workers: int | None) -> None:
     """Raise ``ValueError`` for an unknown executor or a bad worker count."""
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; executors: {list(EXECUTORS)}")
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise ValueError(f"workers = {workers!r} must be a positive integer")
+    if workers is not None:
+        require_positive_int("workers", workers)
 
 
 def _guarded(function: Callable[..., Any], args: tuple[Any, ...], chunk: list[int]) -> Any:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.targeting.dispersions import episode_seed
 from ascent_gym.envs.task.scenario_files import resolve_scenario
 from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO
@@ -121,12 +122,7 @@ class Suite:
     control_interval_s: float | None = None
 
     def __post_init__(self) -> None:
-        if (
-            isinstance(self.episodes, bool)
-            or not isinstance(self.episodes, int)
-            or (self.episodes < 1)
-        ):
-            raise ValueError(f"Suite.episodes = {self.episodes!r} must be a positive integer")
+        object.__setattr__(self, "episodes", require_positive_int("Suite.episodes", self.episodes))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"Suite.seed = {self.seed!r} must be a non-negative integer")
         resolve_scenario(self.scenario)

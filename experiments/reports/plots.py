@@ -12,7 +12,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from ascent_gym.agents.registry import POLICIES
-from ascent_gym.envs.physics.units import M_PER_KM
+from ascent_gym.envs.physics.units import M_PER_KM, RAD_PER_DEG
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult
 from ascent_gym.envs.task.files import write_bytes_atomic
 
@@ -25,7 +25,7 @@ def plot_monte_carlo(
         ("periapsis_radius_m", "periapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("apoapsis_radius_m", "apoapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("eccentricity", "eccentricity [-]", lambda x: x),
-        ("inclination_rad", "inclination [deg]", math.degrees),
+        ("inclination_rad", "inclination [deg]", lambda x: x / RAD_PER_DEG),
     )
     fig = Figure(figsize=(9, 6.5))
     axes = fig.subplots(2, 2)

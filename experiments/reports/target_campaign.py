@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.targeting.dispersions import Dispersions
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult, run_monte_carlo
 from ascent_gym.envs.targeting.problem import TargetingProblem, TargetingResult
@@ -50,8 +51,7 @@ def monte_carlo(
     """
     if not solution.converged:
         raise ValueError(f"Monte Carlo needs a converged plan; targeting says: {solution.reason}")
-    if n_samples < 1:
-        raise ValueError(f"n_samples = {n_samples!r} must be >= 1")
+    require_positive_int("n_samples", n_samples)
     chunks = chunked(n_samples, CHUNK_SAMPLES)
     outcomes = map_chunks(
         _fly_samples,
