@@ -189,7 +189,7 @@ def _summary_text(results: Any) -> str:
     s = results.summary
     ins = s["insertion_error_km"]
     suite = results.suite
-    kind = "nominal" if suite.nominal else "dispersed"
+    kind = "dispersed" if suite.dispersions else "nominal"
     return (
         f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
         f"{suite.seed}): insertion error median {ins['median']:.4f} km "
@@ -254,7 +254,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.evaluation.results_files import write_results
     from ascent_gym.experiments.evaluation.suite import Suite
 
-    suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
+    suite = Suite(args.scenario, args.episodes, args.seed, dispersions=not args.nominal)
     path = args.json or _results_path(args.results, args.spec, suite)
     check_writable(path, "results file")  # before the run, not after it
     try:

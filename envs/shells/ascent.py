@@ -176,7 +176,9 @@ class AscentEnv(gym.Env):
             self._step_limit_checked = True
             _warn_if_truncating(self, _enclosing_step_limit(self))
         task = self.task
-        episode = self._episode = task.begin(task.start(self.np_random, task.dispersed(options)))
+        episode = self._episode = task.begin(
+            task.start(self.np_random, task.dispersions_for(options))
+        )
         info = task.reset_info(episode)
         self._history = [self._history_row()] if self.render_mode else []
         return task.observe(episode, self.np_random), info

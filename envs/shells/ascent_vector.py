@@ -118,7 +118,7 @@ class AscentVectorEnv(VectorEnv):
 
     # --------------------------------------------------------------------------------------
     def _start(self, i: int, options: dict[str, Any] | None, info: dict[str, Any]) -> None:
-        start = self.task.start(self._rngs[i], self.task.dispersed(options))
+        start = self.task.start(self._rngs[i], self.task.dispersions_for(options))
         self.task.begin_row(self._batch, i, start)
         for key, value in reset_info(start).items():
             _add(info, key, i, value, self.num_envs)

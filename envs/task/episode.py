@@ -33,8 +33,8 @@ def pitch_command_batch(actions: np.ndarray, limit_rad: float) -> np.ndarray:
     return np.clip(actions, -1.0, 1.0) * limit_rad
 
 
-def dispersed_for_reset(default: bool, options: Mapping[str, Any] | None) -> bool:
-    """Whether an episode reset with ``options`` is dispersed: the one on/off switch.
+def dispersions_for_reset(default: bool, options: Mapping[str, Any] | None) -> bool:
+    """Whether an episode reset with ``options`` has dispersions: the one on/off switch.
 
     The env option ``dispersions`` (``default``) holds unless the reset options override it
     with ``{"dispersions": bool}``.

@@ -32,7 +32,7 @@ from ascent_gym.envs.task.config import AscentConfig, make_config
 from ascent_gym.envs.task.episode import (
     cos_sin,
     cos_sin_batch,
-    dispersed_for_reset,
+    dispersions_for_reset,
     end_of_episode,
     ends,
     initial_command,
@@ -165,16 +165,19 @@ class AscentTask:
         """The validated weights of the reward terms."""
         return self.config.reward_weights
 
-    def dispersed(self, options: Mapping[str, Any] | None = None) -> bool:
-        """Whether an episode started with reset ``options`` is dispersed (the one switch)."""
-        return dispersed_for_reset(self.config.dispersions, options)
+    def dispersions_for(self, options: Mapping[str, Any] | None = None) -> bool:
+        """Whether an episode started with reset ``options`` has dispersions (the one switch)."""
+        return dispersions_for_reset(self.config.dispersions, options)
 
     # ---- one episode, floats ---------------------------------------------------------------
-    def start(self, rng: np.random.Generator, dispersed: bool | None = None) -> EpisodeStart:
-        """An episode's initial conditions, drawn from ``rng`` when dispersed."""
-        if dispersed is None:
-            dispersed = self.config.dispersions
-        return draw_episode_start(self.config.scenario, rng if dispersed else None)
+    def start(self, rng: np.random.Generator, dispersions: bool | None = None) -> EpisodeStart:
+        """An episode's initial conditions, drawn from ``rng`` with dispersions on.
+
+        ``dispersions=None`` takes the task's ``dispersions`` option.
+        """
+        if dispersions is None:
+            dispersions = self.config.dispersions
+        return draw_episode_start(self.config.scenario, rng if dispersions else None)
 
     def begin(self, start: EpisodeStart) -> Episode:
         """A new episode at ignition."""

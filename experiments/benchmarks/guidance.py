@@ -64,7 +64,7 @@ POLICIES = tuple(name for name, entry in REGISTRY.items() if entry.kind == "base
 
 def nominal(name: str, spec: PolicySpec, control_interval_s: float | None = None) -> dict[str, Any]:
     """One undispersed episode through the protocol; its record (km, as the protocol's)."""
-    suite = Suite(name, episodes=1, nominal=True, control_interval_s=control_interval_s)
+    suite = Suite(name, episodes=1, dispersions=False, control_interval_s=control_interval_s)
     return evaluate(spec, suite, batched=False).episodes[0]
 
 

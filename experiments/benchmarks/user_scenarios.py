@@ -164,7 +164,7 @@ def _measure(scenario: Scenario, folder: Path) -> dict[str, Any]:
         build_s = time.perf_counter() - t0
         _, info = env.reset(seed=0)
         env.close()
-        steps = fly_episode("mass-law", Suite(str(path), episodes=1, nominal=True), 0)
+        steps = fly_episode("mass-law", Suite(str(path), episodes=1, dispersions=False), 0)
     end = steps[-1]
     vehicle = scenario.vehicle
     return {

@@ -1,7 +1,7 @@
 """Results files: one JSON document per policy x suite, written atomically, validated on read.
 
 The schema is written down in ``docs/protocol.md``; in short: ``policy``, ``suite`` (``scenario``,
-``episodes``, ``seed``, ``nominal``, ``control_interval_s``, ``protocol_version``,
+``episodes``, ``seed``, ``dispersions``, ``control_interval_s``, ``protocol_version``,
 ``fingerprint``, ``ignition_plan``), ``identity`` (the resolved ``scenario``, ``environment``
 and ``protocol`` blocks the fingerprint is the SHA-256 of), ``summary``, ``episodes``,
 ``timing`` (how the run went, not what it found) and ``provenance``. Everything but ``timing``
@@ -53,6 +53,8 @@ from ascent_gym.experiments.evaluation.suite import (
 )
 
 REQUIRED = ("policy", "suite", "identity", "summary", "episodes", "timing", "provenance")
+#: What changed in the schema at each protocol version, named when an older file is refused.
+_VERSION_CHANGES = {"3": 'version 4 names the suite\'s switch "dispersions", not "nominal"'}
 #: A results file larger than this is refused before it is read (a 1705-episode campaign is
 #: about 1 MB; this guards against a file linked to a device or a runaway writer).
 MAX_FILE_BYTES = 256 * 2**20
@@ -144,7 +146,7 @@ def results_path(folder: str | Path, spec: str, suite: Any) -> Path:
     each other, and the file lands directly in ``folder``.
     """
     identity, _ = suite_identity(suite)
-    kind = "nominal" if suite.nominal else "dispersed"
+    kind = "dispersed" if suite.dispersions else "nominal"
     name = (
         f"{_sanitize(str(spec))}__{scenario_label(suite.scenario)}__{kind}{suite.episodes}"
         f"__seed{suite.seed}__{short(fingerprint(identity))}.json"
@@ -381,9 +383,11 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     if isinstance(doc, Mapping) and isinstance(doc.get("suite"), Mapping):
         version = doc["suite"].get("protocol_version")
         if version != PROTOCOL_VERSION:
+            change = _VERSION_CHANGES.get(version) if isinstance(version, str) else None
             c.fail(
                 f"protocol version {_brief(version)}, this package evaluates with "
-                f"{PROTOCOL_VERSION!r}; re-run it rather than mix versions"
+                f"{PROTOCOL_VERSION!r}{f' ({change})' if change else ''}; re-run it rather than "
+                "mix versions"
             )
     c.obj(doc, "the document", REQUIRED)
     c.string(doc["policy"], "policy")
@@ -394,7 +398,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
             "scenario",
             "episodes",
             "seed",
-            "nominal",
+            "dispersions",
             "protocol_version",
             "fingerprint",
             "ignition_plan",
@@ -409,7 +413,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     c.string(suite["scenario"], "suite.scenario")
     n = c.integer(suite["episodes"], "suite.episodes", 1)
     seed = c.integer(suite["seed"], "suite.seed", 0)
-    nominal = c.boolean(suite["nominal"], "suite.nominal")
+    dispersions = c.boolean(suite["dispersions"], "suite.dispersions")
     interval = suite.get("control_interval_s")
     if interval is not None:
         interval = c.number(interval, "suite.control_interval_s", low=0.0, high=60.0)
@@ -429,7 +433,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     c.obj(identity["scenario"], "identity.scenario")
     c.obj(identity["environment"], "identity.environment")
     proto = c.obj(
-        identity["protocol"], "identity.protocol", ("version", "episodes", "seed", "nominal")
+        identity["protocol"], "identity.protocol", ("version", "episodes", "seed", "dispersions")
     )
     try:
         recomputed = fingerprint(identity)
@@ -440,7 +444,8 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
             f"fingerprint mismatch: suite.fingerprint {short(fp)}... but the identity block "
             f"hashes to {short(recomputed)}... (edited?)"
         )
-    for key, value in (("version", version), ("episodes", n), ("seed", seed), ("nominal", nominal)):
+    checks = (("version", version), ("episodes", n), ("seed", seed), ("dispersions", dispersions))
+    for key, value in checks:
         if proto[key] != value or type(proto[key]) is not type(value):
             c.fail(f"identity.protocol.{key} = {_brief(proto[key])} but the suite says {value!r}")
     if interval is not None and identity["scenario"].get("control_interval_s") != interval:

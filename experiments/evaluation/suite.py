@@ -26,7 +26,7 @@ from ascent_gym.experiments.evaluation.metrics import (
     SUCCESS_TOLERANCE_KM,
 )
 
-PROTOCOL_VERSION = "3"
+PROTOCOL_VERSION = "4"
 __all__ = ["PROTOCOL_VERSION", "Results", "Suite", "episode_seed", "suite_identity"]
 
 
@@ -40,7 +40,7 @@ def env_options(suite: Suite) -> dict[str, Any]:
     """The task options of ``suite`` (the step limit is the protocol's, not the task's)."""
     return {
         "scenario": suite.scenario,
-        "dispersions": not suite.nominal,
+        "dispersions": suite.dispersions,
         "control_interval_s": suite.control_interval_s,
     }
 
@@ -53,7 +53,7 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
     ``environment`` (every other field of the env's resolved
     :class:`~ascent_gym.envs.task.config.AscentConfig`: dispersions on/off, observation noise,
     pitch limit, altitude floor, reward weights, substeps, and any option added later) and
-    ``protocol`` (version, episodes, suite seed, nominal flag, step limit, seeding scheme,
+    ``protocol`` (version, episodes, suite seed, dispersions on/off, step limit, seeding scheme,
     success tolerance, bootstrap settings). Its fingerprint
     (:func:`~ascent_gym.experiments.evaluation.identity.fingerprint`) is what the leaderboard
     groups by.
@@ -82,7 +82,7 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
             "env_id": "AscentEnv-v0",
             "episodes": suite.episodes,
             "seed": suite.seed,
-            "nominal": suite.nominal,
+            "dispersions": suite.dispersions,
             "max_episode_steps": MAX_EPISODE_STEPS,
             "episode_seeding": EPISODE_SEEDING,
             "success_tolerance_km": SUCCESS_TOLERANCE_KM,
@@ -111,20 +111,24 @@ def scenario_fingerprint(scenario: Any) -> str:
 class Suite:
     """What every policy is flown on.
 
-    ``control_interval_s`` overrides the scenario's control interval (``None`` keeps it); it
-    changes results, so it is part of the suite and of its results files.
+    ``dispersions`` is the env's switch of the same name (``False``: every episode is the nominal
+    one, what the CLI's ``--nominal`` asks for). ``control_interval_s`` overrides the scenario's
+    control interval (``None`` keeps it); it changes results, so it is part of the suite and of
+    its results files.
     """
 
     scenario: str = DEFAULT_SCENARIO
     episodes: int = 200
     seed: int = 0
-    nominal: bool = False
+    dispersions: bool = True
     control_interval_s: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "episodes", require_positive_int("Suite.episodes", self.episodes))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"Suite.seed = {self.seed!r} must be a non-negative integer")
+        if not isinstance(self.dispersions, bool):
+            raise ValueError(f"Suite.dispersions = {self.dispersions!r} must be a bool")
         resolve_scenario(self.scenario)
 
     def episode_seed(self, index: int) -> int:

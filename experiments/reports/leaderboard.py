@@ -247,13 +247,19 @@ def render(documents: list[dict[str, Any]], *, only_default_track: bool = False)
     def order(item: tuple[str, list[dict[str, Any]]]) -> tuple[bool, str]:
         s = item[1][0]["suite"]
         return item[0] != default, str(
-            (s["scenario"], s["nominal"], s["episodes"], s["seed"], s.get("control_interval_s"))
+            (
+                s["scenario"],
+                not s["dispersions"],
+                s["episodes"],
+                s["seed"],
+                s.get("control_interval_s"),
+            )
         ) + item[0]
 
     blocks = []
     for fp, docs in sorted(groups.items(), key=order):
         s = docs[0]["suite"]
-        scenario, episodes, seed, nominal = s["scenario"], s["episodes"], s["seed"], s["nominal"]
+        scenario, episodes, seed = s["scenario"], s["episodes"], s["seed"]
         interval = s.get("control_interval_s")
         docs = sorted(docs, key=lambda d: float(d["summary"]["insertion_error_km"]["median"]))
         reference = next((d for d in docs if d["policy"] == PAIRED_REFERENCE), None)
@@ -276,7 +282,7 @@ def render(documents: list[dict[str, Any]], *, only_default_track: bool = False)
                     len(d["episodes"]),
                 ]
             )
-        kind = "nominal" if nominal else "dispersed"
+        kind = "dispersed" if s["dispersions"] else "nominal"
         blocks.append(
             "\n".join(
                 [

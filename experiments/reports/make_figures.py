@@ -27,7 +27,7 @@ def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict
     from ascent_gym.experiments.evaluation.suite import Suite
 
     sc = scenario_from_name(DEFAULT_SCENARIO)
-    steps = fly_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, nominal=True), 0)
+    steps = fly_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, dispersions=False), 0)
     rows = [
         (
             s["time_s"],

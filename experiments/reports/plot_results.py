@@ -64,7 +64,7 @@ def write_plots(
             f"{short(now)}, not the file's {short(fp)} (edited since?); its median episodes "
             "cannot be flown again"
         )
-    kind = "nominal" if s["nominal"] else "dispersed"
+    kind = "dispersed" if s["dispersions"] else "nominal"
     stem = stem or f"{scenario_label(s['scenario'])}__{kind}{s['episodes']}__{short(fp)}"
     traces = {d["policy"]: fly_episode(d["policy"], suite, median_index(d)) for d in documents}
     radius = resolve_scenario(s["scenario"]).body.radius_m

@@ -71,7 +71,7 @@ def suite_title(doc: dict) -> str:
     name appears; a document without one falls back to its scenario's name.
     """
     s = doc["suite"]
-    kind = "nominal" if s["nominal"] else "dispersed"
+    kind = "dispersed" if s["dispersions"] else "nominal"
     episodes = f"{s['episodes']} {kind} episode{'s' if s['episodes'] != 1 else ''}"
     scenario = doc.get("identity", {}).get("scenario")
     if not isinstance(scenario, dict):

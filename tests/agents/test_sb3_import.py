@@ -59,7 +59,7 @@ def test_an_imported_model_acts_as_model_predict(env, tmp_path):
     assert np.abs(expected).max() > 0.5  # the check covers large actions, not only ~0
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
     # ppo:DIR scores it through the protocol
-    res = evaluate(f"ppo:{tmp_path / 'agent'}", Suite(episodes=2, nominal=True))
+    res = evaluate(f"ppo:{tmp_path / 'agent'}", Suite(episodes=2, dispersions=False))
     assert len(res.episodes) == 2
 
 

@@ -101,7 +101,7 @@ def _fly(name, dt=1.0, **kwargs):
     def factory(env, batched):
         return ml.MassLawGuidance(env, batched=batched, **kwargs)
 
-    suite = Suite(name, episodes=1, nominal=True, control_interval_s=dt)
+    suite = Suite(name, episodes=1, dispersions=False, control_interval_s=dt)
     return fly_episode(factory, suite, 0)[-1]
 
 
@@ -115,7 +115,9 @@ def test_nominal_insertion_within_0_1_km(name):
 
 @functools.lru_cache(maxsize=8)
 def _optimal_propellant(name):
-    optimal = evaluate("optimal-open-loop", Suite(name, episodes=1, nominal=True), batched=False)
+    optimal = evaluate(
+        "optimal-open-loop", Suite(name, episodes=1, dispersions=False), batched=False
+    )
     return optimal.episodes[0]["propellant_used_kg"]
 
 

@@ -43,7 +43,7 @@ def _fly(name, make):
         assert isinstance(policy, Policy)
         return policy
 
-    return fly_episode(factory, Suite(name, episodes=1, nominal=True), 0)[-1]
+    return fly_episode(factory, Suite(name, episodes=1, dispersions=False), 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])

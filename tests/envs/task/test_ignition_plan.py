@@ -348,7 +348,7 @@ def test_mass_law_flies_a_fallback_scenario_to_the_target(tmp_path):
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        steps = fly_episode("mass-law", Suite(path, episodes=1, nominal=True), 0)
+        steps = fly_episode("mass-law", Suite(path, episodes=1, dispersions=False), 0)
     assert sum(issubclass(w.category, IgnitionPlanWarning) for w in caught) == 1
     assert steps[0]["ignition_plan"] == "fallback"
     end = steps[-1]

@@ -22,6 +22,14 @@ def _golden(name):
         return json.load(handle)
 
 
+def _suite(block, **changes):
+    """The golden file's suite; it was written before protocol 4 renamed ``nominal``."""
+    fields = {k: v for k, v in block.items() if k != "nominal"}
+    if "nominal" in block:
+        fields["dispersions"] = not block["nominal"]
+    return Suite(**{**fields, **changes})
+
+
 @pytest.mark.parametrize(
     "name",
     [
@@ -32,7 +40,7 @@ def _golden(name):
 )
 def test_records_are_bit_identical_to_the_golden_file(name):
     golden = _golden(name)
-    suite = Suite(**golden["suite"])
+    suite = _suite(golden["suite"])
     results = evaluate(name, suite, executor="serial")
     assert results.episodes == golden["episodes"]
 
@@ -40,6 +48,6 @@ def test_records_are_bit_identical_to_the_golden_file(name):
 @pytest.mark.slow
 def test_the_single_env_flight_gives_the_golden_records():
     golden = _golden("mass-law")
-    suite = Suite(**{**golden["suite"], "episodes": 24})
+    suite = _suite(golden["suite"], episodes=24)
     results = evaluate("mass-law", suite, batched=False, executor="serial")
     assert results.episodes == golden["episodes"][:24]

@@ -273,7 +273,7 @@ def test_the_fingerprint_covers_every_env_option_and_the_resolved_scenario():
             SMALL,
             Suite(episodes=9, seed=3),
             Suite(episodes=8, seed=4),
-            Suite(episodes=8, seed=3, nominal=True),
+            Suite(episodes=8, seed=3, dispersions=False),
             Suite(episodes=8, seed=3, control_interval_s=0.5),
         )
     }
