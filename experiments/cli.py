@@ -414,7 +414,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print()
     print(nominal_burn_report(scenario))
     print()
-    suite = Suite(args.scenario, args.episodes, 0, False)
+    suite = Suite(args.scenario, args.episodes, 0, dispersions=True)
     paths = []
     for spec in leaderboard.shipped_policies(args.scenario):
         results = evaluate(spec, suite)

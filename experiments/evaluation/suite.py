@@ -12,7 +12,7 @@ seeding, metrics); results of different versions are never compared.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import KW_ONLY, asdict, dataclass, field, fields
 from typing import Any
 
 from ascent_gym.envs.physics.validation import require_positive_int
@@ -120,6 +120,7 @@ class Suite:
     scenario: str = DEFAULT_SCENARIO
     episodes: int = 200
     seed: int = 0
+    _: KW_ONLY  # a bare True/False in fourth place would not say which way it switches
     dispersions: bool = True
     control_interval_s: float | None = None
 
