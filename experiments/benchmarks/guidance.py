@@ -62,7 +62,9 @@ ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking18
 POLICIES = tuple(name for name, entry in REGISTRY.items() if entry.kind == "baseline")
 
 
-def nominal(name: str, spec: PolicySpec, control_interval_s: float | None = None) -> dict[str, Any]:
+def nominal_record(
+    name: str, spec: PolicySpec, control_interval_s: float | None = None
+) -> dict[str, Any]:
     """One undispersed episode through the protocol; its record (km, as the protocol's)."""
     suite = Suite(name, episodes=1, dispersions=False, control_interval_s=control_interval_s)
     return evaluate(spec, suite, batched=False).episodes[0]
@@ -77,7 +79,7 @@ def mass_law(**guidance: Any) -> Any:
     return factory
 
 
-def dispersed(
+def dispersed_errors(
     name: str, episodes: int, control_interval_s: float | None = None, **guidance: Any
 ) -> tuple[np.ndarray, np.ndarray]:
     """Periapsis and apoapsis errors (km) of ``episodes`` dispersed mass-law episodes."""
@@ -153,7 +155,7 @@ def cost() -> None:
 
 def knobs(name: str, episodes: int) -> None:
     """Section 3 on one scenario: each knob alone, nominal and dispersed, with the excess."""
-    best = nominal(name, "optimal-open-loop")["propellant_used_kg"]
+    best = nominal_record(name, "optimal-open-loop")["propellant_used_kg"]
     print(f"\n3. Knobs on {name}: nominal errors (km), propellant excess | dispersed statistics")
     studies: list[tuple[str, dict[str, Any], float]] = [
         ("document defaults (1 s interval, 10 s switch, 1 Hz, 3-point)", {}, 1.0),
@@ -171,12 +173,12 @@ def knobs(name: str, episodes: int) -> None:
         ("tuned: current radius and 5 s switch", dict(TUNED_SETTINGS), 1.0),
     ]
     for label, kwargs, dt in studies:
-        info = nominal(name, mass_law(**kwargs), control_interval_s=dt)
+        info = nominal_record(name, mass_law(**kwargs), control_interval_s=dt)
         excess = 100 * (info["propellant_used_kg"] / best - 1)
         print(
             f"{label:<56} pe {_km(info['periapsis_error_km'])} ap "
             f"{_km(info['apoapsis_error_km'])} {excess:+.4f}% | "
-            f"{_stats(*dispersed(name, episodes, dt, **kwargs))}"
+            f"{_stats(*dispersed_errors(name, episodes, dt, **kwargs))}"
         )
 
 
@@ -191,7 +193,7 @@ def markdown_tables(episodes: int) -> str:
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name in ASCENT:
-        infos = {label: nominal(name, label) for label in POLICIES}
+        infos = {label: nominal_record(name, label) for label in POLICIES}
         best = infos["optimal-open-loop"]["propellant_used_kg"]
         for label, info in infos.items():
             excess = 100 * (info["propellant_used_kg"] / best - 1)
@@ -212,7 +214,7 @@ def markdown_tables(episodes: int) -> str:
     ]
     for name in ASCENT:
         for label, guidance in (("mass-law", {}), ("mass-law-tuned", TUNED_SETTINGS)):
-            a, b = (np.abs(x) for x in dispersed(name, episodes, **guidance))
+            a, b = (np.abs(x) for x in dispersed_errors(name, episodes, **guidance))
             lines.append(
                 f"| {name} | {label} | {np.median(a):.3f} / {np.median(b):.3f} | "
                 f"{np.percentile(a, 95):.3f} / {np.percentile(b, 95):.3f} |"
@@ -241,7 +243,7 @@ def main() -> None:
         f"{'propellant kg':>13} {'excess':>9}"
     )
     for name in ASCENT:
-        infos = {label: nominal(name, label) for label in POLICIES}
+        infos = {label: nominal_record(name, label) for label in POLICIES}
         best = infos["optimal-open-loop"]["propellant_used_kg"]
         for label, info in infos.items():
             excess = 100 * (info["propellant_used_kg"] / best - 1)
@@ -254,7 +256,8 @@ def main() -> None:
     print(f"\n2. Mass-law under dispersions, {args.episodes} episodes (target: p95 < 0.5 km)")
     for name in ASCENT:
         for label, guidance in (("mass-law", {}), ("mass-law-tuned", TUNED_SETTINGS)):
-            print(f"{name:<16} {label:<15} {_stats(*dispersed(name, args.episodes, **guidance))}")
+            errors = dispersed_errors(name, args.episodes, **guidance)
+            print(f"{name:<16} {label:<15} {_stats(*errors)}")
     for name in ("falcon9-leo200", "centaur-leo185"):
         knobs(name, args.episodes)
     print("\n4. Guidance cost")
