@@ -2,7 +2,7 @@
 
 The env commands pitch every control interval (1 s by default) and pays its reward once, at the
 end of a ~360-step burn. PPO's credit assignment over that many decisions is what held plain
-PPO at tens of km (measured here: a 10-40 km plateau from which training drifted away).
+PPO at tens of km.
 Deciding every ``k`` intervals (frame skip, as in the Atari benchmarks) divides the horizon by
 ``k``; the pitch program of an ascent is smooth, so little is lost by holding it a few seconds.
 

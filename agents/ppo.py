@@ -362,9 +362,9 @@ class PPOAgent:
     def _network(self, normed: np.ndarray) -> np.ndarray:
         """The policy mean for each row, in padded blocks of :data:`NETWORK_BLOCK` rows.
 
-        A matrix product's rounding depends on its shape (measured: up to 0.2 m of insertion
-        error between batches of 1, 3, 5 and 12 rows), so every row goes through a network
-        call of the same shape, whatever batch or chunk it is flown in.
+        A matrix product's rounding depends on its shape (enough to move an insertion by
+        decimetres between batch sizes), so every row goes through a network call of the same
+        shape, whatever batch or chunk it is flown in.
         """
         n = normed.shape[0]
         blocks = -(-n // NETWORK_BLOCK)

@@ -24,21 +24,18 @@ finds ``t_b < 10 s`` (``terminal_switch_s``), terminal guidance holds ``thbar`` 
 **The 1 Hz clock.** The inner loop runs at the first call at or after each whole second of
 the row's flight, counted by the policy itself (calls since the row's reset times the control
 interval), so it runs once per second at any control interval and the terminal switch falls on
-the same second as in ``tests/baselines/mass_law_oracle.py``. It used to read the second from
-the time decoded out of the float32 observation with a 1e-6 s tolerance, below that value's
-~1e-5 s error: on falcon9-leo200 (nominal, 1 s interval) 81 of 347 updates were skipped (after
-~180 s it ran every other second), the nominal periapsis error was -10.1 m instead of -14.2 m
-and the dispersed median insertion error 0.134 km instead of 0.144 km.
+the same second as in ``tests/baselines/mass_law_oracle.py``; the time decoded from the float32
+observation carries ~1e-5 s of rounding, too coarse to find the whole seconds (the updates it
+skipped are tabled in ``docs/masslaw.md``).
 
 **Which t_b enters [5] and [6]** (``burn_time``, :data:`BURN_TIME_READINGS`). The
 Implementation section iterates "[1] and [2]" three times, so after the third pass ``t_b`` is
 the one [1] gave with the *second* ``thbar`` ("third-pass"). [5] and [6] are derived with
 ``ln(m0/(m0 - mdot t_b)) = dv_h/(c_e cos thbar)``, i.e. with [1] holding at the ``thbar`` they
 use; recomputing [1] with the final ``thbar`` ("final-pitch", the default) is the reading in
-which that holds. On the flat presets the two agree to 0.01 m (``thbar`` has converged after
-two passes); on centaur-leo185 "final-pitch" uses 8.9 kg less propellant and misses by -0.17 /
-+0.18 km instead of -0.23 / +0.28 km. On a low thrust-to-weight stage the choice decides
-whether the guidance works at all, which is why it is the default:
+which that holds. On the flat presets the two agree (``thbar`` has converged after two passes);
+on a low thrust-to-weight stage the choice decides whether the guidance works at all, which is
+why it is the default (figures in ``docs/masslaw.md``):
 
 **Why the terminal hold did not engage on a low-T/W stage.** The bracket of [6],
 ``t_b dv_h/2 + c_e t_b cos thbar - m0 dv_h/mdot``, is a near-cancellation: with [1] exact it
@@ -48,12 +45,10 @@ equals ``-c_e t_b cos thbar x^2/12 + O(x^3)``, ``x = mdot t_b/m0``. With the thi
 0.14 on falcon9) that term dominates: ``theta0`` grows to thousands of degrees in the last
 minute, the law's pitch swings through the +-90 deg limit, ``thbar`` runs towards 90 deg,
 which inflates [1]'s ``t_b`` (``cos thbar`` in it) so that it never falls below the 10 s
-switch, and cutoff comes in the middle of a swing. Measured on our T/W 0.12 kick stages (650-
-800 s burns to 250 km; ``tests/baselines/test_mass_law_oracle.py``): "third-pass" misses by
-0.16, 34 and 76 km on three lofted or descending ones where "final-pitch" gives 0.02, 0.12 and
-0.12 km; the flat ones meet 0.01 km either way. The test-only oracle (an independent
-implementation, DOP853) reproduces both readings to a metre, so this is the document's
-arithmetic, not our numerics.
+switch, and cutoff comes in the middle of a swing. The T/W 0.12 kick stages of
+``tests/baselines/test_mass_law_oracle.py`` show it, and the test-only oracle (an independent
+implementation, DOP853) reproduces both readings to a metre: it is the document's arithmetic,
+not our numerics.
 
 Approximations of the document, each named where it is used below:
 
@@ -62,27 +57,20 @@ Approximations of the document, each named where it is used below:
   t_b -> 0". ``gravity_radius="current"`` (not the document) evaluates them at the current radius
   instead: on a lofted ascent (centaur-leo185 climbs 100 km above ``h_pe`` before it descends
   to insertion) A1 over-states the net downward acceleration ``mu/r^2 - v_h^2/r`` while the
-  vehicle is high, and the document's law burns 0.22 % more propellant than the optimum (0.27 %
-  with the third-pass burn time); at the current radius it burns 0.025 % more. On the flat
-  ascents it changes nothing that matters.
+  vehicle is high, which costs propellant against the optimum; on the flat ascents it changes
+  nothing that matters.
 * **A2 (angular-momentum term neglected)**: ``-v_h v_v / (R + h)`` is dropped from
   ``dv_h/dt`` in [1] ("very small compared to thrust acceleration at ascent").
 * **A3 (small delta theta)**: ``sin(thbar + dtheta) ~ sin thbar + cos thbar dtheta`` and the
   deviation does not change ``v_h`` or ``t_b`` ([3], [4]).
 
-Where the faithful law falls short (measured in ``experiments/benchmarks/guidance.py``, tested
-in ``tests/baselines/test_mass_law.py``): on centaur-leo185 (T/W 0.35, lofted) it misses the
-0.1 km and 0.05 % nominal targets that it meets on the other presets, for two reasons. A1 costs
-0.22 % propellant there (above). The 10 s terminal hold starts from a steep pitch and a
-descending ``v_r``; held open loop, the small model errors of the hold (A1, A2) leave ``v_r =
--0.21 m/s`` at cutoff (-0.17 / +0.18 km; 5 s of hold: -0.04 / +0.04 km, 2 s: 4 m). Dispersed
-(200 episodes) its p95 height error is 0.41 km there, inside the 0.5 km target.
-:data:`TUNED_SETTINGS` (spec ``mass-law-tuned``) changes exactly those two things and meets
-every nominal target on every ascent preset (centaur-leo185: -29 / +31 m, +0.026 %, dispersed
-p95 0.09 km). Before the burn time was recomputed with the final ``thbar`` a 2 s switch was
-unusable (dispersed p95 14 km on centaur-leo185: ``thbar`` ran towards 90 deg in the last
-seconds, the mechanism described above); with it, 2 s gives a p95 of 0.03 km. The tuned
-settings keep the 5 s switch they were chosen with.
+Where the faithful law falls short (``experiments/benchmarks/guidance.py`` measures it,
+``tests/baselines/test_mass_law.py`` holds it): on centaur-leo185 (T/W 0.35, lofted) it misses
+the 0.1 km and 0.05 % nominal targets that it meets on the other presets, for two reasons: A1
+costs propellant there (above), and the 10 s terminal hold starts from a steep pitch and a
+descending ``v_r``, so the small model errors of the open-loop hold (A1, A2) leave a radial
+speed at cutoff. :data:`TUNED_SETTINGS` (spec ``mass-law-tuned``) changes exactly those two
+things and meets every nominal target on every ascent preset.
 
 Checked against the document's algebra: the derivation of [4] to [6] is right (re-derived in
 ``tests/baselines/test_mass_law.py``, which compares [6]'s closed forms against quadrature of
@@ -125,8 +113,8 @@ TERMINAL_SWITCH_S = 10.0
 GRAVITY_RADII = ("periapsis", "current")
 #: Two documented departures from the document that meet the nominal (0.1 km, 0.05 %) and
 #: dispersed (p95 0.5 km) targets on every ascent preset including the lofted centaur-leo185
-#: (measured, see the module docstring and ``experiments/benchmarks/guidance.py``): A1 at the
-#: current radius and a 5 s terminal switch. The guidance's defaults stay the document's.
+#: (``experiments/benchmarks/guidance.py``): A1 at the current radius and a 5 s terminal
+#: switch. The guidance's defaults stay the document's.
 TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
     {"gravity_radius": "current", "terminal_switch_s": 5.0}
 )
@@ -135,8 +123,7 @@ TUNED_SETTINGS: Mapping[str, Any] = MappingProxyType(
 #: [2]. Read literally ("third-pass"), [5] and [6] use the third pass's t_b, which came from
 #: the second thbar, with the third thbar; recomputing [1] once more with the final thbar
 #: ("final-pitch", the default) makes t_b, thbar and dv_h consistent, so [5] satisfies [3]
-#: exactly.
-#: Measured on the presets: see the module docstring.
+#: exactly (see the module docstring).
 BURN_TIME_READINGS = ("third-pass", "final-pitch")
 _COS_FLOOR = 1e-6
 

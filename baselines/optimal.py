@@ -17,7 +17,8 @@ thrust minimises ``H``); :func:`solve_optimal` checks it.
 
 Direct cross-check (:func:`solve_direct`): the pitch piecewise linear on 30 segments, SLSQP on
 the node pitches and the burn time with the shared RK4 core, started from the ignition plan.
-Measured agreement with the indirect burn time: 3e-8 s (S-IVB-like), 6e-6 s (Falcon-9-like).
+It agrees with the indirect burn time to well under the 1e-3 s the guidance benchmark
+(``experiments/benchmarks/guidance.py``) checks, so the indirect optimum is the reference.
 
 The bilinear tangent law ``tan theta = (a + b t) / (c + d t)`` is optimal only over a flat
 Earth (constant gravity, no centrifugal term); :func:`fit_bilinear_tangent` fits it to the

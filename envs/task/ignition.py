@@ -9,7 +9,7 @@ per scenario and cached.
 
 A burn at a fixed inertial attitude (the report's option (iii)) cannot reach the target from
 the Falcon-9- and Centaur-like staging states: their steering loss exceeds the propellant margin
-(measured: the iteration ends far from the orbit from every guess). The plan therefore uses the
+(the iteration ends far from the orbit from every guess). The plan therefore uses the
 report's option (iv), an attitude that turns at a constant rate about the orbit normal; the
 S-IVB-like case solves with either.
 
@@ -55,21 +55,16 @@ from ascent_gym.envs.task.scenarios import Scenario
 #: Latest ignition considered after the staging state, s.
 MAX_COAST_S = 600.0
 #: RK4 step of the plan's burn integration, s: the targeter's own, independent of the env's
-#: control interval. It is 1 s, the presets' control interval, so their plans are the ones the
-#: leaderboard and the shipped agents were made with (pinned bit for bit in
-#: tests/envs/test_ignition_plan.py). Why the control interval is not needed: the plan is an
-#: attitude turning at a constant rate, smooth on the scale of a second, and RK4's error is
-#: O(h^4) on dynamics whose shortest time scale is the burn itself (>= ~50 s). Measured:
-#: flying the presets' plans at a quarter of the step moves their burnout by < 0.4 m in radius
-#: and < 0.7 cm/s in radial speed, inside the constraint tolerances (10 m, 1 cm/s). Tying the
-#: step to the interval made ``gym.make`` cost grow as 1 / interval (41 s at 0.01 s; at 1e-6 s
-#: it never returned).
+#: control interval (whose cost would grow as 1 / interval), because the plan's attitude turns
+#: at a constant rate and RK4's O(h^4) error on a >= ~50 s burn stays inside the constraint
+#: tolerances (tests/envs/task/test_ignition_plan.py flies the plans at a quarter step). 1 s
+#: keeps the presets' plans those the leaderboard and shipped agents were made with.
 PLAN_RK4_STEP_S = 1.0
 #: Step scales of the ascent iteration: t0 may move tens of seconds per step here.
 ASCENT_SETTINGS = MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3), max_function_evaluations=150)
 #: Trajectory integrations one attempt from a fixed guess may spend (the presets' plans take
-#: 18-27), and one from a scanned guess (the user scenarios of the benchmark that converge
-#: there take up to 71).
+#: 18-27), and one from a scanned guess (the scenarios of experiments/benchmarks/user_scenarios.py
+#: that converge there take up to 71).
 FIXED_ATTEMPT_EVALUATIONS = 40
 SCAN_ATTEMPT_EVALUATIONS = 80
 #: Trajectory integrations the whole plan may spend (attempts and the guess scan): the bound
@@ -84,7 +79,7 @@ SCAN_ATTEMPTS = 2
 _OVERRUN = 12
 # Fixed starting guesses (pitch from the velocity vector [rad], inertial pitch rate [rad/s]),
 # tried first and in this order: the presets converge on the first (falcon9, sivb) or the second
-# (centaur; the first falls below the surface at once), measured.
+# (centaur; the first falls below the surface at once).
 _GUESSES = (
     (0.2, -1.5e-3),
     (0.4, -1.5e-3),
@@ -161,7 +156,7 @@ class IgnitionPlan:
     def open_loop_pitch_rad(self, time_since_ignition_s: float, downrange_rad: float) -> float:
         """Pitch above the local horizontal of the planned attitude.
 
-        The planned thrust vector turns at ``pitch_rate`` in inertial space; measured from the
+        The planned thrust vector turns at ``pitch_rate`` in inertial space; relative to the
         local horizontal it also gains the downrange angle travelled since ignition.
         """
         return (

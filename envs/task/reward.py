@@ -10,20 +10,17 @@ Terms (unweighted values):
   ``-(1 - FAILURE_CREDIT * progress)`` with ``progress = 1 - |E - E_t| / (E_t - E_s)``
   clipped to [0, 1]: the specific orbital energy ``E`` reached, 1 on the target orbit's
   (``E_t = -mu/(r_p + r_a)``), 0 at rest on the surface (``E_s = -mu/R``) or as far above the
-  target (an escape scores near 0, not as a success). So -1 to -0.5; 0 at cutoff.
+  target (an escape scores near 0, not as a success). So -1 to -0.5; 0 at cutoff. Graded so
+  that among failures the gradient points at the thrust direction that adds energy, towards a
+  cutoff (a flat -1 let the propellant term make the earliest crash the best).
 * ``propellant``: minus the fraction of the propellant load used.
 
 The return is the weighted sum. Weights are validated so that every failure scores below every
 cutoff (``(1 - FAILURE_CREDIT) * failure > propellant``): no policy can prefer crashing to a
 poor insertion.
 
-Revision history (``REWARD_REVISION``, also in each shipped agent's metadata):
-
-* 1: a flat -1 for every failure. Measured: plain PPO from a fresh policy never reaches a
-  cutoff, and among failures the propellant term made the earliest crash the best, so the
-  policy learned to re-enter sooner (burn time 251 s to 221 s over 1.5 M steps).
-* 2: failures graded by the energy they reached, which points the gradient at the thrust
-  direction that adds energy (along the velocity) and so towards a cutoff.
+``REWARD_REVISION`` numbers this definition; each shipped agent's metadata records the one it
+was trained on (the revisions are listed in ``docs/changelog.md``).
 """
 
 from __future__ import annotations
@@ -36,6 +33,7 @@ DEFAULT_REWARD_WEIGHTS: Mapping[str, float] = {"insertion": 1.0, "failure": 1.0,
 INSERTION_ERROR_SCALE_KM = 0.01
 INSERTION_DECADES = 5.0
 FAILURE_CREDIT = 0.5
+#: The reward definition's revision (2: failures graded by energy; see ``docs/changelog.md``).
 REWARD_REVISION = 2
 
 

@@ -223,8 +223,8 @@ def _deg(value: float) -> float:
 # separation): 1-sigma 100 m radial, 300 m along-track, 100 m cross-track; 1 m/s radial and
 # along-track, 0.5 m/s cross-track; thrust 1 %; pointing 0.03 deg (0.5 mrad) in pitch and yaw,
 # the thrust-vector alignment of an upper stage with a navigation-grade IMU. Pointing dominates
-# the closed-loop insertion error (measured with the mass-law guidance on falcon9-leo200, p95
-# periapsis error: 0.37 km at 0.03 deg, 0.59 km at 0.05 deg, 1.1 km at 0.1 deg; 0.08 km at 0).
+# the closed-loop insertion error, so it is the figure to set with care (the dispersed table of
+# docs/baselines.md, from experiments/benchmarks/guidance.py).
 _ASCENT_DISPERSIONS = Dispersions.from_sigmas(
     position_sigma_m=(100.0, 300.0, 100.0),
     velocity_sigma_m_s=(1.0, 1.0, 0.5),

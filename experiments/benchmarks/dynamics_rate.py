@@ -3,7 +3,7 @@
 Prints CartPole-v1's ``env.step`` rate (created with ``gym.make``, so with its default wrappers),
 the planar core's rate for one control step (1 s interval, default sub-steps, thrusting) on one
 state, and state-steps per second for batches of 1024 and 4096 states, each as a ratio to
-CartPole. Targets (issue 2): one state >= 0.8x, a batch of 4096 >= 10x.
+CartPole. Targets: one state >= 0.8x, a batch of 4096 >= 10x.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.dynamics_rate [--repeats R] [--docs]``.
 Each figure is the best of several timed repeats, which suppresses this machine's noise. With

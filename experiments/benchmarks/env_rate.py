@@ -4,7 +4,7 @@ Prints ``gym.make("AscentEnv-v0")``'s ``env.step`` rate (with its default wrappe
 native vector env's env-steps per second at 4096 sub-environments, each as a ratio to
 ``gym.make("CartPole-v1")``'s single-env ``env.step`` rate, plus the peak memory of the
 4096-env vector env (Python allocations traced by ``tracemalloc`` while it is built, reset and
-stepped, and the process's peak resident set). Targets (issue 4): single env >= 0.4x CartPole,
+stepped, and the process's peak resident set). Targets: single env >= 0.4x CartPole,
 vector env with 4096 envs >= 8x. Each rate is the best of ``--repeats`` timed runs.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.env_rate [--repeats R] [--docs]``. With

@@ -32,17 +32,11 @@ from ascent_gym.experiments.evaluation.suite import Results, Suite, suite_identi
 #: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
 #: submitted; this keeps each one small however large the suite).
 MAX_SINGLE_CHUNK = 256
-#: Memory one episode costs the evaluating process at its peak, bytes. Measured with
-#: ``tracemalloc`` (which numpy reports to) around ``evaluate("mass-law", Suite(episodes=n),
-#: executor="serial")``, ``write_results`` and ``read_results`` in one process, after a warm-up
-#: suite (Python 3.11): the peak is the write's, which holds the records (0.8 kB each), their
-#: JSON document, its text and the validator's summaries: 4.14 kB per episode at n = 4000
-#: (slope 4.03 kB from 1000 to 4000, 4.27 kB from 200 to 1000); evaluate alone peaks at 2.5 kB,
-#: a read at 2.7 kB. Rounded up to 4.5 KiB (tests/experiments/test_metrics_memory.py re-measures
-#: the slope). The bootstrap is drawn in blocks
-#: (:data:`~ascent_gym.experiments.evaluation.metrics.BOOTSTRAP_BLOCK`); all at once it peaked at
-#: 34 kB
-#: per episode.
+#: Memory one episode costs the evaluating process at its peak, bytes: the peak is the results
+#: write's (records, their JSON document and text, the validator's summaries), about 4.1 kB
+#: per episode, rounded up to 4.5 KiB (tests/experiments/evaluation/test_metrics_memory.py
+#: measures the slope); the bootstrap is drawn in blocks
+#: (:data:`~ascent_gym.experiments.evaluation.metrics.BOOTSTRAP_BLOCK`) to stay below it.
 BYTES_PER_EPISODE = 4608
 
 

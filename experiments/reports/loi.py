@@ -42,28 +42,12 @@ exactly as an impulse of its ideal delta-v at the acceleration-weighted mean tim
 gradient over the burn adds terms of order ``(n T)^2``, ``n = v_c / RCA``. So the minimum centres
 the *delta-v* on the impulsive point, ``t0 ~ t_c - f T`` with ``f = 0.52212``, which is
 ``(f - 1/2) T = 0.0221 T`` before the midpoint guess: 0.11, 0.44 and 1.33 s on the 5, 20 and
-60 s rows, past 0.4 s for any burn longer than 18 s. Measured from the midpoint guess (t0 shift
-at convergence, s):
-
-===========  ==============  ================  ==============================================
-burn (s)     0.0221 T        MINMAX            independent minimum (own DOP853 flight, SLSQP)
-===========  ==============  ================  ==============================================
-5            -0.111          -0.114            -0.101
-20           -0.442          -0.446            -0.432
-60           -1.327          -1.329            -1.316
-===========  ==============  ================  ==============================================
-
-so the 0.45 and 1.33 s were the distance from that guess to the minimum, not a wandering
-iteration: an implementation that stays inside 0.4 s of ``t_c - T / 2`` on the 20 and 60 s rows
-either guessed otherwise or stopped short of the minimum. Holding t0 at the midpoint guess
-costs eccentricity (0.000603 / 0.000623 / 0.000712 against 0.000601 / 0.000607 / 0.000656).
-The reproduction therefore guesses
-``t0 = t_c - f T`` (``ignition_guess="impulse_centroid"``, the default of :func:`table_row`,
-:func:`exact_budget_dv_m_s` and :func:`nominal_solution`, so of ``ascent target loi``):
-t0 then moves by -0.004, -0.004 and +0.004 s, inside the report's 0.4 s on every Table I row,
-to the same minimum (e and pitch unchanged to 4e-7 and 5e-4 deg; iterations 5 / 5 / 6 instead of
-5 / 5 / 8). The independent minimum lies +0.010 / +0.010 / +0.011 s from this guess: the
-first-order argument holds to an offset that does not grow with the burn.
+60 s rows, past 0.4 s for any burn longer than 18 s. That distance, not a wandering iteration,
+is the t0 shift from the midpoint guess; the reproduction therefore guesses ``t0 = t_c - f T``
+(``ignition_guess="impulse_centroid"``, the default of :func:`table_row`,
+:func:`exact_budget_dv_m_s` and :func:`nominal_solution`, so of ``ascent target loi``), from
+which t0 moves by less than the report's 0.4 s on every Table I row, to the same minimum (the
+shifts from both guesses, against an independent minimum, are tabled in ``docs/tablei.md``).
 
 Our 15 min row (not in Table I) is past the first-order argument (``n T = 0.53`` rad): its
 minimum lies 17.8 s before the impulse-centroid guess (37.7 s before the midpoint one), so the
