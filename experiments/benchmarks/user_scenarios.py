@@ -44,7 +44,7 @@ from ascent_gym.envs.task.files import replace_section
 from ascent_gym.envs.task.ignition import PLAN_FUNCTION_EVALUATIONS, plan_ignition
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 DOCS_PAGE = Path(__file__).resolve().parents[2] / "docs" / "ignition.md"
@@ -164,7 +164,7 @@ def _measure(scenario: Scenario, folder: Path) -> dict[str, Any]:
         build_s = time.perf_counter() - t0
         _, info = env.reset(seed=0)
         env.close()
-        steps = fly_episode("mass-law", Suite(str(path), episodes=1, dispersions=False), 0)
+        steps = trace_episode("mass-law", Suite(str(path), episodes=1, dispersions=False), 0)
     end = steps[-1]
     vehicle = scenario.vehicle
     return {

@@ -23,11 +23,11 @@ FIGURES = Path(__file__).resolve().parents[1] / "figures"
 def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict[str, float]:
     """Fly one nominal episode with the open-loop plan, save the figure, return its end info."""
     from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, scenario_from_name
-    from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+    from ascent_gym.experiments.evaluation.flights import trace_episode
     from ascent_gym.experiments.evaluation.suite import Suite
 
     sc = scenario_from_name(DEFAULT_SCENARIO)
-    steps = fly_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, dispersions=False), 0)
+    steps = trace_episode("open-loop", Suite(DEFAULT_SCENARIO, episodes=1, dispersions=False), 0)
     rows = [
         (
             s["time_s"],

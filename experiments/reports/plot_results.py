@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.envs.task.scenario_files import resolve_scenario
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
 from ascent_gym.experiments.reports.plots import (
@@ -66,7 +66,7 @@ def write_plots(
         )
     kind = "dispersed" if s["dispersions"] else "nominal"
     stem = stem or f"{scenario_label(s['scenario'])}__{kind}{s['episodes']}__{short(fp)}"
-    traces = {d["policy"]: fly_episode(d["policy"], suite, median_index(d)) for d in documents}
+    traces = {d["policy"]: trace_episode(d["policy"], suite, median_index(d)) for d in documents}
     radius = resolve_scenario(s["scenario"]).body.radius_m
     return [
         plot_error_scatter(documents, folder / f"{stem}__errors.png"),

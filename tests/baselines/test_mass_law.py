@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -102,7 +102,7 @@ def _fly(name, dt=1.0, **kwargs):
         return ml.MassLawGuidance(env, batched=batched, **kwargs)
 
     suite = Suite(name, episodes=1, dispersions=False, control_interval_s=dt)
-    return fly_episode(factory, suite, 0)[-1]
+    return trace_episode(factory, suite, 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])

@@ -11,7 +11,7 @@ from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, 
 from ascent_gym.baselines.policy import Policy
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 
@@ -43,7 +43,7 @@ def _fly(name, make):
         assert isinstance(policy, Policy)
         return policy
 
-    return fly_episode(factory, Suite(name, episodes=1, dispersions=False), 0)[-1]
+    return trace_episode(factory, Suite(name, episodes=1, dispersions=False), 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])

@@ -31,7 +31,7 @@ from ascent_gym.envs.task.ignition import (
 )
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 # The presets' plans as shipped (recorded before the plan got its own step and fallback):
@@ -348,7 +348,7 @@ def test_mass_law_flies_a_fallback_scenario_to_the_target(tmp_path):
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        steps = fly_episode("mass-law", Suite(path, episodes=1, dispersions=False), 0)
+        steps = trace_episode("mass-law", Suite(path, episodes=1, dispersions=False), 0)
     assert sum(issubclass(w.category, IgnitionPlanWarning) for w in caught) == 1
     assert steps[0]["ignition_plan"] == "fallback"
     end = steps[-1]
