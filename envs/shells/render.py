@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from ascent_gym.envs.physics.units import M_PER_KM
 
 
-def draw(
+def draw_frame(
     figure: Figure,
     history: Sequence[tuple[float, float, float, float, float]],
     body_radius_m: float,
@@ -61,7 +61,7 @@ class FrameRenderer:
 
     def render(self, history: Sequence[tuple[float, ...]], title: str) -> np.ndarray | None:
         """Draw and return an ``(H, W, 3)`` uint8 frame (``rgb_array``) or refresh the window."""
-        draw(self.figure, history, self.body_radius_m, self.target_altitude_m, title)
+        draw_frame(self.figure, history, self.body_radius_m, self.target_altitude_m, title)
         if self._window is not None:
             import matplotlib.pyplot as plt
 

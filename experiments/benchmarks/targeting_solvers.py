@@ -230,7 +230,7 @@ def _loi_name(duration_s: float) -> str:
     return f"LOI {duration_s:g} s"
 
 
-def ascent_problem() -> TargetingProblem:
+def sivb_parking_problem() -> TargetingProblem:
     """The S-IVB first burn into the 185 km parking orbit, free t0, pitch and pitch rate."""
     sc = SCENARIOS[ASCENT_SCENARIO]
     engine, body = sc.vehicle.engine, sc.body
@@ -695,7 +695,7 @@ def run_all(
     if ascent:
         cases.append(
             benchmark_case(
-                "ascent sivb-parking185", ascent_problem(), ASCENT_SETTINGS, repeats=repeats
+                "ascent sivb-parking185", sivb_parking_problem(), ASCENT_SETTINGS, repeats=repeats
             )
         )
     return cases

@@ -61,7 +61,7 @@ def test_counting_residuals_counts_every_call_and_the_first_reach():
 
 
 def test_ascent_problem_and_lm_applicability():
-    problem = ts.ascent_problem()
+    problem = ts.sivb_parking_problem()
     assert problem.free == ("ignition_time", "pitch", "pitch_rate")
     assert problem.ignition_bounds_s == (0.0, 600.0)
     assert solver.residuals(problem, problem.guess) is not None
