@@ -24,10 +24,10 @@ from ascent_gym.envs.physics.orbits import time_since_periapsis as _time_since_p
 from ascent_gym.envs.physics.validation import require_range
 
 if TYPE_CHECKING:
-    from ascent_gym.envs.targeting.flight import FlownBurn
+    from ascent_gym.envs.targeting.flight import IntegratedBurn
     from ascent_gym.envs.targeting.problem import TargetingProblem
 
-_Value = Callable[["FlownBurn", ClassicalElements, np.ndarray, np.ndarray, float], float]
+_Value = Callable[["IntegratedBurn", ClassicalElements, np.ndarray, np.ndarray, float], float]
 
 _CONSTRAINTS: dict[str, tuple[_Value, bool, float]] = {
     # name: (value of the achieved orbit, is an angle, default tolerance in SI units)
@@ -133,10 +133,10 @@ class Constraint:
         """Rows this term occupies in the residual vector (two for ``min_eccentricity``)."""
         return 2 if self.name == "min_eccentricity" else 1
 
-    def value(self, flown: FlownBurn, r: np.ndarray, v: np.ndarray, mu: float) -> float:
-        """Achieved value of this quantity on a flown burn."""
-        assert flown.elements is not None
-        return float(_CONSTRAINTS[self.name][0](flown, flown.elements, r, v, mu))
+    def value(self, integrated: IntegratedBurn, r: np.ndarray, v: np.ndarray, mu: float) -> float:
+        """Achieved value of this quantity on an integrated burn."""
+        assert integrated.elements is not None
+        return float(_CONSTRAINTS[self.name][0](integrated, integrated.elements, r, v, mu))
 
     def residual(self, achieved: float) -> float:
         """``target - achieved``, wrapped to (-pi, pi] for angles."""

@@ -31,7 +31,7 @@ from ascent_gym.envs.targeting.problem import TargetingProblem
 
 
 @dataclass(frozen=True)
-class FlownBurn:
+class IntegratedBurn:
     """One trajectory integration: coast to ``t0``, burn, achieved orbit."""
 
     ignition_state: CartesianState
@@ -179,7 +179,7 @@ def integrate_burn(
     frame: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     thrust_factor: float = 1.0,
     pointing_error_rad: tuple[float, float] = (0.0, 0.0),
-) -> FlownBurn:
+) -> IntegratedBurn:
     """Coast to ``t0`` (exact Kepler), burn with the planned attitude, return the outcome.
 
     The trajectory fails where it passes below ``problem.min_radius_m`` (the surface): the
@@ -224,4 +224,6 @@ def integrate_burn(
             elements = state_to_elements(rf, vf, problem.mu_m3_s2)
         except ValueError as err:
             reason = f"final state has no orbit elements: {err}"
-    return FlownBurn(ignition, direction, pitch_rate, final, duration, elements, not reason, reason)
+    return IntegratedBurn(
+        ignition, direction, pitch_rate, final, duration, elements, not reason, reason
+    )

@@ -1,6 +1,6 @@
 """Monte Carlo campaigns of a targeted burn: the report's Monte Carlo mode.
 
-The targeting iteration runs once; every sample is flown with that nominal plan (ignition time,
+The targeting iteration runs once; every sample is integrated with that nominal plan (ignition time,
 inertial attitude, pitch rate) from a dispersed coast state, with its own thrust and pointing
 errors (:mod:`ascent_gym.envs.targeting.dispersions`). Samples are independent and individually
 seeded, so
@@ -24,7 +24,7 @@ from ascent_gym.envs.targeting.dispersions import (
     draw,
     sample_generator,
 )
-from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
+from ascent_gym.envs.targeting.flight import IntegratedBurn, integrate_burn
 from ascent_gym.envs.targeting.problem import TargetingProblem, TargetingResult
 
 #: Achieved quantities recorded per sample (SI units).
@@ -37,9 +37,9 @@ ELEMENTS = (
 )
 
 
-def achieved_elements(flown: FlownBurn) -> dict[str, float]:
-    """The :data:`ELEMENTS` of a flown burn (NaN if it has no orbit)."""
-    el = flown.elements
+def achieved_elements(integrated: IntegratedBurn) -> dict[str, float]:
+    """The :data:`ELEMENTS` of an integrated burn (NaN if it has no orbit)."""
+    el = integrated.elements
     if el is None:
         return dict.fromkeys(ELEMENTS, math.nan)
     return {
@@ -53,7 +53,7 @@ def achieved_elements(flown: FlownBurn) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class SampleRecord:
-    """One flown sample: index, ``"ok"`` / ``"escape"`` / a failure reason, elements, draw."""
+    """One integrated sample: index, ``"ok"`` / ``"escape"`` / a failure reason, elements, draw."""
 
     index: int
     status: str
@@ -130,7 +130,7 @@ def run_monte_carlo(
     if not solution.converged:
         raise ValueError(f"Monte Carlo needs a converged plan; targeting says: {solution.reason}")
     require_positive_int("n_samples", n_samples)
-    ign = solution.flown.ignition_state
+    ign = solution.integrated.ignition_state
     frame = attitude_frame(np.array(ign[:3]), np.array(ign[3:6]))
     controls = np.array(
         [solution.ignition_time_s, solution.pitch_rad, solution.yaw_rad, solution.pitch_rate_rad_s]
@@ -142,7 +142,7 @@ def run_monte_carlo(
             raise ValueError(f"sample index {i} outside 0..{n_samples - 1}")
         smp = draw(dispersions, sample_generator(base_seed, i))
         coast = apply_state_offset(problem.coast_state, smp.state_offset)
-        flown = integrate_burn(
+        integrated = integrate_burn(
             problem,
             controls,
             coast_state=coast,
@@ -150,14 +150,14 @@ def run_monte_carlo(
             thrust_factor=smp.engine.thrust_factor,
             pointing_error_rad=(smp.engine.pitch_error_rad, smp.engine.yaw_error_rad),
         )
-        elements = achieved_elements(flown)
-        if not flown.feasible:
-            status = flown.reason
+        elements = achieved_elements(integrated)
+        if not integrated.feasible:
+            status = integrated.reason
         elif elements["eccentricity"] >= 1.0:
             status = "escape"
         else:
             status = "ok"
         records.append(SampleRecord(i, status, elements, smp))
     return MonteCarloResult(
-        base_seed, tuple(records), achieved_elements(solution.flown), dispersions
+        base_seed, tuple(records), achieved_elements(solution.integrated), dispersions
     )

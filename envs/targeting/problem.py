@@ -22,7 +22,7 @@ from ascent_gym.envs.physics.validation import require_positive_int, require_ran
 from ascent_gym.envs.targeting.constraints import Constraint
 
 if TYPE_CHECKING:
-    from ascent_gym.envs.targeting.flight import FlownBurn
+    from ascent_gym.envs.targeting.flight import IntegratedBurn
 
 CONTROL_NAMES = ("ignition_time", "pitch", "yaw", "pitch_rate")
 INTEGRATORS = ("rk4", "dop853")
@@ -232,7 +232,7 @@ class TargetingResult:
         The solution (or the best point reached).
     direction : numpy.ndarray
         Inertial unit thrust vector at ignition, shape (3,).
-    flown : FlownBurn
+    integrated : IntegratedBurn
         The trajectory of the solution.
     achieved : dict
         Achieved value of every constraint quantity.
@@ -257,7 +257,7 @@ class TargetingResult:
     yaw_rad: float
     pitch_rate_rad_s: float
     direction: np.ndarray = field(compare=False)
-    flown: FlownBurn
+    integrated: IntegratedBurn
     achieved: dict[str, float]
     residuals: dict[str, float]
     iterations: int

@@ -40,7 +40,7 @@ from ascent_gym.envs.targeting.constraints import (
     eccentricity_components,
     residual_weights,
 )
-from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
+from ascent_gym.envs.targeting.flight import IntegratedBurn, integrate_burn
 from ascent_gym.envs.targeting.problem import (
     CONTROL_NAMES,
     MinmaxSettings,
@@ -65,12 +65,14 @@ _LAMBDA_FLOOR = 1e-12
 _EPS3 = np.finfo(float).eps ** (1.0 / 3.0)
 
 
-def _evaluate(problem: TargetingProblem, flown: FlownBurn) -> tuple[dict[str, float], np.ndarray]:
+def _evaluate(
+    problem: TargetingProblem, integrated: IntegratedBurn
+) -> tuple[dict[str, float], np.ndarray]:
     """Achieved values and the weighted-problem residual vector (two rows for min e)."""
-    assert flown.elements is not None
-    r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+    assert integrated.elements is not None
+    r, v = np.array(integrated.final_state[:3]), np.array(integrated.final_state[3:6])
     mu = problem.mu_m3_s2
-    achieved = {c.name: c.value(flown, r, v, mu) for c in problem.constraints}
+    achieved = {c.name: c.value(integrated, r, v, mu) for c in problem.constraints}
     rows: list[float] = []
     for c in problem.constraints:
         if c.name == "min_eccentricity":
@@ -88,10 +90,10 @@ def residuals(problem: TargetingProblem, controls: np.ndarray) -> np.ndarray | N
     residuals`` is the vector whose squared norm is the performance index ``J``: the form other
     least-squares solvers take, so they can be compared on exactly this model.
     """
-    flown = integrate_burn(problem, np.asarray(controls, dtype=float))
-    if not flown.feasible:
+    integrated = integrate_burn(problem, np.asarray(controls, dtype=float))
+    if not integrated.feasible:
         return None
-    return _evaluate(problem, flown)[1]
+    return _evaluate(problem, integrated)[1]
 
 
 def solve(
@@ -147,16 +149,16 @@ def solve(
                     first, reason=f"{first.reason}; the unweighted stage failed: {second.reason}"
                 )
             )
-    if result.flown.feasible and result.achieved:
+    if result.integrated.feasible and result.achieved:
         # Report the true (unweighted) index whichever stage ended the iteration.
-        rho = _evaluate(problem, result.flown)[1]
+        rho = _evaluate(problem, result.integrated)[1]
         result = replace(result, performance_index=float(rho @ (residual_weights(problem) * rho)))
     return result.require_converged() if require_converged else result
 
 
 def _transverse_share(problem: TargetingProblem, result: TargetingResult) -> float:
     """Fraction of the weighted ``J`` that the extra transverse weight contributes at ``result``."""
-    fs = result.flown.final_state
+    fs = result.integrated.final_state
     _, e_t = eccentricity_components(np.array(fs[:3]), np.array(fs[3:6]), problem.mu_m3_s2)
     scale = next(
         c.scale / math.sqrt(c.weight) for c in problem.constraints if c.name == "min_eccentricity"
@@ -188,7 +190,7 @@ class _State:
     """What one run changes: the current point and its evaluation, the damping, the counters."""
 
     y: np.ndarray
-    flown: FlownBurn
+    integrated: IntegratedBurn
     achieved: dict[str, float]
     rho: np.ndarray
     psi: float
@@ -208,7 +210,7 @@ class _Trial:
     """A point the step led to, kept apart until the index decrease decides on it."""
 
     y: np.ndarray
-    flown: FlownBurn
+    integrated: IntegratedBurn
     achieved: dict[str, float] | None
     rho: np.ndarray | None
     psi: float
@@ -232,16 +234,16 @@ def _setup(problem: TargetingProblem, settings: MinmaxSettings, transverse_weigh
 
 def _model(
     problem: TargetingProblem, y_full: np.ndarray
-) -> tuple[FlownBurn, dict[str, float] | None, np.ndarray | None]:
+) -> tuple[IntegratedBurn, dict[str, float] | None, np.ndarray | None]:
     """One trajectory integration and its residuals: the model the iteration linearises.
 
     The caller counts it in ``nfev``, since every call costs an integration.
     """
-    flown = integrate_burn(problem, y_full)
-    if not flown.feasible:
-        return flown, None, None
-    achieved, rho = _evaluate(problem, flown)
-    return flown, achieved, rho
+    integrated = integrate_burn(problem, y_full)
+    if not integrated.feasible:
+        return integrated, None, None
+    achieved, rho = _evaluate(problem, integrated)
+    return integrated, achieved, rho
 
 
 def _constraints_met(setup: _Setup, rho: np.ndarray) -> bool:
@@ -393,7 +395,7 @@ def _accept(setup: _Setup, state: _State, trial: _Trial) -> None:
     else:
         state.g = None
     assert trial.rho is not None and trial.achieved is not None
-    state.y, state.flown, state.achieved = trial.y, trial.flown, trial.achieved
+    state.y, state.integrated, state.achieved = trial.y, trial.integrated, trial.achieved
     state.rho, state.psi = trial.rho, trial.psi
     state.history.append((*state.y, state.psi))
     state.lam = max(state.lam * settings.lambda_down, _LAMBDA_FLOOR)
@@ -435,12 +437,12 @@ def _iterate(
     """One MINMAX run from ``start`` (full control vector) with the given ``W_a``."""
     setup = _setup(problem, settings, transverse_weight)
     y = np.array(start, dtype=float)
-    flown, achieved, rho = _model(problem, y)
+    integrated, achieved, rho = _model(problem, y)
     if rho is None or achieved is None:
-        reason = f"initial guess infeasible: {flown.reason}"
-        return _result(problem, y, flown, {}, 0, 1, False, reason, math.inf, ())
+        reason = f"initial guess infeasible: {integrated.reason}"
+        return _result(problem, y, integrated, {}, 0, 1, False, reason, math.inf, ())
     psi = float(rho @ setup.w_a @ rho)
-    state = _State(y, flown, achieved, rho, psi, settings.initial_lambda, 1, [(*y, psi)])
+    state = _State(y, integrated, achieved, rho, psi, settings.initial_lambda, 1, [(*y, psi)])
     if _constraints_met(setup, rho) and not setup.objectives:
         state.converged, state.reason = True, "constraints met at guess"
     else:
@@ -449,7 +451,7 @@ def _iterate(
     return _result(
         problem,
         state.y,
-        state.flown,
+        state.integrated,
         state.achieved,
         state.iterations,
         state.nfev,
@@ -463,7 +465,7 @@ def _iterate(
 def _result(
     problem: TargetingProblem,
     y: np.ndarray,
-    flown: FlownBurn,
+    integrated: IntegratedBurn,
     achieved: dict[str, float],
     iterations: int,
     nfev: int,
@@ -484,8 +486,8 @@ def _result(
         pitch_rad=float(y[1]),
         yaw_rad=float(y[2]),
         pitch_rate_rad_s=float(y[3]),
-        direction=flown.direction,
-        flown=flown,
+        direction=integrated.direction,
+        integrated=integrated,
         achieved=dict(achieved or {}),
         residuals=residuals,
         iterations=iterations,

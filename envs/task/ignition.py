@@ -255,7 +255,7 @@ def fallback_burn_time_s(scenario: Scenario) -> float:
 def _plan_of(
     scenario: Scenario, problem: TargetingProblem, result: TargetingResult, integrations: int
 ) -> IgnitionPlan:
-    ign = result.flown.ignition_state
+    ign = result.integrated.ignition_state
     r, v = np.array(ign[:3]), np.array(ign[3:6])
     state = _planar(r, v, ign[6])
     gamma = math.atan2(state.radial_speed_m_s, state.horizontal_speed_m_s)
@@ -264,7 +264,7 @@ def _plan_of(
         ignition_state=state,
         initial_pitch_rad=gamma + result.pitch_rad,
         pitch_rate_rad_s=result.pitch_rate_rad_s,
-        burn_time_s=result.flown.burn_duration_s,
+        burn_time_s=result.integrated.burn_duration_s,
         problem=problem,
         result=result,
         integrations=integrations,
@@ -286,12 +286,13 @@ def _scan_guesses(scenario: Scenario, budget: int) -> list[tuple[float, float]]:
             budget -= 1
             rate = -turn / turn_time
             problem = ascent_problem(scenario, pitch, rate)
-            flown = integrate_burn(problem, problem.guess)
-            if not flown.feasible:
+            integrated = integrate_burn(problem, problem.guess)
+            if not integrated.feasible:
                 continue
-            r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+            r, v = np.array(integrated.final_state[:3]), np.array(integrated.final_state[3:6])
             radius, radial = (
-                c.residual(c.value(flown, r, v, problem.mu_m3_s2)) for c in problem.constraints[:2]
+                c.residual(c.value(integrated, r, v, problem.mu_m3_s2))
+                for c in problem.constraints[:2]
             )
             ranked.append((abs(radius) / 1e4 + abs(radial) / 10.0, pitch, rate))
     ranked.sort()

@@ -59,7 +59,7 @@ from scipy.optimize import OptimizeResult, least_squares
 
 from ascent_gym.envs.targeting import solver
 from ascent_gym.envs.targeting.constraints import Constraint, residual_weights
-from ascent_gym.envs.targeting.flight import FlownBurn
+from ascent_gym.envs.targeting.flight import IntegratedBurn
 from ascent_gym.envs.targeting.problem import (
     CONTROL_NAMES,
     Burn,
@@ -348,7 +348,7 @@ def _counting_integrations() -> Iterator[list[np.ndarray]]:
     calls: list[np.ndarray] = []
     original = solver.integrate_burn
 
-    def counted(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
+    def counted(problem: TargetingProblem, controls: np.ndarray) -> IntegratedBurn:
         calls.append(np.array(controls, dtype=float))
         return original(problem, controls)
 

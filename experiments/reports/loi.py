@@ -261,7 +261,7 @@ def exact_budget_dv_m_s(
 
     def radial_e(dv: float) -> float:
         res = solve(loi_problem(burn_duration_s, dv, ignition_guess=ignition_guess), settings)
-        fs = res.flown.final_state
+        fs = res.integrated.final_state
         return eccentricity_components(
             np.array(fs[:3]), np.array(fs[3:6]), _scenario().body.mu_m3_s2
         )[0]
@@ -293,10 +293,10 @@ def table_row(
     """
     problem = loi_problem(burn_duration_s, integrator=integrator, ignition_guess=ignition_guess)
     res: TargetingResult = solve(problem)
-    fs = res.flown.final_state
+    fs = res.integrated.final_state
     mu, m0 = problem.mu_m3_s2, problem.coast_state[6]
     r = np.array(fs[:3])
-    p = res.flown.elements.semi_latus_rectum_m if res.flown.elements else math.nan
+    p = res.integrated.elements.semi_latus_rectum_m if res.integrated.elements else math.nan
     row: dict[str, float | int | bool | str] = {
         "burn_duration_s": burn_duration_s,
         "inclination_deg": math.degrees(res.achieved["inclination_rad"]),

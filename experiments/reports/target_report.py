@@ -121,7 +121,7 @@ def plan_text(scenario: Scenario, plan: IgnitionPlan) -> str:
     res = plan.result
     body = scenario.body
     s = plan.ignition_state
-    el = res.flown.elements
+    el = res.integrated.elements
     assert el is not None
     rp, ra = el.periapsis_radius_m, el.apoapsis_radius_m
     return "\n".join(
@@ -195,8 +195,8 @@ def monte_carlo_text(result: MonteCarloResult, radius_m: float) -> str:
         )
     failed = [r for r in result.records if r.status != "ok"]
     text = [
-        f"Monte Carlo: {len(result.records)} samples (base seed {result.base_seed}), flown with "
-        f"the nominal plan, not re-targeted; {result.bound_count} in a closed orbit"
+        f"Monte Carlo: {len(result.records)} samples (base seed {result.base_seed}), each "
+        f"integrated with the nominal plan, not re-targeted; {result.bound_count} in a closed orbit"
         + (f", {len(failed)} not ({sorted({r.status for r in failed})})" if failed else ""),
         "",
         format_table(["element", "nominal", "mean", "std", "p5", "p95", "p95 |dev|"], rows),

@@ -37,11 +37,11 @@ def loi():
     m0 = problem.coast_state.mass_kg
     c_e = burn.thrust_n / burn.mass_flow_kg_s
     propellant = burn.mass_flow_kg_s * burn.duration_s
-    ign = solution.flown.ignition_state
+    ign = solution.integrated.ignition_state
     return {
         "problem": problem,
         "solution": solution,
-        "nominal": solution.flown.elements,
+        "nominal": solution.integrated.elements,
         "mu": problem.mu_m3_s2,
         "c_e": c_e,
         "m0": m0,
@@ -51,7 +51,7 @@ def loi():
         # d(dv)/df = c_e m_p / (m0 - m_p) = 864 m/s.
         "dv": c_e * math.log(m0 / (m0 - propellant)),
         "ddv_df": c_e * propellant / (m0 - propellant),
-        "v_final": float(np.linalg.norm(solution.flown.final_state[3:6])),
+        "v_final": float(np.linalg.norm(solution.integrated.final_state[3:6])),
         "frame": attitude_frame(np.array(ign[:3]), np.array(ign[3:6])),
         "controls": np.array(
             [
@@ -191,7 +191,7 @@ def test_pitch_error_alone_changes_eccentricity_not_inclination(loi):
     """
     mc = _mc(loi, _only(pitch=math.radians(0.2)), 20, seed=0)
     nominal = loi["nominal"]
-    fs = loi["solution"].flown.final_state
+    fs = loi["solution"].integrated.final_state
     e_r0, e_t0 = eccentricity_components(np.array(fs[:3]), np.array(fs[3:6]), loi["mu"])
     pitch = np.array([r.sample.engine.pitch_error_rad for r in mc.records])
     assert mc.bound_count == 20
@@ -210,17 +210,19 @@ def test_pitch_error_alone_changes_eccentricity_not_inclination(loi):
 def test_pitch_error_moves_transverse_eccentricity(loi, dpitch):
     """Same check, component-wise, on ``fly`` as ``run_monte_carlo`` calls it."""
     mu = loi["mu"]
-    nominal = loi["solution"].flown.final_state
+    nominal = loi["solution"].integrated.final_state
     e_r0, e_t0 = eccentricity_components(np.array(nominal[:3]), np.array(nominal[3:6]), mu)
-    flown = integrate_burn(
+    integrated = integrate_burn(
         loi["problem"], loi["controls"], frame=loi["frame"], pointing_error_rad=(dpitch, 0.0)
     )
-    fs = flown.final_state
+    fs = integrated.final_state
     e_r, e_t = eccentricity_components(np.array(fs[:3]), np.array(fs[3:6]), mu)
     # Nominal pitch 180.9 deg: a positive error turns the thrust down, v_r falls, e_t rises.
     assert e_t - e_t0 == pytest.approx(loi["dv"] * math.sin(dpitch) / loi["v_final"], rel=0.1)
     assert abs(e_r - e_r0) < 0.2 * abs(e_t - e_t0)
-    assert flown.elements.inclination_rad == pytest.approx(loi["nominal"].inclination_rad, abs=1e-9)
+    assert integrated.elements.inclination_rad == pytest.approx(
+        loi["nominal"].inclination_rad, abs=1e-9
+    )
 
 
 def test_radial_position_error_alone_moves_periapsis(loi):
@@ -233,9 +235,9 @@ def test_radial_position_error_alone_moves_periapsis(loi):
     """
     problem, solution, mu = loi["problem"], loi["solution"], loi["mu"]
     mc = _mc(loi, _only(position=(1000.0, 0.0, 0.0)), 20, seed=0)
-    ign = solution.flown.ignition_state
-    dr_burn = np.array(solution.flown.final_state[:3]) - np.array(ign[:3])
-    dv_burn = np.array(solution.flown.final_state[3:6]) - np.array(ign[3:6])
+    ign = solution.integrated.ignition_state
+    dr_burn = np.array(solution.integrated.final_state[:3]) - np.array(ign[:3])
+    dv_burn = np.array(solution.integrated.final_state[3:6]) - np.array(ign[3:6])
     rp0 = loi["nominal"].periapsis_radius_m
     radial = []
     for rec in mc.records:
@@ -376,11 +378,15 @@ def test_low_thrust_sample_limited_by_propellant_not_by_nominal_burn_time():
     sc = SCENARIOS["falcon9-leo200"]
     plan = plan_ignition(sc)
     res = plan.result
-    ign = res.flown.ignition_state
+    ign = res.integrated.ignition_state
     frame = attitude_frame(np.array(ign[:3]), np.array(ign[3:6]))
     controls = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad, res.pitch_rate_rad_s])
     factor = 0.93
-    flown = integrate_burn(plan.problem, controls, frame=frame, thrust_factor=factor)
-    burned = plan.problem.burn.mass_flow_kg_s * factor * flown.burn_duration_s
+    integrated = integrate_burn(plan.problem, controls, frame=frame, thrust_factor=factor)
+    burned = plan.problem.burn.mass_flow_kg_s * factor * integrated.burn_duration_s
     loaded = sc.vehicle.gross_mass_kg - sc.vehicle.dry_mass_kg
-    assert flown.feasible or burned >= loaded * (1.0 - 1e-9), (flown.reason, burned, loaded)
+    assert integrated.feasible or burned >= loaded * (1.0 - 1e-9), (
+        integrated.reason,
+        burned,
+        loaded,
+    )

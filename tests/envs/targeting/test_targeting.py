@@ -276,7 +276,7 @@ def _sivb_cutoff_problem(**burn_kw: object) -> TargetingProblem:
 
 def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
     sc = SCENARIOS["sivb-parking185"]
-    # 167 t at 242 kg/s is gone after 689.5 s; max_duration_s = 1000 s cannot be flown.
+    # 167 t at 242 kg/s is gone after 689.5 s; max_duration_s = 1000 s cannot be integrated.
     assert sc.vehicle.gross_mass_kg / sc.vehicle.engine.mass_flow_kg_s < 1000.0
     with pytest.raises(ValueError, match="mass"):
         _sivb_cutoff_problem(cutoff=sc.cutoff_rule, max_duration_s=1000.0)
@@ -285,22 +285,22 @@ def test_cutoff_burn_longer_than_the_mass_allows_is_rejected():
 def test_unreachable_cutoff_is_reported_infeasible():
     # An energy cutoff far above escape is never met: the whole 167 t would be burnt.
     problem = _sivb_cutoff_problem(cutoff=Cutoff("energy", 1e12))
-    flown = integrate_burn(problem, problem.guess)
-    assert not flown.feasible
-    assert flown.reason
+    integrated = integrate_burn(problem, problem.guess)
+    assert not integrated.feasible
+    assert integrated.reason
 
 
 def test_cutoff_burn_stops_on_the_rule_and_the_mass_drop_is_mdot_times_duration():
     sc = SCENARIOS["sivb-parking185"]
     problem = _sivb_cutoff_problem(cutoff=sc.cutoff_rule, max_duration_s=sc.vehicle.burn_time_s)
-    flown = integrate_burn(problem, problem.guess)
-    assert flown.feasible
-    r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+    integrated = integrate_burn(problem, problem.guess)
+    assert integrated.feasible
+    r, v = np.array(integrated.final_state[:3]), np.array(integrated.final_state[3:6])
     v_h = float(np.linalg.norm(np.cross(r, v))) / float(np.linalg.norm(r))
     assert v_h == pytest.approx(sc.cutoff_rule.target, abs=1e-6)  # the rule is met at cutoff
-    used = sc.vehicle.gross_mass_kg - flown.final_state[6]
-    assert used == pytest.approx(sc.vehicle.engine.mass_flow_kg_s * flown.burn_duration_s)
-    assert 0.0 < flown.burn_duration_s < sc.vehicle.burn_time_s
+    used = sc.vehicle.gross_mass_kg - integrated.final_state[6]
+    assert used == pytest.approx(sc.vehicle.engine.mass_flow_kg_s * integrated.burn_duration_s)
+    assert 0.0 < integrated.burn_duration_s < sc.vehicle.burn_time_s
 
 
 # --------------------------------------------------------------------------------------------
@@ -380,7 +380,7 @@ def test_hohmann_first_burn_targeted_from_scratch():
     assert res.iterations <= 10
     for c in problem.constraints:
         assert abs(res.residuals[c.name]) <= c.scale
-    el = res.flown.elements
+    el = res.integrated.elements
     assert el is not None
     # ra = 2 a - rp, so the two 10 m tolerances allow 30 m of apoapsis error (measured -12.0 m).
     assert abs(el.apoapsis_radius_m - R2) <= 30.0
@@ -394,7 +394,7 @@ def test_hohmann_first_burn_targeted_from_scratch():
     # The ignition time along a circular orbit is a symmetry: it must not wander.
     assert abs(res.ignition_time_s) < 1e-3
     # The mass used is exactly the burn's: rocket equation gives the Hohmann impulse.
-    m_end = res.flown.final_state[6]
+    m_end = res.integrated.final_state[6]
     assert C_E * math.log(M0 / m_end) == pytest.approx(DV_HOHMANN, rel=1e-12)
 
 
@@ -617,8 +617,8 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
     for h in (1.0, 0.5):
         problem, s = _free_space_problem(h)
         r0, v0 = np.array(s[:3]), np.array(s[3:6])
-        flown = integrate_burn(problem, np.array([0.0, pitch0, yaw, rate]))
-        dv_vec = np.array(flown.final_state[3:6]) - v0
+        integrated = integrate_burn(problem, np.array([0.0, pitch0, yaw, rate]))
+        dv_vec = np.array(integrated.final_state[3:6]) - v0
         v_hat, up, h_hat = attitude_frame(r0, v0)
 
         def accel(t: float) -> float:
@@ -641,7 +641,9 @@ def test_pitch_rate_turns_the_thrust_about_the_ignition_orbit_normal():
         # A rotation about the ignition normal leaves the normal component alone.
         assert dv_vec @ h_hat == pytest.approx(math.sin(yaw) * ideal, rel=1e-12)
         # The ignition direction is reported.
-        np.testing.assert_allclose(flown.direction, thrust_direction(r0, v0, pitch0, yaw), 0, 1e-15)
+        np.testing.assert_allclose(
+            integrated.direction, thrust_direction(r0, v0, pitch0, yaw), 0, 1e-15
+        )
 
 
 def test_zero_pitch_rate_reproduces_the_fixed_attitude_burn_exactly():
@@ -701,8 +703,8 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
     plain, objective = sivb_solutions
     sc = SCENARIOS["sivb-parking185"]
     print(
-        f"\nS-IVB: plain {plain.flown.burn_duration_s:.8f} s ({plain.iterations} it), objective "
-        f"{objective.flown.burn_duration_s:.8f} s ({objective.iterations} it), t0 "
+        f"\nS-IVB: plain {plain.integrated.burn_duration_s:.8f} s ({plain.iterations} it), "
+        f"objective {objective.integrated.burn_duration_s:.8f} s ({objective.iterations} it), t0 "
         f"{plain.ignition_time_s:.4f} / {objective.ignition_time_s:.4f} s"
     )
     # measured: 127.89001681 s / 127.88999912 s, 10 / 10 iterations, t0 39.461 s (667549c:
@@ -712,19 +714,19 @@ def test_min_burn_duration_objective_on_the_sivb_ascent(sivb_solutions):
         assert 0.0 <= res.ignition_time_s <= 600.0
         assert abs(res.residuals["periapsis_radius_m"]) <= 10.0
         assert abs(res.residuals["semi_major_axis_m"]) <= 10.0
-        assert 0.0 < res.flown.burn_duration_s < sc.vehicle.burn_time_s
-        el = res.flown.elements
+        assert 0.0 < res.integrated.burn_duration_s < sc.vehicle.burn_time_s
+        el = res.integrated.elements
         assert el is not None
         assert el.apoapsis_radius_m == pytest.approx(sc.target.apoapsis_radius_m(sc.body), abs=30)
         # burnout on the 185 km circle, horizontal
-        r = np.array(res.flown.final_state[:3])
+        r = np.array(res.integrated.final_state[:3])
         assert np.linalg.norm(r) == pytest.approx(sc.target.periapsis_radius_m(sc.body), abs=30)
     assert objective.reason == "constraints met; objective stationary"
-    assert objective.residuals["min_burn_duration"] == -objective.flown.burn_duration_s
+    assert objective.residuals["min_burn_duration"] == -objective.integrated.burn_duration_s
     # Not longer than without the objective. The margin 1e-6 s is 1000x the 1e-9 s to which the
     # cutoff instant is located; the objective's gain here is only 1.8e-5 s (667549c: 1.9e-6 s),
     # although 0.75 s is there to take (see the xfail below).
-    assert objective.flown.burn_duration_s <= plain.flown.burn_duration_s + 1e-6
+    assert objective.integrated.burn_duration_s <= plain.integrated.burn_duration_s + 1e-6
 
 
 @pytest.mark.xfail(
@@ -741,13 +743,13 @@ def test_min_burn_duration_reaches_the_shorter_burn_at_the_ignition_bound(sivb_s
         replace(sivb_problem(False, tolerance=0.01), free=("pitch", "pitch_rate")), SIVB_SETTINGS
     )
     assert at_bound.converged
-    assert at_bound.flown.burn_duration_s == pytest.approx(127.143, abs=0.01)  # measured
+    assert at_bound.integrated.burn_duration_s == pytest.approx(127.143, abs=0.01)  # measured
     y = controls(at_bound)
     rho = residuals(sivb_problem(True), y)
     assert rho is not None
     j_at_bound = float(rho @ (residual_weights(sivb_problem(True)) * rho))
     assert j_at_bound < objective.performance_index  # a better feasible point exists
-    assert objective.flown.burn_duration_s <= at_bound.flown.burn_duration_s + 0.05
+    assert objective.integrated.burn_duration_s <= at_bound.integrated.burn_duration_s + 0.05
 
 
 def _bounded_loi() -> tuple[TargetingProblem, float]:
@@ -819,7 +821,7 @@ def _result_fields_equal(a: TargetingResult, b: TargetingResult) -> bool:
         if f.name == "direction":
             if not np.array_equal(x, y):
                 return False
-        elif f.name == "flown":
+        elif f.name == "integrated":
             for g in fields(x):
                 if not np.array_equal(getattr(x, g.name), getattr(y, g.name)):
                     return False
@@ -841,7 +843,7 @@ def test_results_compare_with_equals():
     problem = hohmann_problem()
     a, b = solve(problem), solve(problem)
     assert a == b
-    assert a.flown == b.flown
+    assert a.integrated == b.integrated
     assert solve(replace(problem, pitch_guess_rad=0.2)) != a
 
 

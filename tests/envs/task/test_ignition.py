@@ -34,11 +34,11 @@ def test_plan_converges_to_target_within_propellant(name):
     assert plan.ignition_time_s == res.ignition_time_s
     # Propellant margin: the cutoff comes before the tanks are empty.
     assert 0.0 < plan.burn_time_s < sc.vehicle.burn_time_s
-    assert plan.burn_time_s == res.flown.burn_duration_s
+    assert plan.burn_time_s == res.integrated.burn_duration_s
     # Targeted orbit = target: burnout at r_p (10 m) with v_r = 0 (1 cm/s), the constraint
     # tolerances; with the cutoff speed that is the target orbit to tens of metres.
     body, target = sc.body, sc.target
-    el = res.flown.elements
+    el = res.integrated.elements
     rp, ra = target.periapsis_radius_m(body), target.apoapsis_radius_m(body)
     tol = {c.name: c.scale for c in plan.problem.constraints}
     assert tol["radius_m"] == 10.0 and tol["radial_speed_m_s"] == 0.01
@@ -50,11 +50,11 @@ def test_plan_converges_to_target_within_propellant(name):
     assert abs(el.apoapsis_radius_m - ra) <= 30.0
     assert el.eccentricity < 1e-5
     # The cutoff ends the burn at insertion: at burnout the radius is the periapsis radius.
-    rf = np.linalg.norm(res.flown.final_state[:3])
+    rf = np.linalg.norm(res.integrated.final_state[:3])
     assert rf == pytest.approx(rp, abs=20.0)
     # The mass at cutoff is the gross mass less mdot * t_burn, above the dry mass.
     burn = plan.problem.burn
-    m_final = res.flown.final_state.mass_kg
+    m_final = res.integrated.final_state.mass_kg
     assert m_final == pytest.approx(
         sc.vehicle.gross_mass_kg - burn.mass_flow_kg_s * plan.burn_time_s
     )
@@ -143,7 +143,7 @@ def test_zero_dispersion_start_is_nominal(name):
     for field in ("ignition_time_s", "initial_pitch_rad", "pitch_rate_rad_s", "burn_time_s"):
         assert getattr(q, field) == getattr(p, field)
     assert q.problem == p.problem
-    assert q.result.flown.final_state == p.result.flown.final_state
+    assert q.result.integrated.final_state == p.result.integrated.final_state
     nominal = draw_episode_start(sc)
     for seed in (0, 1, 99):
         s = draw_episode_start(quiet, np.random.default_rng(seed))
@@ -258,7 +258,7 @@ def test_open_loop_pitch_is_the_planned_inertial_attitude(name):
     has turned by phi, so the pitch above it is the plan's formula.
     """
     plan = plan_ignition(SCENARIOS[name])
-    ign = plan.result.flown.ignition_state
+    ign = plan.result.integrated.ignition_state
     r0, v0 = np.array(ign[:3]), np.array(ign[3:6])
     v_hat, up, h_hat = attitude_frame(r0, v0)
     r_hat0 = r0 / np.linalg.norm(r0)
@@ -277,14 +277,16 @@ def test_open_loop_plan_reaches_orbit_insertion_condition(name):
     """The plan's burnout is on the target: the horizontal-speed cutoff at r_p gives v_p."""
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
-    fs = plan.result.flown.final_state
+    fs = plan.result.integrated.final_state
     el = state_to_elements(np.array(fs[:3]), np.array(fs[3:6]), sc.body.mu_m3_s2)
     r = np.linalg.norm(fs[:3])
     v_h = np.linalg.norm(np.cross(fs[:3], fs[3:6])) / r
     v_r = np.dot(fs[:3], fs[3:6]) / r
     assert abs(v_r) < 0.05  # at periapsis: flight-path angle ~ 0
     assert v_h == pytest.approx(sc.target.periapsis_speed_m_s(sc.body), abs=0.05)
-    assert el.periapsis_radius_m == pytest.approx(plan.result.flown.elements.periapsis_radius_m)
+    assert el.periapsis_radius_m == pytest.approx(
+        plan.result.integrated.elements.periapsis_radius_m
+    )
 
 
 def test_equal_plans_compare_equal():

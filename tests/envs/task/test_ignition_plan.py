@@ -124,20 +124,20 @@ def test_plan_does_not_depend_on_the_control_interval():
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185"])
 def test_a_finer_targeting_step_leaves_the_burnout_inside_the_tolerances(name):
-    """Why 1 s is enough: the same plan flown at a quarter of the step still meets 10 m, 1 cm/s."""
+    """Why 1 s is enough: the plan integrated at a quarter of the step still meets 10 m, 1 cm/s."""
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
     fine = ascent_problem(sc, 0.0, 0.0, rk4_step_s=PLAN_RK4_STEP_S / 4)
     res = plan.result
-    flown = integrate_burn(
+    integrated = integrate_burn(
         fine, np.array([res.ignition_time_s, res.pitch_rad, 0.0, res.pitch_rate_rad_s])
     )
-    r = np.array(flown.final_state[:3])
-    v = np.array(flown.final_state[3:6])
+    r = np.array(integrated.final_state[:3])
+    v = np.array(integrated.final_state[3:6])
     radius = float(np.linalg.norm(r))
     assert abs(radius - sc.target.periapsis_radius_m(sc.body)) < 10.0
     assert abs(float(r @ v) / radius) < 0.01
-    assert flown.burn_duration_s == pytest.approx(plan.burn_time_s, abs=1e-3)
+    assert integrated.burn_duration_s == pytest.approx(plan.burn_time_s, abs=1e-3)
 
 
 def _count_integrations(monkeypatch):

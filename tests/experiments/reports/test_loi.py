@@ -56,7 +56,7 @@ from scipy.optimize import minimize
 
 from ascent_gym.envs.targeting.attitude import pitch_yaw_of
 from ascent_gym.envs.targeting.constraints import eccentricity_components
-from ascent_gym.envs.targeting.flight import FlownBurn, integrate_burn
+from ascent_gym.envs.targeting.flight import IntegratedBurn, integrate_burn
 from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.experiments.reports import loi
 
@@ -265,21 +265,21 @@ def _true_minimum_eccentricity(duration: float) -> tuple[float, float]:
     res = solve(problem)
     y0 = np.array([res.ignition_time_s, res.pitch_rad, res.yaw_rad])
     scale = np.array([1.0, 1e-3, 1e-3])
-    cache: dict[bytes, FlownBurn] = {}
+    cache: dict[bytes, IntegratedBurn] = {}
 
-    def flown(x: np.ndarray) -> FlownBurn:
+    def integrated(x: np.ndarray) -> IntegratedBurn:
         key = np.asarray(x, dtype=float).tobytes()
         if key not in cache:
             cache[key] = integrate_burn(problem, np.array([*(y0 + x * scale), 0.0]))
         return cache[key]
 
     def e2(x: np.ndarray) -> float:
-        s = flown(x).final_state
+        s = integrated(x).final_state
         e_r, e_t = eccentricity_components(np.array(s[:3]), np.array(s[3:6]), MU_MOON)
         return 1e6 * (e_r * e_r + e_t * e_t)
 
     def constraints(x: np.ndarray) -> np.ndarray:
-        el = flown(x).elements
+        el = integrated(x).elements
         assert el is not None
         return np.array(
             [
