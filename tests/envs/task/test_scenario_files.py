@@ -84,3 +84,18 @@ def test_bad_files(tmp_path):
         load_scenario(tmp_path / "s.yaml")
     with pytest.raises(ValueError, match="cannot read"):
         load_scenario(tmp_path / "missing.json")
+
+
+def test_non_finite_floats_have_one_json_spelling():
+    from ascent_gym.envs.task.files import decode_non_finite, encode_non_finite
+
+    doc = {"a": [float("inf"), -float("inf"), 1.5], "b": (float("nan"),), "name": "inf"}
+    text = json.dumps(encode_non_finite(doc), allow_nan=False)
+    assert text == '{"a": ["inf", "-inf", 1.5], "b": ["nan"], "name": "inf"}'
+    back = decode_non_finite(json.loads(text), keep=("name",))
+    assert back["a"] == [float("inf"), -float("inf"), 1.5] and back["name"] == "inf"
+    # a scenario field given as such a string is read as the float, which the field refuses
+    data = scenario_to_dict(SCENARIOS["falcon9-leo200"])
+    data["vehicle"]["dry_mass_kg"] = "inf"
+    with pytest.raises(ValueError, match="dry_mass_kg"):
+        loads_scenario(json.dumps(data), "json")

@@ -146,6 +146,10 @@ MALFORMED = {
         "identity.protocol.seed = 3 but the suite says 4",
     ),
     "another protocol version": (_set(["suite", "protocol_version"], "1"), "protocol version"),
+    "a protocol 3 file": (
+        _set(["suite", "protocol_version"], "3"),
+        'version 4 names the suite\'s switch "dispersions", not "nominal"',
+    ),
     "unknown ignition plan status": (
         _set(["suite", "ignition_plan"], "maybe"),
         "suite.ignition_plan must be one of",
