@@ -17,7 +17,8 @@ thrust minimises ``H``); :func:`solve_optimal` checks it.
 
 Direct cross-check (:func:`solve_direct`): the pitch piecewise linear on 30 segments, SLSQP on
 the node pitches and the burn time with the shared RK4 core, started from the ignition plan.
-Measured agreement with the indirect burn time: 3e-8 s (S-IVB-like), 6e-6 s (Falcon-9-like).
+It agrees with the indirect burn time to well under the 1e-3 s the guidance benchmark
+(``experiments/benchmarks/guidance.py``) checks, so the indirect optimum is the reference.
 
 The bilinear tangent law ``tan theta = (a + b t) / (c + d t)`` is optimal only over a flat
 Earth (constant gravity, no centrifugal term); :func:`fit_bilinear_tangent` fits it to the
@@ -296,7 +297,7 @@ def solve_direct(
     tau = np.linspace(0.0, 1.0, nodes + 1)
     mid = (np.arange(chunks) + 0.5) / chunks
 
-    def fly(x: np.ndarray) -> PlanarState:
+    def integrate(x: np.ndarray) -> PlanarState:
         h = x[-1] * t_guess / chunks
         state = start
         for theta in np.interp(mid, tau, x[:-1]):
@@ -314,7 +315,7 @@ def solve_direct(
         return state
 
     def terminal(x: np.ndarray) -> np.ndarray:
-        s = fly(x)
+        s = integrate(x)
         return np.array(
             [
                 (s.radius_m - rp) / 1e3,

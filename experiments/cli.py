@@ -122,7 +122,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from ascent_gym.experiments.evaluation.results_files import write_results
     from ascent_gym.experiments.evaluation.suite import Suite
 
-    suite = Suite(args.scenario, args.episodes, args.seed, args.nominal)
+    suite = Suite(args.scenario, args.episodes, args.seed, dispersions=not args.nominal)
     path = args.json or _results_path(args.results, args.spec, suite)
     check_writable(path, "results file")  # before the run, not after it
     try:

@@ -87,9 +87,9 @@ class AscentEnv(gym.Env):
     ## Starting State
 
     ``reset(seed=...)`` draws, through the finite-burn targeter's Monte Carlo machinery
-    (:func:`ascent_gym.envs.task.ignition.episode_start`), a dispersed staging state coasted to the
-    planned ignition time, a thrust magnitude error and pitch/yaw pointing errors; the same seed
-    gives the same episode bit for bit. ``reset(options={"dispersions": False})`` (or
+    (:func:`ascent_gym.envs.task.ignition.draw_episode_start`), a dispersed staging state
+    coasted to the planned ignition time, a thrust magnitude error and pitch/yaw pointing errors;
+    the same seed gives the same episode bit for bit. ``reset(options={"dispersions": False})`` (or
     ``dispersions=False`` at construction) gives the nominal start. Time 0 is ignition.
 
     ## Episode End
@@ -181,7 +181,9 @@ class AscentEnv(gym.Env):
             self._step_limit_checked = True
             _warn_if_truncating(self, _enclosing_step_limit(self))
         task = self.task
-        episode = self._episode = task.begin(task.start(self.np_random, task.dispersed(options)))
+        episode = self._episode = task.begin(
+            task.start(self.np_random, task.dispersions_for(options))
+        )
         info = task.reset_info(episode)
         self._history = [self._history_row()] if self.render_mode else []
         return task.observe(episode, self.np_random), info

@@ -31,7 +31,7 @@ from ascent_gym.envs.targeting.problem import TargetingProblem
 
 
 @dataclass(frozen=True)
-class FlownBurn:
+class IntegratedBurn:
     """One trajectory integration: coast to ``t0``, burn, achieved orbit."""
 
     ignition_state: CartesianState
@@ -52,7 +52,7 @@ def _burn_chunks(problem: TargetingProblem) -> tuple[float, int]:
     return duration / n, n
 
 
-def _integrate_burn(
+def _propagate_burn(
     problem: TargetingProblem,
     start: CartesianState,
     frame: tuple[np.ndarray, ...],
@@ -171,7 +171,7 @@ def _dop853_segment(
     return CartesianState(*sol.y[:, -1]), float(sol.t[-1]), False
 
 
-def fly(
+def integrate_burn(
     problem: TargetingProblem,
     controls: np.ndarray,
     *,
@@ -179,13 +179,16 @@ def fly(
     frame: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     thrust_factor: float = 1.0,
     pointing_error_rad: tuple[float, float] = (0.0, 0.0),
-) -> FlownBurn:
+) -> IntegratedBurn:
     """Coast to ``t0`` (exact Kepler), burn with the planned attitude, return the outcome.
 
-    The keyword arguments fly a dispersed sample with a nominal plan (Monte Carlo mode): another
-    coast state; the attitude frame of the *nominal* ignition state, so the commanded inertial
-    direction is the plan's and not re-derived from the dispersed state; a thrust factor (mass
-    flow scales with it); and pitch/yaw pointing errors added to the commanded angles.
+    The trajectory fails where it passes below ``problem.min_radius_m`` (the surface): the
+    targeter plans one burn, so it needs only a physical bound, not the episode's re-entry rule
+    (:func:`ascent_gym.envs.task.episode.ends`, the altitude floor), which ends an episode a
+    policy flies. The keyword arguments integrate a dispersed sample with a nominal plan (Monte
+    Carlo mode): another coast state; the attitude frame of the *nominal* ignition state, so the
+    commanded inertial direction is the plan's and not re-derived from the dispersed state; a thrust
+    factor (mass flow scales with it); and pitch/yaw pointing errors added to the commanded angles.
     """
     t0, pitch, yaw, pitch_rate = (float(c) for c in controls)
     s0 = problem.coast_state if coast_state is None else coast_state
@@ -209,7 +212,7 @@ def fly(
             ),
         )
     try:
-        final, duration, reason = _integrate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
+        final, duration, reason = _propagate_burn(problem, ignition, frame, pitch, yaw, pitch_rate)
     except (RuntimeError, ValueError, ArithmeticError) as err:
         final, duration, reason = ignition, 0.0, f"integration failed: {err}"
     rf, vf = np.array(final[:3]), np.array(final[3:6])
@@ -221,4 +224,6 @@ def fly(
             elements = state_to_elements(rf, vf, problem.mu_m3_s2)
         except ValueError as err:
             reason = f"final state has no orbit elements: {err}"
-    return FlownBurn(ignition, direction, pitch_rate, final, duration, elements, not reason, reason)
+    return IntegratedBurn(
+        ignition, direction, pitch_rate, final, duration, elements, not reason, reason
+    )

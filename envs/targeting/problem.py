@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ascent_gym.envs.physics.dynamics import CartesianState, Cutoff
-from ascent_gym.envs.physics.validation import require_range
+from ascent_gym.envs.physics.validation import require_positive_int, require_range
 from ascent_gym.envs.targeting.constraints import Constraint
 
 if TYPE_CHECKING:
-    from ascent_gym.envs.targeting.flight import FlownBurn
+    from ascent_gym.envs.targeting.flight import IntegratedBurn
 
 CONTROL_NAMES = ("ignition_time", "pitch", "yaw", "pitch_rate")
 INTEGRATORS = ("rk4", "dop853")
@@ -127,9 +127,7 @@ class MinmaxSettings:
             high_inclusive=False,
         )
         for name in ("max_iterations", "max_function_evaluations"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"MinmaxSettings.{name} must be a positive integer, got {value!r}")
+            require_positive_int(f"MinmaxSettings.{name}", getattr(self, name))
         if self.jacobian_update not in JACOBIAN_UPDATES:
             raise ValueError(
                 f"MinmaxSettings.jacobian_update = {self.jacobian_update!r} is not one of "
@@ -234,7 +232,7 @@ class TargetingResult:
         The solution (or the best point reached).
     direction : numpy.ndarray
         Inertial unit thrust vector at ignition, shape (3,).
-    flown : FlownBurn
+    integrated : IntegratedBurn
         The trajectory of the solution.
     achieved : dict
         Achieved value of every constraint quantity.
@@ -259,7 +257,7 @@ class TargetingResult:
     yaw_rad: float
     pitch_rate_rad_s: float
     direction: np.ndarray = field(compare=False)
-    flown: FlownBurn
+    integrated: IntegratedBurn
     achieved: dict[str, float]
     residuals: dict[str, float]
     iterations: int

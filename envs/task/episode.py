@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, EVENT_NONE, EVENT_PROPELLANT_EXHAUSTED
+from ascent_gym.envs.physics.orbits import specific_energy
 from ascent_gym.envs.task.config import AscentConfig
 from ascent_gym.envs.task.ignition import EpisodeStart
 from ascent_gym.envs.task.insertion import insertion
@@ -32,8 +33,8 @@ def pitch_command_batch(actions: np.ndarray, limit_rad: float) -> np.ndarray:
     return np.clip(actions, -1.0, 1.0) * limit_rad
 
 
-def dispersed_for_reset(default: bool, options: Mapping[str, Any] | None) -> bool:
-    """Whether an episode reset with ``options`` is dispersed: the one on/off switch.
+def dispersions_for_reset(default: bool, options: Mapping[str, Any] | None) -> bool:
+    """Whether an episode reset with ``options`` has dispersions: the one on/off switch.
 
     The env option ``dispersions`` (``default``) holds unless the reset options override it
     with ``{"dispersions": bool}``.
@@ -90,15 +91,18 @@ def step_info(config: AscentConfig, time_s: float, state: Any, pitch_rad: float)
     }
 
 
-def ends(config: AscentConfig, event: Any, radius_m: Any) -> Any:
-    """Whether a step ends the episode (floats or arrays alike): an event or re-entry.
+def reentered(config: AscentConfig, radius_m: Any) -> Any:
+    """Re-entry, the one definition (floats or arrays): altitude below ``altitude_floor_m``.
 
-    Re-entry, the one definition: the altitude below the ``altitude_floor_m`` option (default
-    50 km, far above any atmosphere-free ascent's path and well clear of the surface).
+    The floor (default 50 km) lies far above any atmosphere-free ascent's path and well clear of
+    the surface, so a trajectory that reaches it is lost.
     """
-    return (event != EVENT_NONE) | (
-        radius_m - config.scenario.body.radius_m < config.altitude_floor_m
-    )
+    return radius_m - config.scenario.body.radius_m < config.altitude_floor_m
+
+
+def ends(config: AscentConfig, event: Any, radius_m: Any) -> Any:
+    """Whether a step ends the episode (floats or arrays alike): an event or re-entry."""
+    return (event != EVENT_NONE) | reentered(config, radius_m)
 
 
 def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | None:
@@ -107,7 +111,7 @@ def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | N
         return "cutoff"
     if event == EVENT_PROPELLANT_EXHAUSTED:
         return "propellant_exhausted"
-    if radius_m - config.scenario.body.radius_m < config.altitude_floor_m:
+    if reentered(config, radius_m):
         return "reentry"
     return None
 
@@ -120,7 +124,7 @@ def end_of_episode(
     sc = config.scenario
     ins = insertion(sc, r, vr, vh)
     used = sc.vehicle.gross_mass_kg - m
-    energy = 0.5 * (vr * vr + vh * vh) - sc.body.mu_m3_s2 / r
+    energy = specific_energy(r, vr * vr + vh * vh, sc.body.mu_m3_s2)
     sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
     progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
     terms = terminal_terms(

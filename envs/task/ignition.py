@@ -9,11 +9,11 @@ per scenario and cached.
 
 A burn at a fixed inertial attitude (the report's option (iii)) cannot reach the target from
 the Falcon-9- and Centaur-like staging states: their steering loss exceeds the propellant margin
-(measured: the iteration ends far from the orbit from every guess). The plan therefore uses the
+(the iteration ends far from the orbit from every guess). The plan therefore uses the
 report's option (iv), an attitude that turns at a constant rate about the orbit normal; the
 S-IVB-like case solves with either.
 
-:func:`episode_start` is what an environment's ``reset`` calls: scenario and generator in, the
+:func:`draw_episode_start` is what an environment's ``reset`` calls: scenario and generator in, the
 state at ignition, the engine of this episode and the plan out. With a generator it draws one
 sample of the scenario's dispersions (:mod:`ascent_gym.envs.targeting.dispersions`): the staging
 state
@@ -42,7 +42,7 @@ from ascent_gym.envs.targeting.dispersions import (
     apply_state_offset,
     draw,
 )
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.targeting.problem import (
     Burn,
     MinmaxSettings,
@@ -55,21 +55,16 @@ from ascent_gym.envs.task.scenarios import Scenario
 #: Latest ignition considered after the staging state, s.
 MAX_COAST_S = 600.0
 #: RK4 step of the plan's burn integration, s: the targeter's own, independent of the env's
-#: control interval. It is 1 s, the presets' control interval, so their plans are the ones the
-#: leaderboard and the shipped agents were made with (pinned bit for bit in
-#: tests/envs/test_ignition_plan.py). Why the control interval is not needed: the plan is an
-#: attitude turning at a constant rate, smooth on the scale of a second, and RK4's error is
-#: O(h^4) on dynamics whose shortest time scale is the burn itself (>= ~50 s). Measured:
-#: flying the presets' plans at a quarter of the step moves their burnout by < 0.4 m in radius
-#: and < 0.7 cm/s in radial speed, inside the constraint tolerances (10 m, 1 cm/s). Tying the
-#: step to the interval made ``gym.make`` cost grow as 1 / interval (41 s at 0.01 s; at 1e-6 s
-#: it never returned).
+#: control interval (whose cost would grow as 1 / interval), because the plan's attitude turns
+#: at a constant rate and RK4's O(h^4) error on a >= ~50 s burn stays inside the constraint
+#: tolerances (tests/envs/task/test_ignition_plan.py flies the plans at a quarter step). 1 s
+#: keeps the presets' plans those the leaderboard and shipped agents were made with.
 PLAN_RK4_STEP_S = 1.0
 #: Step scales of the ascent iteration: t0 may move tens of seconds per step here.
 ASCENT_SETTINGS = MinmaxSettings(step_scales=(20.0, 0.1, 0.1, 1e-3), max_function_evaluations=150)
 #: Trajectory integrations one attempt from a fixed guess may spend (the presets' plans take
-#: 18-27), and one from a scanned guess (the user scenarios of the benchmark that converge
-#: there take up to 71).
+#: 18-27), and one from a scanned guess (the scenarios of experiments/benchmarks/user_scenarios.py
+#: that converge there take up to 71).
 FIXED_ATTEMPT_EVALUATIONS = 40
 SCAN_ATTEMPT_EVALUATIONS = 80
 #: Trajectory integrations the whole plan may spend (attempts and the guess scan): the bound
@@ -84,7 +79,7 @@ SCAN_ATTEMPTS = 2
 _OVERRUN = 12
 # Fixed starting guesses (pitch from the velocity vector [rad], inertial pitch rate [rad/s]),
 # tried first and in this order: the presets converge on the first (falcon9, sivb) or the second
-# (centaur; the first falls below the surface at once), measured.
+# (centaur; the first falls below the surface at once).
 _GUESSES = (
     (0.2, -1.5e-3),
     (0.4, -1.5e-3),
@@ -161,7 +156,7 @@ class IgnitionPlan:
     def open_loop_pitch_rad(self, time_since_ignition_s: float, downrange_rad: float) -> float:
         """Pitch above the local horizontal of the planned attitude.
 
-        The planned thrust vector turns at ``pitch_rate`` in inertial space; measured from the
+        The planned thrust vector turns at ``pitch_rate`` in inertial space; relative to the
         local horizontal it also gains the downrange angle travelled since ignition.
         """
         return (
@@ -260,7 +255,7 @@ def fallback_burn_time_s(scenario: Scenario) -> float:
 def _plan_of(
     scenario: Scenario, problem: TargetingProblem, result: TargetingResult, integrations: int
 ) -> IgnitionPlan:
-    ign = result.flown.ignition_state
+    ign = result.integrated.ignition_state
     r, v = np.array(ign[:3]), np.array(ign[3:6])
     state = _planar(r, v, ign[6])
     gamma = math.atan2(state.radial_speed_m_s, state.horizontal_speed_m_s)
@@ -269,7 +264,7 @@ def _plan_of(
         ignition_state=state,
         initial_pitch_rad=gamma + result.pitch_rad,
         pitch_rate_rad_s=result.pitch_rate_rad_s,
-        burn_time_s=result.flown.burn_duration_s,
+        burn_time_s=result.integrated.burn_duration_s,
         problem=problem,
         result=result,
         integrations=integrations,
@@ -291,12 +286,13 @@ def _scan_guesses(scenario: Scenario, budget: int) -> list[tuple[float, float]]:
             budget -= 1
             rate = -turn / turn_time
             problem = ascent_problem(scenario, pitch, rate)
-            flown = fly(problem, problem.guess)
-            if not flown.feasible:
+            integrated = integrate_burn(problem, problem.guess)
+            if not integrated.feasible:
                 continue
-            r, v = np.array(flown.final_state[:3]), np.array(flown.final_state[3:6])
+            r, v = np.array(integrated.final_state[:3]), np.array(integrated.final_state[3:6])
             radius, radial = (
-                c.residual(c.value(flown, r, v, problem.mu_m3_s2)) for c in problem.constraints[:2]
+                c.residual(c.value(integrated, r, v, problem.mu_m3_s2))
+                for c in problem.constraints[:2]
             )
             ranked.append((abs(radius) / 1e4 + abs(radial) / 10.0, pitch, rate))
     ranked.sort()
@@ -429,7 +425,7 @@ def require_ignition_plan(scenario: Scenario, user: str) -> IgnitionPlan:
     return plan
 
 
-def episode_start(scenario: Scenario, rng: np.random.Generator | None = None) -> EpisodeStart:
+def draw_episode_start(scenario: Scenario, rng: np.random.Generator | None = None) -> EpisodeStart:
     """Initial state at ignition, engine and plan of one episode.
 
     ``rng=None`` gives the nominal (undispersed) start; otherwise one dispersion sample is drawn

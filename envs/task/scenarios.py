@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from ascent_gym.envs.physics.bodies import EARTH, MOON, Body
 from ascent_gym.envs.physics.dynamics import CUTOFF_KINDS, CartesianState, Cutoff, PlanarState
+from ascent_gym.envs.physics.orbits import periapsis_speed
 from ascent_gym.envs.physics.validation import require_range
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.targeting.dispersions import Dispersions
@@ -119,9 +120,10 @@ class TargetOrbit:
         return body.radius_m + self.apoapsis_altitude_m
 
     def periapsis_speed_m_s(self, body: Body) -> float:
-        """Speed at periapsis, ``sqrt(mu k)`` with the mass-law document's vis-viva ``k``."""
-        rp, ra = self.periapsis_radius_m(body), self.apoapsis_radius_m(body)
-        return math.sqrt(body.mu_m3_s2 * (2.0 / rp - 2.0 / (rp + ra)))
+        """Speed at periapsis (:func:`~ascent_gym.envs.physics.orbits.periapsis_speed`)."""
+        return periapsis_speed(
+            self.periapsis_radius_m(body), self.apoapsis_radius_m(body), body.mu_m3_s2
+        )
 
     def eccentricity(self, body: Body) -> float:
         """Eccentricity of the target orbit."""
@@ -221,8 +223,8 @@ def _deg(value: float) -> float:
 # separation): 1-sigma 100 m radial, 300 m along-track, 100 m cross-track; 1 m/s radial and
 # along-track, 0.5 m/s cross-track; thrust 1 %; pointing 0.03 deg (0.5 mrad) in pitch and yaw,
 # the thrust-vector alignment of an upper stage with a navigation-grade IMU. Pointing dominates
-# the closed-loop insertion error (measured with the mass-law guidance on falcon9-leo200, p95
-# periapsis error: 0.37 km at 0.03 deg, 0.59 km at 0.05 deg, 1.1 km at 0.1 deg; 0.08 km at 0).
+# the closed-loop insertion error, so it is the figure to set with care (the dispersed table of
+# docs/baselines.md, from experiments/benchmarks/guidance.py).
 _ASCENT_DISPERSIONS = Dispersions.from_sigmas(
     position_sigma_m=(100.0, 300.0, 100.0),
     velocity_sigma_m_s=(1.0, 1.0, 0.5),

@@ -28,11 +28,11 @@ for the
   inferred as ``(integrations - nfev) / (probes per Jacobian)`` and marked ``~``.
 
 Integrations are counted by a wrapper around the residual function that counts every call,
-finite-difference probes included; for MINMAX, by wrapping ``solver.fly`` for the duration of
-the solve (cross-checked against ``function_evaluations``) and replaying the recorded controls
-through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the best ``J``
-seen; the key figure, ``to J*``, is the number of integrations after which a solver has first
-evaluated a point with ``J <= J*`` (to 1e-9 relative), ``J*`` being MINMAX's final ``J``. For
+finite-difference probes included; for MINMAX, by wrapping ``solver.integrate_burn`` for the
+duration of the solve (cross-checked against ``function_evaluations``) and replaying the
+recorded controls through the same wrapper afterwards (uncounted, untimed). The wrapper tracks the
+best ``J`` seen; the key figure, ``to J*``, is the number of integrations after which a solver has
+first evaluated a point with ``J <= J*`` (to 1e-9 relative), ``J*`` being MINMAX's final ``J``. For
 MINMAX itself that is when it first evaluated its final point (or a probe as good), before the
 integrations it spends confirming that it has stopped. ``to met`` is the same count for the
 first point that meets every constraint tolerance (objectives have none). Residuals are in
@@ -59,7 +59,7 @@ from scipy.optimize import OptimizeResult, least_squares
 
 from ascent_gym.envs.targeting import solver
 from ascent_gym.envs.targeting.constraints import Constraint, residual_weights
-from ascent_gym.envs.targeting.flight import FlownBurn
+from ascent_gym.envs.targeting.flight import IntegratedBurn
 from ascent_gym.envs.targeting.problem import (
     CONTROL_NAMES,
     Burn,
@@ -68,6 +68,7 @@ from ascent_gym.envs.targeting.problem import (
     TargetingResult,
 )
 from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.experiments.benchmarks.machine import require_counts
 from ascent_gym.experiments.reports.loi import DURATIONS_S, loi_problem
 
 #: Weighted residual returned, per row, for an infeasible trajectory: far above any ``J`` a
@@ -229,7 +230,7 @@ def _loi_name(duration_s: float) -> str:
     return f"LOI {duration_s:g} s"
 
 
-def ascent_problem() -> TargetingProblem:
+def sivb_parking_problem() -> TargetingProblem:
     """The S-IVB first burn into the 185 km parking orbit, free t0, pitch and pitch rate."""
     sc = SCENARIOS[ASCENT_SCENARIO]
     engine, body = sc.vehicle.engine, sc.body
@@ -342,20 +343,20 @@ def natural_residuals(problem: TargetingProblem, controls: np.ndarray) -> tuple[
 
 
 @contextlib.contextmanager
-def _counting_fly() -> Iterator[list[np.ndarray]]:
-    """Record the controls of every ``fly`` call the solver makes inside the block."""
+def _counting_integrations() -> Iterator[list[np.ndarray]]:
+    """Record the controls of every ``integrate_burn`` call the solver makes inside the block."""
     calls: list[np.ndarray] = []
-    original = solver.fly
+    original = solver.integrate_burn
 
-    def fly(problem: TargetingProblem, controls: np.ndarray) -> FlownBurn:
+    def counted(problem: TargetingProblem, controls: np.ndarray) -> IntegratedBurn:
         calls.append(np.array(controls, dtype=float))
         return original(problem, controls)
 
-    solver.fly = fly
+    solver.integrate_burn = counted
     try:
         yield calls
     finally:
-        solver.fly = original
+        solver.integrate_burn = original
 
 
 def _shorten(reason: str) -> str:
@@ -377,7 +378,7 @@ def run_minmax(
     problem: TargetingProblem, settings: MinmaxSettings | None = None, repeats: int = 1
 ) -> tuple[Run, TargetingResult]:
     """Solve with MINMAX; the run and the full result (wall time: best of ``repeats``)."""
-    with _counting_fly() as calls:
+    with _counting_integrations() as calls:
         start = time.perf_counter()
         res = solver.solve(problem, settings)
         wall = time.perf_counter() - start
@@ -694,7 +695,7 @@ def run_all(
     if ascent:
         cases.append(
             benchmark_case(
-                "ascent sivb-parking185", ascent_problem(), ASCENT_SETTINGS, repeats=repeats
+                "ascent sivb-parking185", sivb_parking_problem(), ASCENT_SETTINGS, repeats=repeats
             )
         )
     return cases
@@ -709,6 +710,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--no-ascent", action="store_true", help="skip the ascent problem")
     parser.add_argument("--repeats", type=int, default=3, help="wall time: best of N solves")
     args = parser.parse_args(argv)
+    require_counts(parser, args, "repeats")
     start = time.perf_counter()
     cases = run_all(args.durations, ascent=not args.no_ascent, repeats=args.repeats)
     print(

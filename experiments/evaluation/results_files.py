@@ -1,7 +1,7 @@
 """Results files: one JSON document per policy x suite, written atomically, validated on read.
 
 The schema is written down in ``docs/protocol.md``; in short: ``policy``, ``suite`` (``scenario``,
-``episodes``, ``seed``, ``nominal``, ``control_interval_s``, ``protocol_version``,
+``episodes``, ``seed``, ``dispersions``, ``control_interval_s``, ``protocol_version``,
 ``fingerprint``, ``ignition_plan``), ``identity`` (the resolved ``scenario``, ``environment``
 and ``protocol`` blocks the fingerprint is the SHA-256 of), ``summary``, ``episodes``,
 ``timing`` (how the run went, not what it found) and ``provenance``. Everything but ``timing``
@@ -37,7 +37,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ascent_gym.envs.task.files import read_bounded, write_json_atomic
+from ascent_gym.envs.task.files import (
+    decode_non_finite,
+    encode_non_finite,
+    read_bounded,
+    write_json_atomic,
+)
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.metrics import success
 from ascent_gym.experiments.evaluation.suite import (
@@ -48,6 +53,8 @@ from ascent_gym.experiments.evaluation.suite import (
 )
 
 REQUIRED = ("policy", "suite", "identity", "summary", "episodes", "timing", "provenance")
+#: What changed in the schema at each protocol version, named when an older file is refused.
+_VERSION_CHANGES = {"3": 'version 4 names the suite\'s switch "dispersions", not "nominal"'}
 #: A results file larger than this is refused before it is read (a 1705-episode campaign is
 #: about 1 MB; this guards against a file linked to a device or a runaway writer).
 MAX_FILE_BYTES = 256 * 2**20
@@ -100,17 +107,6 @@ def provenance() -> dict[str, str]:
     }
 
 
-def _finite(value: Any) -> Any:
-    """JSON has no inf/NaN: store them as strings ("inf"), documented."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
-
-
 # --------------------------------------------------------------------------- file names
 
 
@@ -150,7 +146,7 @@ def results_path(folder: str | Path, spec: str, suite: Any) -> Path:
     each other, and the file lands directly in ``folder``.
     """
     identity, _ = suite_identity(suite)
-    kind = "nominal" if suite.nominal else "dispersed"
+    kind = "dispersed" if suite.dispersions else "nominal"
     name = (
         f"{_sanitize(str(spec))}__{scenario_label(suite.scenario)}__{kind}{suite.episodes}"
         f"__seed{suite.seed}__{short(fingerprint(identity))}.json"
@@ -180,7 +176,7 @@ def write_results(results: Results, path: str | Path) -> Path:
 
     Writing what :func:`read_results` would refuse is a bug here, so it is caught here.
     """
-    doc = _finite({**results.to_json(), "provenance": provenance()})
+    doc = encode_non_finite({**results.to_json(), "provenance": provenance()})
     validate(doc, path, allow_partial=bool(results.errors))
     return write_json_atomic(path, doc)
 
@@ -261,16 +257,6 @@ def read_results(path: str | Path, *, allow_partial: bool = False) -> dict[str, 
     return _decoded(doc)
 
 
-def _number_strings(value: Any, skip: tuple[str, ...] = ()) -> Any:
-    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
-        return float(value)
-    if isinstance(value, dict):
-        return {k: v if k in skip else _number_strings(v, skip) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_number_strings(v, skip) for v in value]
-    return value
-
-
 def _decoded(doc: dict[str, Any]) -> dict[str, Any]:
     """The document with the strings ``"inf"``/``"-inf"`` of its numbers back as floats.
 
@@ -279,9 +265,9 @@ def _decoded(doc: dict[str, Any]) -> dict[str, Any]:
     """
     return {
         **doc,
-        "summary": _number_strings(doc["summary"], ("terminations",)),
-        "episodes": [_number_strings(e, ("termination",)) for e in doc["episodes"]],
-        "timing": _number_strings(doc["timing"], ("executor",)),
+        "summary": decode_non_finite(doc["summary"], ("terminations",)),
+        "episodes": [decode_non_finite(e, ("termination",)) for e in doc["episodes"]],
+        "timing": decode_non_finite(doc["timing"], ("executor",)),
     }
 
 
@@ -397,9 +383,11 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     if isinstance(doc, Mapping) and isinstance(doc.get("suite"), Mapping):
         version = doc["suite"].get("protocol_version")
         if version != PROTOCOL_VERSION:
+            change = _VERSION_CHANGES.get(version) if isinstance(version, str) else None
             c.fail(
                 f"protocol version {_brief(version)}, this package evaluates with "
-                f"{PROTOCOL_VERSION!r}; re-run it rather than mix versions"
+                f"{PROTOCOL_VERSION!r}{f' ({change})' if change else ''}; re-run it rather than "
+                "mix versions"
             )
     c.obj(doc, "the document", REQUIRED)
     c.string(doc["policy"], "policy")
@@ -410,7 +398,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
             "scenario",
             "episodes",
             "seed",
-            "nominal",
+            "dispersions",
             "protocol_version",
             "fingerprint",
             "ignition_plan",
@@ -425,7 +413,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     c.string(suite["scenario"], "suite.scenario")
     n = c.integer(suite["episodes"], "suite.episodes", 1)
     seed = c.integer(suite["seed"], "suite.seed", 0)
-    nominal = c.boolean(suite["nominal"], "suite.nominal")
+    dispersions = c.boolean(suite["dispersions"], "suite.dispersions")
     interval = suite.get("control_interval_s")
     if interval is not None:
         interval = c.number(interval, "suite.control_interval_s", low=0.0, high=60.0)
@@ -445,7 +433,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     c.obj(identity["scenario"], "identity.scenario")
     c.obj(identity["environment"], "identity.environment")
     proto = c.obj(
-        identity["protocol"], "identity.protocol", ("version", "episodes", "seed", "nominal")
+        identity["protocol"], "identity.protocol", ("version", "episodes", "seed", "dispersions")
     )
     try:
         recomputed = fingerprint(identity)
@@ -456,7 +444,8 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
             f"fingerprint mismatch: suite.fingerprint {short(fp)}... but the identity block "
             f"hashes to {short(recomputed)}... (edited?)"
         )
-    for key, value in (("version", version), ("episodes", n), ("seed", seed), ("nominal", nominal)):
+    checks = (("version", version), ("episodes", n), ("seed", seed), ("dispersions", dispersions))
+    for key, value in checks:
         if proto[key] != value or type(proto[key]) is not type(value):
             c.fail(f"identity.protocol.{key} = {_brief(proto[key])} but the suite says {value!r}")
     if interval is not None and identity["scenario"].get("control_interval_s") != interval:

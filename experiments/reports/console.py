@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from ascent_gym.agents.registry import describe
+from ascent_gym.envs.physics.units import KG_PER_T, M_PER_KM, N_PER_KN
 from ascent_gym.envs.task.scenario_files import resolve_scenario
 from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
 from ascent_gym.experiments.reports.tables import format_table
 
-M_PER_KM = 1000.0
 #: The policy the demo's nominal burn is flown by.
 NOMINAL_POLICY = "mass-law"
 
@@ -54,13 +54,13 @@ def presets_table(presets: dict[str, Scenario]) -> str:
             [
                 name + (" (default)" if name == DEFAULT_SCENARIO else ""),
                 sc.body.name,
-                f"{v.gross_mass_kg / 1000:.3f}",
-                f"{v.propellant_mass_kg / 1000:.3f}",
-                f"{v.engine.thrust_n / 1000:.1f}",
+                f"{v.gross_mass_kg / KG_PER_T:.3f}",
+                f"{v.propellant_mass_kg / KG_PER_T:.3f}",
+                f"{v.engine.thrust_n / N_PER_KN:.1f}",
                 f"{v.engine.specific_impulse_s:.1f}",
                 f"{v.thrust_to_weight(sc.body.surface_gravity_m_s2):.2f}",
-                f"{v.ideal_delta_v_m_s / 1000:.3f}",
-                f"{_km(s.altitude_m):.1f} / {s.speed_m_s / 1000:.3f} / "
+                f"{v.ideal_delta_v_m_s / M_PER_KM:.3f}",
+                f"{_km(s.altitude_m):.1f} / {s.speed_m_s / M_PER_KM:.3f} / "
                 f"{math.degrees(s.flight_path_angle_rad):.2f}",
                 f"{_km(t.periapsis_altitude_m):.2f} x {_km(t.apoapsis_altitude_m):.2f}",
                 f"{math.degrees(t.inclination_rad):.2f}",
@@ -102,7 +102,7 @@ def nominal_burn_report(scenario: str, every_s: float = 25.0) -> str:
 
     sc = resolve_scenario(scenario)
     radius_m = sc.body.radius_m
-    steps = trace_episode(NOMINAL_POLICY, Suite(scenario, episodes=1, nominal=True), 0)
+    steps = trace_episode(NOMINAL_POLICY, Suite(scenario, episodes=1, dispersions=False), 0)
     rows = []
     next_t = 0.0
     for i, info in enumerate(steps):
@@ -154,7 +154,7 @@ def summary_text(results: Any) -> str:
     s = results.summary
     ins = s["insertion_error_km"]
     suite = results.suite
-    kind = "nominal" if suite.nominal else "dispersed"
+    kind = "dispersed" if suite.dispersions else "nominal"
     return (
         f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
         f"{suite.seed}): insertion error median {ins['median']:.4f} km "
@@ -211,7 +211,7 @@ def demo(
     echo("")
     echo(nominal_burn_report(scenario))
     echo("")
-    suite = Suite(scenario, episodes, 0, False)
+    suite = Suite(scenario, episodes, 0)
     paths = []
     for spec in leaderboard.shipped_policies(scenario):
         flown = evaluate(spec, suite)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ascent_gym.envs.task.scenario_files import resolve_scenario
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
 from ascent_gym.experiments.reports.plots import (
@@ -64,9 +64,9 @@ def write_plots(
             f"{short(now)}, not the file's {short(fp)} (edited since?); its median episodes "
             "cannot be flown again"
         )
-    kind = "nominal" if s["nominal"] else "dispersed"
+    kind = "dispersed" if s["dispersions"] else "nominal"
     stem = stem or f"{scenario_label(s['scenario'])}__{kind}{s['episodes']}__{short(fp)}"
-    traces = {d["policy"]: fly_episode(d["policy"], suite, median_index(d)) for d in documents}
+    traces = {d["policy"]: trace_episode(d["policy"], suite, median_index(d)) for d in documents}
     radius = resolve_scenario(s["scenario"]).body.radius_m
     return [
         plot_error_scatter(documents, folder / f"{stem}__errors.png"),

@@ -12,10 +12,9 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from ascent_gym.agents.registry import POLICIES
+from ascent_gym.envs.physics.units import M_PER_KM, RAD_PER_DEG
 from ascent_gym.envs.targeting.monte_carlo import MonteCarloResult
 from ascent_gym.envs.task.files import write_bytes_atomic
-
-M_PER_KM = 1000.0
 
 
 def plot_monte_carlo(
@@ -26,7 +25,7 @@ def plot_monte_carlo(
         ("periapsis_radius_m", "periapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("apoapsis_radius_m", "apoapsis altitude [km]", lambda x: (x - body_radius_m) / M_PER_KM),
         ("eccentricity", "eccentricity [-]", lambda x: x),
-        ("inclination_rad", "inclination [deg]", lambda x: x * 180.0 / math.pi),
+        ("inclination_rad", "inclination [deg]", lambda x: x / RAD_PER_DEG),
     )
     fig = Figure(figsize=(9, 6.5))
     axes = fig.subplots(2, 2)
@@ -72,7 +71,7 @@ def suite_title(doc: dict) -> str:
     name appears; a document without one falls back to its scenario's name.
     """
     s = doc["suite"]
-    kind = "nominal" if s["nominal"] else "dispersed"
+    kind = "dispersed" if s["dispersions"] else "nominal"
     episodes = f"{s['episodes']} {kind} episode{'s' if s['episodes'] != 1 else ''}"
     scenario = doc.get("identity", {}).get("scenario")
     if not isinstance(scenario, dict):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.monte_carlo import ELEMENTS, MonteCarloResult
 from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.scenarios import Scenario
@@ -15,8 +16,6 @@ from ascent_gym.experiments.reports.loi import (
     TABLE_I,
 )
 from ascent_gym.experiments.reports.tables import format_table
-
-M_PER_KM = 1000.0
 
 
 def loi_table_text(rows: list[dict[str, Any]]) -> str:
@@ -122,7 +121,7 @@ def plan_text(scenario: Scenario, plan: IgnitionPlan) -> str:
     res = plan.result
     body = scenario.body
     s = plan.ignition_state
-    el = res.flown.elements
+    el = res.integrated.elements
     assert el is not None
     rp, ra = el.periapsis_radius_m, el.apoapsis_radius_m
     return "\n".join(
@@ -196,8 +195,8 @@ def monte_carlo_text(result: MonteCarloResult, radius_m: float) -> str:
         )
     failed = [r for r in result.records if r.status != "ok"]
     text = [
-        f"Monte Carlo: {len(result.records)} samples (base seed {result.base_seed}), flown with "
-        f"the nominal plan, not re-targeted; {result.bound_count} in a closed orbit"
+        f"Monte Carlo: {len(result.records)} samples (base seed {result.base_seed}), each "
+        f"integrated with the nominal plan, not re-targeted; {result.bound_count} in a closed orbit"
         + (f", {len(failed)} not ({sorted({r.status for r in failed})})" if failed else ""),
         "",
         format_table(["element", "nominal", "mean", "std", "p5", "p95", "p95 |dev|"], rows),

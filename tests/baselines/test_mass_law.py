@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -101,8 +101,8 @@ def _fly(name, dt=1.0, **kwargs):
     def factory(env, batched):
         return ml.MassLawGuidance(env, batched=batched, **kwargs)
 
-    suite = Suite(name, episodes=1, nominal=True, control_interval_s=dt)
-    return fly_episode(factory, suite, 0)[-1]
+    suite = Suite(name, episodes=1, dispersions=False, control_interval_s=dt)
+    return trace_episode(factory, suite, 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])
@@ -115,7 +115,9 @@ def test_nominal_insertion_within_0_1_km(name):
 
 @functools.lru_cache(maxsize=8)
 def _optimal_propellant(name):
-    optimal = evaluate("optimal-open-loop", Suite(name, episodes=1, nominal=True), batched=False)
+    optimal = evaluate(
+        "optimal-open-loop", Suite(name, episodes=1, dispersions=False), batched=False
+    )
     return optimal.episodes[0]["propellant_used_kg"]
 
 

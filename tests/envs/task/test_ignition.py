@@ -11,7 +11,7 @@ from ascent_gym.envs.targeting.attitude import attitude_frame
 from ascent_gym.envs.targeting.dispersions import Dispersions, apply_state_offset, draw
 from ascent_gym.envs.task.ignition import (
     MAX_COAST_S,
-    episode_start,
+    draw_episode_start,
     is_ascent,
     plan_ignition,
 )
@@ -34,11 +34,11 @@ def test_plan_converges_to_target_within_propellant(name):
     assert plan.ignition_time_s == res.ignition_time_s
     # Propellant margin: the cutoff comes before the tanks are empty.
     assert 0.0 < plan.burn_time_s < sc.vehicle.burn_time_s
-    assert plan.burn_time_s == res.flown.burn_duration_s
+    assert plan.burn_time_s == res.integrated.burn_duration_s
     # Targeted orbit = target: burnout at r_p (10 m) with v_r = 0 (1 cm/s), the constraint
     # tolerances; with the cutoff speed that is the target orbit to tens of metres.
     body, target = sc.body, sc.target
-    el = res.flown.elements
+    el = res.integrated.elements
     rp, ra = target.periapsis_radius_m(body), target.apoapsis_radius_m(body)
     tol = {c.name: c.scale for c in plan.problem.constraints}
     assert tol["radius_m"] == 10.0 and tol["radial_speed_m_s"] == 0.01
@@ -50,11 +50,11 @@ def test_plan_converges_to_target_within_propellant(name):
     assert abs(el.apoapsis_radius_m - ra) <= 30.0
     assert el.eccentricity < 1e-5
     # The cutoff ends the burn at insertion: at burnout the radius is the periapsis radius.
-    rf = np.linalg.norm(res.flown.final_state[:3])
+    rf = np.linalg.norm(res.integrated.final_state[:3])
     assert rf == pytest.approx(rp, abs=20.0)
     # The mass at cutoff is the gross mass less mdot * t_burn, above the dry mass.
     burn = plan.problem.burn
-    m_final = res.flown.final_state.mass_kg
+    m_final = res.integrated.final_state.mass_kg
     assert m_final == pytest.approx(
         sc.vehicle.gross_mass_kg - burn.mass_flow_kg_s * plan.burn_time_s
     )
@@ -88,7 +88,7 @@ def test_plan_ignition_state_is_kepler_coast(name):
 def test_plan_is_cached(name):
     sc = SCENARIOS[name]
     assert plan_ignition(sc) is plan_ignition(sc)
-    assert episode_start(sc).plan is plan_ignition(sc)
+    assert draw_episode_start(sc).plan is plan_ignition(sc)
 
 
 def test_lunar_insertion_is_not_an_ascent():
@@ -98,7 +98,7 @@ def test_lunar_insertion_is_not_an_ascent():
     with pytest.raises(ValueError, match="not an ascent"):
         plan_ignition(sc)
     with pytest.raises(ValueError, match="not an ascent"):
-        episode_start(sc, np.random.default_rng(0))
+        draw_episode_start(sc, np.random.default_rng(0))
 
 
 # --- episode starts --------------------------------------------------------------------------
@@ -107,7 +107,7 @@ def test_lunar_insertion_is_not_an_ascent():
 @pytest.mark.parametrize("name", ASCENTS)
 def test_nominal_start(name):
     sc = SCENARIOS[name]
-    start = episode_start(sc)
+    start = draw_episode_start(sc)
     plan = plan_ignition(sc)
     engine = sc.vehicle.engine
     assert start.state == plan.ignition_state
@@ -122,14 +122,14 @@ def test_nominal_start(name):
 @pytest.mark.parametrize("name", ASCENTS)
 def test_seeded_starts_reproducible_and_distinct(name):
     sc = SCENARIOS[name]
-    a = episode_start(sc, np.random.default_rng(123))
-    b = episode_start(sc, np.random.default_rng(123))
-    c = episode_start(sc, np.random.default_rng(124))
+    a = draw_episode_start(sc, np.random.default_rng(123))
+    b = draw_episode_start(sc, np.random.default_rng(123))
+    c = draw_episode_start(sc, np.random.default_rng(124))
     assert a == b
     assert a.state != c.state
     assert a.thrust_n != c.thrust_n
     assert a.sample != c.sample
-    assert a.state != episode_start(sc).state
+    assert a.state != draw_episode_start(sc).state
 
 
 @pytest.mark.parametrize("name", ASCENTS)
@@ -143,10 +143,10 @@ def test_zero_dispersion_start_is_nominal(name):
     for field in ("ignition_time_s", "initial_pitch_rad", "pitch_rate_rad_s", "burn_time_s"):
         assert getattr(q, field) == getattr(p, field)
     assert q.problem == p.problem
-    assert q.result.flown.final_state == p.result.flown.final_state
-    nominal = episode_start(sc)
+    assert q.result.integrated.final_state == p.result.integrated.final_state
+    nominal = draw_episode_start(sc)
     for seed in (0, 1, 99):
-        s = episode_start(quiet, np.random.default_rng(seed))
+        s = draw_episode_start(quiet, np.random.default_rng(seed))
         assert s.state == nominal.state == p.ignition_state
         assert s.thrust_n == nominal.thrust_n
         assert s.mass_flow_kg_s == nominal.mass_flow_kg_s
@@ -160,7 +160,7 @@ def test_engine_errors_reach_start(name):
     sc = SCENARIOS[name]
     engine = sc.vehicle.engine
     for seed in range(10):
-        s = episode_start(sc, np.random.default_rng(seed))
+        s = draw_episode_start(sc, np.random.default_rng(seed))
         # The sample is the documented draw from the generator handed in.
         assert s.sample == draw(sc.dispersions, np.random.default_rng(seed))
         e = s.sample.engine
@@ -181,7 +181,7 @@ def test_dispersed_start_state_is_coasted_staging_error(name):
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
     mu = sc.body.mu_m3_s2
-    s = episode_start(sc, np.random.default_rng(7))
+    s = draw_episode_start(sc, np.random.default_rng(7))
     coast = apply_state_offset(sc.initial_cartesian_state(), s.sample.state_offset)
     r, v = kepler_propagate(np.array(coast[:3]), np.array(coast[3:6]), plan.ignition_time_s, mu)
     rn = np.linalg.norm(r)
@@ -229,7 +229,8 @@ def test_dispersed_radius_spread_matches_propagated_covariance(name):
     # >= the 100 m radial sigma itself; a coast of t0 adds ~1 m/s x t0 in quadrature.
     assert 99.0 <= predicted < 1000.0  # 100 m radial 1-sigma, grown by the coast (if any)
     dr = [
-        episode_start(sc, np.random.default_rng(seed)).state.radius_m - plan.ignition_state.radius_m
+        draw_episode_start(sc, np.random.default_rng(seed)).state.radius_m
+        - plan.ignition_state.radius_m
         for seed in range(50)
     ]
     std = float(np.std(dr, ddof=1))
@@ -257,7 +258,7 @@ def test_open_loop_pitch_is_the_planned_inertial_attitude(name):
     has turned by phi, so the pitch above it is the plan's formula.
     """
     plan = plan_ignition(SCENARIOS[name])
-    ign = plan.result.flown.ignition_state
+    ign = plan.result.integrated.ignition_state
     r0, v0 = np.array(ign[:3]), np.array(ign[3:6])
     v_hat, up, h_hat = attitude_frame(r0, v0)
     r_hat0 = r0 / np.linalg.norm(r0)
@@ -276,14 +277,16 @@ def test_open_loop_plan_reaches_orbit_insertion_condition(name):
     """The plan's burnout is on the target: the horizontal-speed cutoff at r_p gives v_p."""
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
-    fs = plan.result.flown.final_state
+    fs = plan.result.integrated.final_state
     el = state_to_elements(np.array(fs[:3]), np.array(fs[3:6]), sc.body.mu_m3_s2)
     r = np.linalg.norm(fs[:3])
     v_h = np.linalg.norm(np.cross(fs[:3], fs[3:6])) / r
     v_r = np.dot(fs[:3], fs[3:6]) / r
     assert abs(v_r) < 0.05  # at periapsis: flight-path angle ~ 0
     assert v_h == pytest.approx(sc.target.periapsis_speed_m_s(sc.body), abs=0.05)
-    assert el.periapsis_radius_m == pytest.approx(plan.result.flown.elements.periapsis_radius_m)
+    assert el.periapsis_radius_m == pytest.approx(
+        plan.result.integrated.elements.periapsis_radius_m
+    )
 
 
 def test_equal_plans_compare_equal():

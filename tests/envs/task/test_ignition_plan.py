@@ -16,7 +16,7 @@ from ascent_gym.baselines.optimal import OptimalPlayback
 from ascent_gym.envs.physics.bodies import EARTH
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.targeting import flight, solver
-from ascent_gym.envs.targeting.flight import fly
+from ascent_gym.envs.targeting.flight import integrate_burn
 from ascent_gym.envs.task import ignition
 from ascent_gym.envs.task.config import CONTROL_INTERVAL_RANGE_S, make_config
 from ascent_gym.envs.task.ignition import (
@@ -25,13 +25,13 @@ from ascent_gym.envs.task.ignition import (
     IgnitionPlanWarning,
     NoIgnitionPlanError,
     ascent_problem,
-    episode_start,
+    draw_episode_start,
     fallback_burn_time_s,
     plan_ignition,
 )
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 # The presets' plans as shipped (recorded before the plan got its own step and fallback):
@@ -124,34 +124,36 @@ def test_plan_does_not_depend_on_the_control_interval():
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185"])
 def test_a_finer_targeting_step_leaves_the_burnout_inside_the_tolerances(name):
-    """Why 1 s is enough: the same plan flown at a quarter of the step still meets 10 m, 1 cm/s."""
+    """Why 1 s is enough: the plan integrated at a quarter of the step still meets 10 m, 1 cm/s."""
     sc = SCENARIOS[name]
     plan = plan_ignition(sc)
     fine = ascent_problem(sc, 0.0, 0.0, rk4_step_s=PLAN_RK4_STEP_S / 4)
     res = plan.result
-    flown = fly(fine, np.array([res.ignition_time_s, res.pitch_rad, 0.0, res.pitch_rate_rad_s]))
-    r = np.array(flown.final_state[:3])
-    v = np.array(flown.final_state[3:6])
+    integrated = integrate_burn(
+        fine, np.array([res.ignition_time_s, res.pitch_rad, 0.0, res.pitch_rate_rad_s])
+    )
+    r = np.array(integrated.final_state[:3])
+    v = np.array(integrated.final_state[3:6])
     radius = float(np.linalg.norm(r))
     assert abs(radius - sc.target.periapsis_radius_m(sc.body)) < 10.0
     assert abs(float(r @ v) / radius) < 0.01
-    assert flown.burn_duration_s == pytest.approx(plan.burn_time_s, abs=1e-3)
+    assert integrated.burn_duration_s == pytest.approx(plan.burn_time_s, abs=1e-3)
 
 
 def _count_integrations(monkeypatch):
     calls = {"fly": 0, "rk4_steps": 0}
-    real_fly, real_prop = solver.fly, flight.propagate_cartesian
+    real_integrate_burn, real_prop = solver.integrate_burn, flight.propagate_cartesian
 
-    def counting_fly(*args, **kwargs):
+    def counting_integrate_burn(*args, **kwargs):
         calls["fly"] += 1
-        return real_fly(*args, **kwargs)
+        return real_integrate_burn(*args, **kwargs)
 
     def counting_prop(*args, **kwargs):
         calls["rk4_steps"] += kwargs.get("substeps", 1)
         return real_prop(*args, **kwargs)
 
-    monkeypatch.setattr(solver, "fly", counting_fly)
-    monkeypatch.setattr(ignition, "fly", counting_fly)
+    monkeypatch.setattr(solver, "integrate_burn", counting_integrate_burn)
+    monkeypatch.setattr(ignition, "integrate_burn", counting_integrate_burn)
     monkeypatch.setattr(flight, "propagate_cartesian", counting_prop)
     return calls
 
@@ -235,7 +237,7 @@ def test_fallback_plan_ignites_at_staging_and_warns_once():
     assert plan.ignition_state.mass_kg == sc.vehicle.gross_mass_kg
     assert plan.initial_pitch_rad == pytest.approx(sc.initial_state.flight_path_angle_rad)
     assert plan.burn_time_s == fallback_burn_time_s(sc)
-    assert episode_start(sc).ignition_time_s == 0.0
+    assert draw_episode_start(sc).ignition_time_s == 0.0
 
 
 def test_fallback_burn_time_is_the_rocket_equation_bounded_by_the_burn():
@@ -346,7 +348,7 @@ def test_mass_law_flies_a_fallback_scenario_to_the_target(tmp_path):
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        steps = fly_episode("mass-law", Suite(path, episodes=1, nominal=True), 0)
+        steps = trace_episode("mass-law", Suite(path, episodes=1, dispersions=False), 0)
     assert sum(issubclass(w.category, IgnitionPlanWarning) for w in caught) == 1
     assert steps[0]["ignition_plan"] == "fallback"
     end = steps[-1]

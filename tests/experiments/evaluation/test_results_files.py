@@ -146,6 +146,10 @@ MALFORMED = {
         "identity.protocol.seed = 3 but the suite says 4",
     ),
     "another protocol version": (_set(["suite", "protocol_version"], "1"), "protocol version"),
+    "a protocol 3 file": (
+        _set(["suite", "protocol_version"], "3"),
+        'version 4 names the suite\'s switch "dispersions", not "nominal"',
+    ),
     "unknown ignition plan status": (
         _set(["suite", "ignition_plan"], "maybe"),
         "suite.ignition_plan must be one of",
@@ -218,10 +222,11 @@ def test_an_escape_with_infinite_errors_is_a_valid_file(runs, tmp_path):
     e.update(apoapsis_error_km=float("inf"), insertion_error_km=float("inf"), success=False)
     e.update(apoapsis_altitude_km=float("inf"), termination="exhausted")
     doc["summary"] = summarize_records(doc["episodes"])
-    from ascent_gym.envs.task.files import write_json_atomic
-    from ascent_gym.experiments.evaluation.results_files import _finite, provenance
+    from ascent_gym.envs.task.files import encode_non_finite, write_json_atomic
+    from ascent_gym.experiments.evaluation.results_files import provenance
 
-    path = write_json_atomic(tmp_path / "escape.json", _finite({**doc, "provenance": provenance()}))
+    doc = encode_non_finite({**doc, "provenance": provenance()})
+    path = write_json_atomic(tmp_path / "escape.json", doc)
     back = read_results(path)
     assert back["episodes"][0]["insertion_error_km"] == float("inf")
     assert back["summary"]["insertion_error_km"]["max"] == float("inf")
@@ -272,7 +277,7 @@ def test_the_fingerprint_covers_every_env_option_and_the_resolved_scenario():
             SMALL,
             Suite(episodes=9, seed=3),
             Suite(episodes=8, seed=4),
-            Suite(episodes=8, seed=3, nominal=True),
+            Suite(episodes=8, seed=3, dispersions=False),
             Suite(episodes=8, seed=3, control_interval_s=0.5),
         )
     }
