@@ -21,7 +21,7 @@ MIN_MARGIN = {
 @pytest.mark.parametrize("name", sorted(MIN_MARGIN))
 def test_every_ascent_preset_reaches_its_orbit_with_margin(name):
     sc = SCENARIOS[name]
-    steps = trace_episode("mass-law", Suite(name, episodes=1, nominal=True), 0)
+    steps = trace_episode("mass-law", Suite(name, episodes=1, dispersions=False), 0)
     start, end = steps[0], steps[-1]
     assert end["termination"] == "cutoff"
     # within a few hundred metres of the target orbit (the nominal mass-law: 5 m to 180 m)
