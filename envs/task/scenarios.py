@@ -296,7 +296,7 @@ _SIVB_STAGING = InitialState(altitude_m=185e3, speed_m_s=6960.0, flight_path_ang
 # Mass 317.37 kg, exhaust velocity 2.84 km/s, target inclination 88.7 deg (the text's constraint;
 # the table prints 88.76), radius of closest approach (RCA) 2428.88 km, minimum eccentricity.
 # The report does not give the approach; we construct one (derivation and checks in
-# tests/envs/test_scenarios.py and experiments/reports/loi.py):
+# tests/envs/test_scenarios.py and experiments/targeting/loi.py):
 # * selenocentric hyperbola, v_inf = 834 m/s, periapsis radius 2428.439 km (0.441 km below RCA),
 #   in the 88.7 deg target plane, so it crosses r = RCA at a flight-path angle of +-0.8268 deg;
 # * the burn is centred on the outbound crossing, 28.09 s after periapsis; the coast starts
@@ -306,7 +306,7 @@ _SIVB_STAGING = InitialState(altitude_m=185e3, speed_m_s=6960.0, flight_path_ang
 #   0.83 deg rotation of the velocity (and the finite-burn loss): a 0.43 m/s shortfall.
 # These two numbers (v_inf, periapsis) reproduce the report's 5 s row: pitch -178.50 deg and
 # e = 0.0006. The preset burns for 60 s (the Table I row with 4 iterations);
-# experiments/reports/loi.py
+# experiments/targeting/loi.py
 # re-sizes the engine for each burn duration of the table.
 _LOI_MASS_KG = 317.37
 _LOI_EXHAUST_VELOCITY_M_S = 2840.0

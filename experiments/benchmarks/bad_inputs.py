@@ -767,7 +767,7 @@ def _solve_with(**settings: Any) -> Callable[[Path], Any]:
 def targeter_cases() -> list[Case]:
     from ascent_gym.envs.targeting.constraints import Constraint
     from ascent_gym.envs.targeting.problem import Burn
-    from ascent_gym.experiments.reports.target_campaign import monte_carlo
+    from ascent_gym.experiments.targeting.target_campaign import monte_carlo
 
     def mc(n: Any) -> Callable[[Path], Any]:
         def run(_: Path) -> Any:

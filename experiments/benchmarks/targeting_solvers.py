@@ -9,7 +9,7 @@ starting at
 ``sqrt(residual_weights(problem)) * residuals(problem, controls)`` (a constant vector of
 :data:`INFEASIBLE_RESIDUAL` where the trajectory is infeasible), whose squared norm is MINMAX's
 performance index ``J``. The problems are the four lunar-orbit-insertion rows of
-:mod:`ascent_gym.experiments.reports.loi` (5, 20, 60 s: the report's Table I; 900 s: a long burn)
+:mod:`ascent_gym.experiments.targeting.loi` (5, 20, 60 s: the report's Table I; 900 s: a long burn)
 and one
 ascent burn (S-IVB first burn to a 185 km parking orbit, cutoff rule, free pitch rate).
 
@@ -69,7 +69,7 @@ from ascent_gym.envs.targeting.problem import (
 )
 from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.benchmarks.machine import require_counts
-from ascent_gym.experiments.reports.loi import DURATIONS_S, loi_problem
+from ascent_gym.experiments.targeting.loi import DURATIONS_S, loi_problem
 
 #: Weighted residual returned, per row, for an infeasible trajectory: far above any ``J`` a
 #: feasible point of these problems has (the worst guess has ``J`` ~ 4e8, this gives ~ 1e12).

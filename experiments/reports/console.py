@@ -246,9 +246,9 @@ def target(
     """
     from ascent_gym.envs.task.files import write_json_atomic
     from ascent_gym.envs.task.ignition import require_ignition_plan
-    from ascent_gym.experiments.reports import loi, target_report
     from ascent_gym.experiments.reports.plots import plot_monte_carlo
-    from ascent_gym.experiments.reports.target_campaign import monte_carlo
+    from ascent_gym.experiments.targeting import loi, target_report
+    from ascent_gym.experiments.targeting.target_campaign import monte_carlo
 
     data: dict[str, Any]
     if case == "loi":

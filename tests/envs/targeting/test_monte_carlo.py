@@ -24,7 +24,7 @@ from ascent_gym.envs.targeting.monte_carlo import (
 )
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.reports.loi import nominal_solution
+from ascent_gym.experiments.targeting.loi import nominal_solution
 
 LOI_DISPERSIONS = SCENARIOS["loi-tmx66180"].dispersions
 

@@ -56,7 +56,7 @@ from ascent_gym.envs.targeting.problem import (
 )
 from ascent_gym.envs.targeting.solver import TRANSVERSE_WEIGHT, residuals, solve
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.reports import loi
+from ascent_gym.experiments.targeting import loi
 
 # --------------------------------------------------------------------------------------------
 # An Earth orbit-to-orbit transfer with closed-form answers

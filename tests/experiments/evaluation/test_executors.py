@@ -138,7 +138,7 @@ def test_targeting_monte_carlo_on_ray_equals_the_serial_run(ray_instance):
     from ascent_gym.envs.targeting.monte_carlo import run_monte_carlo
     from ascent_gym.envs.task.ignition import plan_ignition
     from ascent_gym.envs.task.scenarios import SCENARIOS
-    from ascent_gym.experiments.reports import target_campaign
+    from ascent_gym.experiments.targeting import target_campaign
 
     sc = SCENARIOS["falcon9-leo200"]
     plan = plan_ignition(sc)

@@ -5,7 +5,7 @@ import pytest
 
 from ascent_gym.envs.targeting import solver
 from ascent_gym.experiments.benchmarks import targeting_solvers as ts
-from ascent_gym.experiments.reports.loi import loi_problem
+from ascent_gym.experiments.targeting.loi import loi_problem
 
 
 @pytest.fixture(scope="module")

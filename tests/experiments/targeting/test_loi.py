@@ -1,4 +1,4 @@
-"""Reproduction of Table I of NASA TM-X-66180 (``ascent_gym.experiments.reports.loi``), with
+"""Reproduction of Table I of NASA TM-X-66180 (``ascent_gym.experiments.targeting.loi``), with
 numbers.
 
 Barbieri & Wyatt (1972) target a 317.37 kg lunar orbiter (c_e = 2.84 km/s) into i = 88.7 deg,
@@ -22,7 +22,7 @@ Two printed values are read as misprints: the table's "88.76" deg against the te
 
 Measured here (``pytest -s`` prints them), MINMAX with Broyden updates, each row's ignition
 guess centring its delta-v on the r = RCA crossing (``ignition_guess="impulse_centroid"``, see
-``experiments/reports/loi.py``); t0 shift from that guess and from the burn-midpoint guess:
+``experiments/targeting/loi.py``); t0 shift from that guess and from the burn-midpoint guess:
 
 =========  ==================  ============  ==============  =========  ==========  ===========
 burn (s)   pitch (deg)         e             iterations/fev  t0 shift   from T/2    RCA (km)
@@ -58,7 +58,7 @@ from ascent_gym.envs.targeting.attitude import pitch_yaw_of
 from ascent_gym.envs.targeting.constraints import eccentricity_components
 from ascent_gym.envs.targeting.flight import IntegratedBurn, integrate_burn
 from ascent_gym.envs.targeting.solver import solve
-from ascent_gym.experiments.reports import loi
+from ascent_gym.experiments.targeting import loi
 
 REPORT = {row.burn_duration_s: row for row in loi.TABLE_I}
 MU_MOON = loi._scenario().body.mu_m3_s2
@@ -485,7 +485,7 @@ def test_holding_t0_at_the_midpoint_guess_costs_eccentricity(rows):
 
 
 def test_printout_explains_the_t0_shift(rows, midpoint_rows):
-    from ascent_gym.experiments.reports.target_report import loi_table_text
+    from ascent_gym.experiments.targeting.target_report import loi_table_text
 
     text = loi_table_text([rows[d] for d in loi.DURATIONS_S])
     print("\n" + text)

@@ -9,13 +9,13 @@ from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.monte_carlo import ELEMENTS, MonteCarloResult
 from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.scenarios import Scenario
-from ascent_gym.experiments.reports.loi import (
+from ascent_gym.experiments.reports.tables import format_table
+from ascent_gym.experiments.targeting.loi import (
     REPORT_CIRCULAR_SPEED_KM_S,
     REPORT_PERIAPSIS_SPEED_KM_S,
     REPORT_T0_SHIFT_BOUND_S,
     TABLE_I,
 )
-from ascent_gym.experiments.reports.tables import format_table
 
 
 def loi_table_text(rows: list[dict[str, Any]]) -> str:
@@ -106,7 +106,7 @@ def _t0_note(rows: list[dict[str, Any]]) -> list[str]:
         f"acceleration-weighted mean time (the delta-v centroid, {f:.4f} of the burn at this "
         "mass ratio) on the r = RCA crossing; centring the burn's duration there instead "
         f"(t_c - T/2) leaves the minimum {f - 0.5:.4f} T away: {mid} s on these rows, the "
-        "figures that exceeded 0.4 s before (see ascent_gym.experiments.reports.loi).",
+        "figures that exceeded 0.4 s before (see ascent_gym.experiments.targeting.loi).",
     ] + [
         f"The {float(r['burn_duration_s']):g} s row (not in Table I) moves "
         f"{float(r['t0_shift_s']):+.2f} s: a burn this long is past the first-order "
