@@ -4,12 +4,14 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 from scipy.integrate import solve_ivp
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -98,11 +100,11 @@ def test_degenerate_inputs_give_finite_results(vh, vv):
 def _fly(name, dt=1.0, **kwargs):
     """The nominal episode's last ``info``, flown by the protocol's episode loop."""
 
-    def factory(env, batched):
-        return ml.MassLawGuidance(env, batched=batched, **kwargs)
+    def factory(task, batched):
+        return ml.MassLawGuidance(task, batched=batched, **kwargs)
 
     suite = Suite(name, episodes=1, nominal=True, control_interval_s=dt)
-    return fly_episode(factory, suite, 0)[-1]
+    return trace_episode(factory, suite, 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])
@@ -223,16 +225,21 @@ def test_gravity_radius_is_validated():
 
 
 def test_batched_guidance_equals_single():
-    env = gym.make("AscentEnv-v0")
-    single = ml.MassLawGuidance(env.unwrapped)
-    batched = ml.MassLawGuidance(env.unwrapped, batched=True)
-    obs, _ = env.reset(seed=3)
-    for _ in range(50):
+    """A batch of one gives the single policy's action at every step of a dispersed episode."""
+    task = AscentTask.from_options()
+    single = ml.MassLawGuidance(task)
+    batched = ml.MassLawGuidance(task, batched=True)
+    batched.reset()
+
+    def both(obs):
         a = single(obs)
         b = batched(obs[None, :])
         assert b.shape == (1, 1) and a.shape == (1,)
         assert a[0] == b[0, 0]
-        obs, *_ = env.step(a)
+        return a
+
+    _, _, flight = fly(task, both, seed=3)
+    assert flight.termination == "cutoff" and flight.steps > 300
 
 
 def test_guidance_uses_nominal_engine_data_only():

@@ -14,6 +14,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
 
 import ascent_gym.envs  # noqa: F401
@@ -21,6 +22,7 @@ from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.physics.bodies import EARTH
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
+from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.experiments.benchmarks.user_scenarios import user_scenarios
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
@@ -102,22 +104,11 @@ def _scenario(name: str) -> Scenario:
 
 
 def _fly_env(scenario: Scenario, dt: float = 1.0, **guidance):
-    """Nominal episode through the env: (ignition state, last info, update count)."""
-    env = gym.make(
-        "AscentEnv-v0",
-        scenario=scenario,
-        dispersions=False,
-        control_interval_s=dt,
-        max_episode_steps=100_000,
-    )
-    policy = ml.MassLawGuidance(env.unwrapped, **guidance)
-    obs, info = env.reset(seed=0)
-    policy.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        if terminated or truncated:
-            break
-    return tuple(env.unwrapped.plan.ignition_state), info, int(policy.update_count[0])
+    """Nominal episode flown by the one episode loop: (ignition state, last info, updates)."""
+    task = AscentTask.from_options(scenario=scenario, dispersions=False, control_interval_s=dt)
+    policy = ml.MassLawGuidance(task, **guidance)
+    _, info, _ = fly(task, policy, max_steps=100_000)
+    return tuple(task.plan.ignition_state), info, int(policy.update_count[0])
 
 
 def test_oracle_update_equals_the_policys_update_function():
@@ -257,15 +248,10 @@ def test_third_pass_burn_time_keeps_the_terminal_hold_from_engaging_on_a_low_tw_
     """
     sc = _vehicle_scenario("kick-steep", 0.12, 10e3, 6e3, 320.0, (150e3, 7050.0, 6.0), (250, 250))
     results = {}
+    task = AscentTask.from_options(scenario=sc, dispersions=False)
     for reading in ml.BURN_TIME_READINGS:
-        env = gym.make("AscentEnv-v0", scenario=sc, dispersions=False, max_episode_steps=10_000)
-        policy = ml.MassLawGuidance(env.unwrapped, burn_time=reading)
-        obs, info = env.reset(seed=0)
-        policy.reset()
-        while True:
-            obs, _, terminated, truncated, info = env.step(policy(obs))
-            if terminated or truncated:
-                break
+        policy = ml.MassLawGuidance(task, burn_time=reading)
+        _, info, _ = fly(task, policy, max_steps=10_000)
         error = max(abs(info["periapsis_error_m"]), abs(info["apoapsis_error_m"]))
         results[reading] = (error, float(policy.time_to_go_s[0]))
     third, final = results["third-pass"], results["final-pitch"]
@@ -303,21 +289,20 @@ def test_noisy_single_env_counts_one_update_per_second_and_never_restarts():
     """
     counts = {}
     for noise in (0.0, 0.01):
-        env = gym.make(
-            "AscentEnv-v0", scenario="falcon9-leo200", dispersions=False, observation_noise=noise
-        )
-        policy = ml.MassLawGuidance(env.unwrapped)
-        obs, _ = env.reset(seed=3)
-        policy.reset()
-        seen, switch, calls, done = [], None, 0, False
-        while not done:
+        task = AscentTask.from_options(dispersions=False, observation_noise=noise)
+        policy = ml.MassLawGuidance(task)
+        seen, switch = [], None
+
+        def watched(obs, policy=policy, seen=seen):
+            nonlocal switch
             action = policy(obs)
             seen.append(int(policy.update_count[0]))
             if switch is None and policy.time_to_go_s[0] < ml.TERMINAL_SWITCH_S:
-                switch = calls
-            calls += 1
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+                switch = len(seen) - 1
+            return action
+
+        policy.reset()
+        fly(task, watched, seed=3)
         assert seen == sorted(seen)  # never restarted
         assert switch is not None and seen[-1] == switch + 1  # every tick updated until then
         counts[noise] = seen[-1]

@@ -1,8 +1,8 @@
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines.mass_law import MassLawGuidance
@@ -11,7 +11,8 @@ from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, 
 from ascent_gym.baselines.policy import Policy
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 
@@ -38,12 +39,12 @@ def test_bilinear_tangent_is_close_to_but_not_the_round_earth_optimum():
 def _fly(name, make):
     """The nominal episode's last ``info``, flown by the protocol's episode loop."""
 
-    def factory(env, batched):
-        policy = make(env)
+    def factory(task, batched):
+        policy = make(task)
         assert isinstance(policy, Policy)
         return policy
 
-    return fly_episode(factory, Suite(name, episodes=1, nominal=True), 0)[-1]
+    return trace_episode(factory, Suite(name, episodes=1, nominal=True), 0)[-1]
 
 
 @pytest.mark.parametrize("name", ["falcon9-leo200", "falcon9-200x400", "sivb-parking185"])
@@ -67,14 +68,18 @@ def test_open_loop_policy_flies_the_plan_from_observations_only():
 
 
 def test_batched_open_loop_and_optimal_policies_match_single():
-    env = gym.make("AscentEnv-v0")
+    task = AscentTask.from_options()
     for make in (OpenLoopPolicy, OptimalPlayback):
-        single, batched = make(env.unwrapped), make(env.unwrapped, batched=True)
-        obs, _ = env.reset(seed=1)
-        for _ in range(30):
+        single, batched = make(task), make(task, batched=True)
+        batched.reset()
+
+        def both(obs, single=single, batched=batched):
             a = single(obs)
             assert np.array_equal(batched(obs[None, :]), a.reshape(1, 1))
-            obs, *_ = env.step(a)
+            return a
+
+        _, _, flight = fly(task, both, seed=1, max_steps=30)
+        assert flight.steps == 30
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
-from ascent_gym.agents.registry import build_policy as resolve_policy
+from ascent_gym.agents.registry import build_policy
 from ascent_gym.baselines.mass_law import MassLawGuidance
 from ascent_gym.baselines.open_loop import OpenLoopBurn, OpenLoopPolicy
 from ascent_gym.baselines.optimal import OptimalPlayback
@@ -19,6 +19,7 @@ from ascent_gym.envs.targeting import flight, solver
 from ascent_gym.envs.targeting.flight import fly
 from ascent_gym.envs.task import ignition
 from ascent_gym.envs.task.config import CONTROL_INTERVAL_RANGE_S, make_config
+from ascent_gym.envs.task.flight import fly_episode
 from ascent_gym.envs.task.ignition import (
     PLAN_FUNCTION_EVALUATIONS,
     PLAN_RK4_STEP_S,
@@ -31,7 +32,8 @@ from ascent_gym.envs.task.ignition import (
 )
 from ascent_gym.envs.task.scenario_files import dumps_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
-from ascent_gym.experiments.evaluation.flights import trace_episode as fly_episode
+from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 # The presets' plans as shipped (recorded before the plan got its own step and fallback):
@@ -281,7 +283,7 @@ def test_playback_policies_refuse_a_scenario_without_a_plan(spec):
     with pytest.raises(
         NoIgnitionPlanError, match="'small-stage-refuse' has no ignition plan"
     ) as err:
-        resolve_policy(spec, env.unwrapped, batched=False)
+        build_policy(spec, env.unwrapped.task, batched=False)
     assert "\n" not in str(err.value) and spec in str(err.value)
     with pytest.raises(NoIgnitionPlanError):
         (OpenLoopPolicy if spec == "open-loop" else OptimalPlayback)(env.unwrapped)
@@ -294,18 +296,17 @@ def test_mass_law_is_never_blocked_by_a_missing_plan():
     sc = _small_stage("small-stage-mass-law")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IgnitionPlanWarning)
-        env = gym.make("AscentEnv-v0", scenario=sc, dispersions=False)
-    policy = MassLawGuidance(env.unwrapped)
-    obs, info = env.reset(seed=0)
-    assert info["ignition_plan"] == "fallback"
+        task = AscentTask.from_options(scenario=sc, dispersions=False)
+    policy = MassLawGuidance(task)
+    rng = np.random.default_rng(0)
+    episode = task.begin(task.start(rng))
+    assert task.reset_info(episode)["ignition_plan"] == "fallback"
     policy.reset()
-    for _ in range(2000):
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        if terminated or truncated:
-            break
+    flight = fly_episode(task, episode, policy, rng, max_steps=2000)
     # Not enough delta-v for orbit: the tanks run dry, well above the ground.
-    assert terminated and info["termination"] == "propellant_exhausted"
-    assert info["burn_time_s"] == pytest.approx(sc.vehicle.burn_time_s, rel=1e-6)
+    assert flight.termination == "propellant_exhausted"
+    _, end = task.outcome(episode, flight.termination)
+    assert end["burn_time_s"] == pytest.approx(sc.vehicle.burn_time_s, rel=1e-6)
 
 
 def _user_scenario_file(tmp_path, name, vehicle, staging, target):
@@ -346,7 +347,7 @@ def test_mass_law_flies_a_fallback_scenario_to_the_target(tmp_path):
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        steps = fly_episode("mass-law", Suite(path, episodes=1, nominal=True), 0)
+        steps = trace_episode("mass-law", Suite(path, episodes=1, nominal=True), 0)
     assert sum(issubclass(w.category, IgnitionPlanWarning) for w in caught) == 1
     assert steps[0]["ignition_plan"] == "fallback"
     end = steps[-1]
