@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -15,6 +16,7 @@ from ascent_gym.agents.ppo import PPOAgent, export_agent
 from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.baselines.mass_law import MassLawGuidance
+from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -80,28 +82,31 @@ def test_adapter_resets_finished_envs_in_the_same_step():
 
 def test_exported_agent_acts_like_the_sb3_model(trained):
     model, norm, folder = trained
-    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
-    agent = PPOAgent(folder, env.unwrapped)
-    obs, _ = env.reset(seed=3)
-    for _ in range(5):
+    task = AscentTask.from_options(control_interval_s=5.0)
+    agent = PPOAgent(folder, task)
+
+    def compared(obs):
         normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
         expected, _ = model.predict(normed.astype(np.float32)[None], deterministic=True)
         got = agent(obs)
         assert got == pytest.approx(np.clip(expected[0], -1, 1), abs=1e-6)
-        obs, *_ = env.step(got)
+        return got
+
+    agent.reset()
+    assert fly(task, compared, seed=3, max_steps=5)[2].steps == 5
     assert json.loads((folder / "metadata.json").read_text())["record"]["timesteps"] == 256
 
 
 def test_residual_agent_acts_only_in_its_window_on_top_of_the_mass_law(trained, tmp_path):
     model, norm, _ = trained
     _export(model, norm, tmp_path, residual_scale=0.02, residual_window_s=20.0)
-    env = gym.make("AscentEnv-v0", control_interval_s=5.0)
-    agent, plain = PPOAgent(tmp_path, env.unwrapped), MassLawGuidance(env.unwrapped)
-    obs, _ = env.reset(seed=0)
+    task = AscentTask.from_options(control_interval_s=5.0)
+    agent, plain = PPOAgent(tmp_path, task), MassLawGuidance(task)
     agent.reset()
     plain.reset()
     seen = {"outside": 0, "inside": 0}
-    while True:
+
+    def compared(obs):
         got, base = agent(obs)[0], plain(obs)[0]
         if plain.time_to_go_s[0] < 20.0:
             normed = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + 1e-8), -10, 10)
@@ -111,9 +116,9 @@ def test_residual_agent_acts_only_in_its_window_on_top_of_the_mass_law(trained, 
         else:
             assert got == base  # exactly the guidance before the window
             seen["outside"] += 1
-        obs, _, terminated, truncated, _ = env.step(np.array([got], dtype=np.float32))
-        if terminated or truncated:
-            break
+        return np.array([got], dtype=np.float32)
+
+    assert fly(task, compared, seed=0)[2].termination is not None
     assert seen["outside"] > 50 and 2 <= seen["inside"] <= 6  # 20 s of 5 s intervals
 
 
@@ -253,13 +258,14 @@ def test_held_decisions_agree_between_training_wrapper_and_evaluation(trained, t
         )
         assert decisions == math.ceil(info["time_s"] / 3.0)
     # between decisions the evaluated agent repeats itself, whatever it observes
-    env = gym.make("AscentEnv-v0")
-    obs, _ = env.reset(seed=0)
-    agent.reset()
     actions = []
-    for _ in range(7):
+
+    def recorded(obs):
         actions.append(float(agent(obs)[0]))
-        obs, *_ = env.step(np.array([actions[-1]], dtype=np.float32))
+        return np.array([actions[-1]], dtype=np.float32)
+
+    agent.reset()
+    fly(AscentTask.from_options(), recorded, max_steps=7)  # the task the agent was built on
     assert actions[0] == actions[1] == actions[2] and actions[3] == actions[4] == actions[5]
     assert actions[2] != actions[3] != actions[6]
     with pytest.raises(ValueError, match="multiple of the control interval"):

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -29,13 +30,16 @@ def _model(env, seed=0, **policy_kwargs):
 
 
 def _observations(env, episodes=3):
-    rows = []
+    """Observations of a few episodes flown with seeded random actions (31 each)."""
+    task, rows = env.unwrapped.task, []
     for seed in range(episodes):
-        obs, _ = env.reset(seed=100 + seed)
-        rows.append(obs)
-        for _ in range(30):
-            obs, *_ = env.step(env.action_space.sample())
+        actions = np.random.default_rng(seed)
+
+        def random_action(obs, actions=actions):
             rows.append(obs)
+            return actions.uniform(-1.0, 1.0, 1).astype(np.float32)
+
+        rows.append(fly(task, random_action, seed=100 + seed, max_steps=30)[2].observation)
     return np.asarray(rows, np.float32)
 
 
