@@ -225,9 +225,10 @@ def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
     sc = SCENARIOS["centaur-leo185"]
     _, final, _ = _fly_env(sc)
     _, third, _ = _fly_env(sc, burn_time="third-pass")
-    # measured: 8.9 kg and 58 m (periapsis) / 93 m (apoapsis) in favour of "final-pitch"
-    assert 5.0 < third["propellant_used_kg"] - final["propellant_used_kg"] < 15.0
-    assert 0.03e3 < abs(third["periapsis_error_m"]) - abs(final["periapsis_error_m"]) < 0.1e3
+    # measured: 8.9 kg and 58 m (periapsis) / 93 m (apoapsis) in favour of "final-pitch".
+    # One-sided: the default reading must stay clearly ahead; a larger lead is no failure.
+    assert third["propellant_used_kg"] - final["propellant_used_kg"] > 5.0
+    assert abs(third["periapsis_error_m"]) - abs(final["periapsis_error_m"]) > 0.03e3
     third_oracle = fly_document(sc, _fly_env(sc)[0], burn_time="third-pass")
     assert abs(third["periapsis_error_m"] - third_oracle.periapsis_error_m) < 1.0
     flat = dataclasses.replace(SCENARIOS["falcon9-leo200"])

@@ -23,6 +23,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ascent_gym.envs.physics import dynamics as dyn
+from ascent_gym.envs.physics.orbits import kepler_propagate
 
 # --------------------------------------------------------------------------------------------
 # Constants: Earth and a Falcon-9-second-stage-like vehicle
@@ -436,13 +437,8 @@ def test_kepler_fg_reference_is_exact_over_one_period():
 
 
 def _kepler_propagate():
-    orbits = pytest.importorskip("ascent_gym.envs.physics.orbits")
-    fn = getattr(orbits, "kepler_propagate", None)
-    if fn is None:
-        pytest.skip("ascent_gym.envs.physics.orbits.kepler_propagate does not exist yet")
-
     def solver(p, v, dt):
-        position, velocity = fn(p, v, dt, MU)
+        position, velocity = kepler_propagate(p, v, dt, MU)
         return position, velocity
 
     return solver

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from ascent_gym.agents.registry import build_policy as resolve_policy
+from ascent_gym.agents.registry import build_policy
 from ascent_gym.experiments.evaluation.metrics import (
     interquartile_mean,
     paired_comparison,
@@ -27,16 +27,15 @@ def mass_law():
 
 def test_same_suite_twice_gives_identical_results(mass_law):
     again = evaluate("mass-law", SMALL)
-    strip = lambda rs: [{k: v for k, v in r.items() if k != "decision_time_us"} for r in rs]  # noqa: E731
-    assert strip(again.episodes) == strip(mass_law.episodes)
+    assert again.episodes == mass_law.episodes
+    # records hold only what the episode determines: no timings (those are in ``timing``)
+    assert not any("time_us" in key for key in mass_law.episodes[0])
+    assert mass_law.timing
 
 
 def test_single_and_vector_env_fly_the_same_episodes(mass_law):
     single = evaluate("mass-law", SMALL, batched=False)
-    for a, b in zip(single.episodes, mass_law.episodes, strict=True):
-        assert a["seed"] == b["seed"]
-        assert a["insertion_error_km"] == b["insertion_error_km"]
-        assert a["burn_time_s"] == b["burn_time_s"]
+    assert single.episodes == mass_law.episodes  # every field, bit for bit
 
 
 def test_two_policies_see_identical_initial_states(mass_law):
@@ -127,9 +126,9 @@ def test_leaderboard_ranks_and_updates_readme(mass_law, tmp_path):
 
 def test_unresolvable_policy_spec_is_named():
     with pytest.raises(ValueError, match="'nope'"):
-        resolve_policy("nope", None, False)
+        build_policy("nope", None, False)
     with pytest.raises(ValueError, match="python:no_such_module:x"):
-        resolve_policy("python:no_such_module:x", None, False)
+        build_policy("python:no_such_module:x", None, False)
 
 
 def test_cli_evaluate_and_leaderboard(tmp_path, capsys):
@@ -184,8 +183,7 @@ def test_worker_processes_give_the_same_records():
     spec = "python:ascent_gym.baselines.mass_law:MassLawGuidance"
     serial = evaluate(spec, suite)
     pooled = evaluate(spec, suite, workers=2)
-    strip = lambda rs: [{k: v for k, v in r.items() if k != "decision_time_us"} for r in rs]  # noqa: E731
-    assert strip(pooled.episodes) == strip(serial.episodes)
+    assert pooled.episodes == serial.episodes
     assert [r["index"] for r in pooled.episodes] == list(range(6))
     with pytest.raises(ValueError, match="workers"):
         evaluate("mass-law", suite, workers=0)

@@ -21,22 +21,22 @@ MODULE = textwrap.dedent(
     CALLS = []
 
 
-    def one_at_a_time(env, batched=False):
+    def one_at_a_time(task, batched=False):
         CALLS.append(("one_at_a_time", batched))
-        return MassLawGuidance(env, batched=batched)
+        return MassLawGuidance(task, batched=batched)
 
 
-    def batched_factory(env, batched=True):
+    def batched_factory(task, batched=True):
         CALLS.append(("batched_factory", batched))
-        return MassLawGuidance(env, batched=batched)
+        return MassLawGuidance(task, batched=batched)
 
 
     class BatchedClass(MassLawGuidance):
         batched = True
 
-        def __init__(self, env, batched=False):
+        def __init__(self, task, batched=False):
             CALLS.append(("BatchedClass", batched))
-            super().__init__(env, batched=batched)
+            super().__init__(task, batched=batched)
     """
 )
 
