@@ -97,6 +97,11 @@ LOW_TW = (
     "kick-tw0.12-lofted",
     "kick-tw0.12-isp450",
 )
+#: The same, the lofted one (~2 s, the longest of them to fly) outside the fast subset.
+LOW_TW_PARAMS = [
+    pytest.param(name, marks=pytest.mark.slow) if name.endswith("lofted") else name
+    for name in LOW_TW
+]
 
 
 def _scenario(name: str) -> Scenario:
@@ -142,7 +147,7 @@ def test_env_flight_agrees_with_the_oracle_within_1_m_on_our_vehicles(name):
     _check_agreement(name)
 
 
-@pytest.mark.parametrize("name", LOW_TW)
+@pytest.mark.parametrize("name", LOW_TW_PARAMS)
 def test_low_thrust_to_weight_stages_meet_0_1_km_nominal(name):
     """T/W 0.10-0.12, 720-870 s burns: the terminal hold engages and the errors stay small.
 
