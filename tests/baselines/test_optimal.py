@@ -55,6 +55,8 @@ def test_mass_law_propellant_within_0_05_percent_of_the_optimum(name):
     assert abs(optimal["insertion_error_km"]) < 0.01
     excess = mass_law["propellant_used_kg"] / optimal["propellant_used_kg"] - 1.0
     # measured +0.0032 % (falcon9), -0.0001 % (sivb: within the playback's own insertion error)
+    # (upper bound: better passes; the floor checks the yardstick, not the law: nothing beats
+    # the optimal playback by more than its own accuracy)
     assert -1e-5 < excess < 5e-4
 
 
