@@ -1,10 +1,15 @@
 """``AscentTask``: the float and array paths agree bit for bit, and the shells add nothing.
 
-That the task modules load no gymnasium is checked in a fresh interpreter by
-``tests/test_packaging.py`` (every module of ``ascent_gym.envs.task``, ``task.py`` included).
+That importing the task modules loads no gymnasium is checked in a fresh interpreter by
+``tests/test_packaging.py`` (every module of ``ascent_gym.envs.task``, ``task.py`` included);
+here, that flying episodes on the task loads none either.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -271,3 +276,30 @@ def test_dispersed_is_the_one_switch(task):
         for reset in (task.dispersed, AscentEnv(**OPTIONS).reset, vector.reset):
             with pytest.raises(ValueError, match=message):
                 reset(options=bad) if reset is not task.dispersed else reset(bad)
+
+
+@pytest.mark.slow
+def test_flying_the_task_loads_neither_gymnasium_nor_torch():
+    """Both paths, from options to outcome, in a fresh interpreter (lazy imports included)."""
+    code = textwrap.dedent(
+        """
+        import sys
+        import numpy as np
+        from ascent_gym.envs.task.task import AscentTask
+        task = AscentTask.from_options(control_interval_s=5.0, observation_noise=0.01)
+        rng = np.random.default_rng(0)
+        episode = task.begin(task.start(rng, task.dispersed({"dispersions": True})))
+        while (termination := task.step(episode, 0.2)) is None:
+            task.observe(episode, rng)
+        task.outcome(episode, termination)
+        batch = task.batch(2)
+        for i in range(2):
+            task.begin_row(batch, i, task.start(rng))
+        task.step_rows(batch, np.zeros(2), np.arange(2))
+        task.observe_rows(batch, [rng, rng])
+        task.row_outcome(batch, 0, "truncated")
+        print(sorted(m for m in ("gymnasium", "torch") if m in sys.modules))
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
