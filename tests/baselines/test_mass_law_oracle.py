@@ -14,6 +14,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 from mass_law_oracle import document_update, fly_document  # tests/baselines, on sys.path
 
 import ascent_gym.envs  # noqa: F401
@@ -21,6 +22,7 @@ from ascent_gym.baselines import mass_law as ml
 from ascent_gym.envs.physics.bodies import EARTH
 from ascent_gym.envs.physics.vehicles import Engine, Vehicle
 from ascent_gym.envs.task.scenarios import SCENARIOS, InitialState, Scenario, TargetOrbit
+from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.experiments.benchmarks.user_scenarios import user_scenarios
 
 ASCENT = ("falcon9-leo200", "falcon9-200x400", "centaur-leo185", "sivb-parking185")
@@ -95,6 +97,11 @@ LOW_TW = (
     "kick-tw0.12-lofted",
     "kick-tw0.12-isp450",
 )
+#: The same, the lofted one (~2 s, the longest of them to fly) outside the fast subset.
+LOW_TW_PARAMS = [
+    pytest.param(name, marks=pytest.mark.slow) if name.endswith("lofted") else name
+    for name in LOW_TW
+]
 
 
 def _scenario(name: str) -> Scenario:
@@ -102,22 +109,11 @@ def _scenario(name: str) -> Scenario:
 
 
 def _fly_env(scenario: Scenario, dt: float = 1.0, **guidance):
-    """Nominal episode through the env: (ignition state, last info, update count)."""
-    env = gym.make(
-        "AscentEnv-v0",
-        scenario=scenario,
-        dispersions=False,
-        control_interval_s=dt,
-        max_episode_steps=100_000,
-    )
-    policy = ml.MassLawGuidance(env.unwrapped, **guidance)
-    obs, info = env.reset(seed=0)
-    policy.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        if terminated or truncated:
-            break
-    return tuple(env.unwrapped.plan.ignition_state), info, int(policy.update_count[0])
+    """Nominal episode flown by the one episode loop: (ignition state, last info, updates)."""
+    task = AscentTask.from_options(scenario=scenario, dispersions=False, control_interval_s=dt)
+    policy = ml.MassLawGuidance(task, **guidance)
+    _, info, _ = fly(task, policy, max_steps=100_000)
+    return tuple(task.plan.ignition_state), info, int(policy.update_count[0])
 
 
 def test_oracle_update_equals_the_policys_update_function():
@@ -151,7 +147,7 @@ def test_env_flight_agrees_with_the_oracle_within_1_m_on_our_vehicles(name):
     _check_agreement(name)
 
 
-@pytest.mark.parametrize("name", LOW_TW)
+@pytest.mark.parametrize("name", LOW_TW_PARAMS)
 def test_low_thrust_to_weight_stages_meet_0_1_km_nominal(name):
     """T/W 0.10-0.12, 720-870 s burns: the terminal hold engages and the errors stay small.
 
@@ -234,9 +230,10 @@ def test_burn_time_reading_is_validated_and_changes_only_the_lofted_presets():
     sc = SCENARIOS["centaur-leo185"]
     _, final, _ = _fly_env(sc)
     _, third, _ = _fly_env(sc, burn_time="third-pass")
-    # measured: 8.9 kg and 58 m (periapsis) / 93 m (apoapsis) in favour of "final-pitch"
-    assert 5.0 < third["propellant_used_kg"] - final["propellant_used_kg"] < 15.0
-    assert 0.03e3 < abs(third["periapsis_error_m"]) - abs(final["periapsis_error_m"]) < 0.1e3
+    # measured: 8.9 kg and 58 m (periapsis) / 93 m (apoapsis) in favour of "final-pitch".
+    # One-sided: the default reading must stay clearly ahead; a larger lead is no failure.
+    assert third["propellant_used_kg"] - final["propellant_used_kg"] > 5.0
+    assert abs(third["periapsis_error_m"]) - abs(final["periapsis_error_m"]) > 0.03e3
     third_oracle = fly_document(sc, _fly_env(sc)[0], burn_time="third-pass")
     assert abs(third["periapsis_error_m"] - third_oracle.periapsis_error_m) < 1.0
     flat = dataclasses.replace(SCENARIOS["falcon9-leo200"])
@@ -257,15 +254,10 @@ def test_third_pass_burn_time_keeps_the_terminal_hold_from_engaging_on_a_low_tw_
     """
     sc = _vehicle_scenario("kick-steep", 0.12, 10e3, 6e3, 320.0, (150e3, 7050.0, 6.0), (250, 250))
     results = {}
+    task = AscentTask.from_options(scenario=sc, dispersions=False)
     for reading in ml.BURN_TIME_READINGS:
-        env = gym.make("AscentEnv-v0", scenario=sc, dispersions=False, max_episode_steps=10_000)
-        policy = ml.MassLawGuidance(env.unwrapped, burn_time=reading)
-        obs, info = env.reset(seed=0)
-        policy.reset()
-        while True:
-            obs, _, terminated, truncated, info = env.step(policy(obs))
-            if terminated or truncated:
-                break
+        policy = ml.MassLawGuidance(task, burn_time=reading)
+        _, info, _ = fly(task, policy, max_steps=10_000)
         error = max(abs(info["periapsis_error_m"]), abs(info["apoapsis_error_m"]))
         results[reading] = (error, float(policy.time_to_go_s[0]))
     third, final = results["third-pass"], results["final-pitch"]
@@ -303,21 +295,20 @@ def test_noisy_single_env_counts_one_update_per_second_and_never_restarts():
     """
     counts = {}
     for noise in (0.0, 0.01):
-        env = gym.make(
-            "AscentEnv-v0", scenario="falcon9-leo200", dispersions=False, observation_noise=noise
-        )
-        policy = ml.MassLawGuidance(env.unwrapped)
-        obs, _ = env.reset(seed=3)
-        policy.reset()
-        seen, switch, calls, done = [], None, 0, False
-        while not done:
+        task = AscentTask.from_options(dispersions=False, observation_noise=noise)
+        policy = ml.MassLawGuidance(task)
+        seen, switch = [], None
+
+        def watched(obs, policy=policy, seen=seen):
+            nonlocal switch
             action = policy(obs)
             seen.append(int(policy.update_count[0]))
             if switch is None and policy.time_to_go_s[0] < ml.TERMINAL_SWITCH_S:
-                switch = calls
-            calls += 1
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+                switch = len(seen) - 1
+            return action
+
+        policy.reset()
+        fly(task, watched, seed=3)
         assert seen == sorted(seen)  # never restarted
         assert switch is not None and seen[-1] == switch + 1  # every tick updated until then
         counts[noise] = seen[-1]

@@ -1,8 +1,8 @@
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from flights import fly  # tests/, on sys.path (beside conftest.py)
 
 import ascent_gym.envs  # noqa: F401
 from ascent_gym.baselines.mass_law import MassLawGuidance
@@ -11,6 +11,7 @@ from ascent_gym.baselines.optimal import OptimalPlayback, fit_bilinear_tangent, 
 from ascent_gym.baselines.policy import Policy
 from ascent_gym.envs.task.ignition import plan_ignition
 from ascent_gym.envs.task.scenarios import SCENARIOS
+from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
@@ -38,8 +39,8 @@ def test_bilinear_tangent_is_close_to_but_not_the_round_earth_optimum():
 def _fly(name, make):
     """The nominal episode's last ``info``, flown by the protocol's episode loop."""
 
-    def factory(env, batched):
-        policy = make(env)
+    def factory(task, batched):
+        policy = make(task)
         assert isinstance(policy, Policy)
         return policy
 
@@ -54,6 +55,8 @@ def test_mass_law_propellant_within_0_05_percent_of_the_optimum(name):
     assert abs(optimal["insertion_error_km"]) < 0.01
     excess = mass_law["propellant_used_kg"] / optimal["propellant_used_kg"] - 1.0
     # measured +0.0032 % (falcon9), -0.0001 % (sivb: within the playback's own insertion error)
+    # (upper bound: better passes; the floor checks the yardstick, not the law: nothing beats
+    # the optimal playback by more than its own accuracy)
     assert -1e-5 < excess < 5e-4
 
 
@@ -67,14 +70,18 @@ def test_open_loop_policy_flies_the_plan_from_observations_only():
 
 
 def test_batched_open_loop_and_optimal_policies_match_single():
-    env = gym.make("AscentEnv-v0")
+    task = AscentTask.from_options()
     for make in (OpenLoopPolicy, OptimalPlayback):
-        single, batched = make(env.unwrapped), make(env.unwrapped, batched=True)
-        obs, _ = env.reset(seed=1)
-        for _ in range(30):
+        single, batched = make(task), make(task, batched=True)
+        batched.reset()
+
+        def both(obs, single=single, batched=batched):
             a = single(obs)
             assert np.array_equal(batched(obs[None, :]), a.reshape(1, 1))
-            obs, *_ = env.step(a)
+            return a
+
+        _, _, flight = fly(task, both, seed=1, max_steps=30)
+        assert flight.steps == 30
 
 
 @pytest.mark.slow
