@@ -256,7 +256,7 @@ def test_vector_env_row_i_is_the_task_and_nothing_more(task):
     assert set(STEP_KEYS) <= set(info)
 
 
-def test_dispersed_is_the_one_switch(task):
+def test_dispersions_for_is_the_one_switch(task):
     nominal = AscentTask.from_options(**{**OPTIONS, "dispersions": False})
     assert (
         task.dispersions_for()
@@ -281,9 +281,9 @@ def test_dispersed_is_the_one_switch(task):
         ({"dispersions": np.True_}, "reset option dispersions must be True or False"),
         ({"dispersions": "no"}, "reset option dispersions must be True or False"),
     ):
-        for reset in (task.dispersed, AscentEnv(**OPTIONS).reset, vector.reset):
+        for reset in (task.dispersions_for, AscentEnv(**OPTIONS).reset, vector.reset):
             with pytest.raises(ValueError, match=message):
-                reset(options=bad) if reset is not task.dispersed else reset(bad)
+                reset(options=bad) if reset is not task.dispersions_for else reset(bad)
 
 
 @pytest.mark.slow
