@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ascent_gym.baselines.policy import rows_to_reset
+from ascent_gym.baselines.policy import check_mask, rows_to_reset
 
 #: Slack on the decision instants (the observation carries time in float32).
 _TIME_SLACK_S = 1e-3
@@ -114,6 +114,7 @@ class DecisionClock:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Forget the rows in ``mask`` (every row for None): they decide at their next call."""
         if self._next is None:
+            check_mask(mask)
             return
         rows = rows_to_reset(mask, self._next.shape[0])
         if rows is None:

@@ -31,7 +31,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.residual import residual_action
-from ascent_gym.baselines.policy import task_of
+from ascent_gym.baselines.policy import check_mask, task_of
 from ascent_gym.envs.shells.spaces import action_space, observation_space
 from ascent_gym.envs.task.files import read_bounded, write_bytes_atomic, write_json_atomic
 from ascent_gym.envs.task.task import AscentTask
@@ -354,6 +354,8 @@ class PPOAgent:
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Reset the rows in ``mask`` (every row for None): base guidance, clock, held action."""
+        if self.base is None and self.clock is None:
+            check_mask(mask)  # no memory to reset: the mask is still checked
         if self.base is not None:
             self.base.reset(mask)
         if self.clock is not None:

@@ -102,7 +102,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.baselines.policy import rows_to_reset, task_of
+from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
 from ascent_gym.envs.physics.orbits import periapsis_speed
 from ascent_gym.envs.task.codec import ObservationCodec
 
@@ -380,6 +380,7 @@ class MassLawGuidance:
         """Forget the rows in ``mask`` (every row for None): they start a new episode."""
         mem = self._memory
         if mem is None:
+            check_mask(mask)
             return
         rows = rows_to_reset(mask, mem.calls.shape[0])
         if rows is None:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.baselines.policy import rows_to_reset, task_of
+from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
 from ascent_gym.envs.task.ignition import IgnitionPlan, require_ignition_plan
 from ascent_gym.envs.task.scenarios import Scenario
 
@@ -83,6 +83,7 @@ class OpenLoopPolicy:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start the rows in ``mask`` (every row for None) at zero downrange."""
         if self._downrange is None:
+            check_mask(mask)
             return
         rows = rows_to_reset(mask, self._downrange.shape[0])
         if rows is None:

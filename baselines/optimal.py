@@ -35,7 +35,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, least_squares, minimize
 
-from ascent_gym.baselines.policy import task_of
+from ascent_gym.baselines.policy import check_mask, task_of
 from ascent_gym.envs.physics.dynamics import PlanarState, propagate_planar
 from ascent_gym.envs.task.ignition import plan_ignition, require_ignition_plan
 from ascent_gym.envs.task.scenarios import Scenario
@@ -254,7 +254,8 @@ class OptimalPlayback:
         self.control_interval_s = task.control_interval_s
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Nothing to forget: the program depends on time only."""
+        """Nothing to forget: the program depends on time only (the mask is still checked)."""
+        check_mask(mask)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """The optimal pitch at the interval's mid-point, as an action."""

@@ -47,6 +47,22 @@ def task_of(source: Any) -> AscentTask:
     raise TypeError(f"policies are built from an AscentTask or an ascent env, got {source!r}")
 
 
+def check_mask(mask: np.ndarray | None) -> np.ndarray | None:
+    """``mask`` as a bool vector (or None), checked before a policy knows its batch size.
+
+    Raises
+    ------
+    ValueError
+        If ``mask`` is not a one-dimensional bool array.
+    """
+    if mask is None:
+        return None
+    m = np.asarray(mask)
+    if m.dtype != bool or m.ndim != 1:
+        raise ValueError(f"reset mask must be a 1-D bool array, got {m.dtype} of shape {m.shape}")
+    return m
+
+
 def rows_to_reset(mask: np.ndarray | None, n: int) -> np.ndarray | None:
     """The row indices ``mask`` selects in a memory of ``n`` rows (None: forget all).
 

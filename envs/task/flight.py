@@ -4,8 +4,9 @@ Every flight of the project goes through :func:`fly_episode` (one episode, the t
 path) or :func:`fly_batch` (rows of an :class:`~ascent_gym.envs.task.task.EpisodeBatch`, the
 array path): the evaluation protocol and its trajectory traces, the quick-start demo, the
 residual agent's training env (the guidance's flight up to the agent's window) and the tests.
-Both call ``policy.reset`` for the episodes they start and check every action as the envs do,
-so a policy flown here meets exactly what it meets in ``AscentEnv`` / ``AscentVectorEnv``.
+The caller starts the episodes and calls ``policy.reset`` for them (the loops never restart an
+episode); both check every action as the envs do, so a policy flown here meets exactly what it
+meets in ``AscentEnv`` / ``AscentVectorEnv``.
 """
 
 from __future__ import annotations

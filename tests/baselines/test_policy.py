@@ -151,3 +151,15 @@ def test_rows_to_reset_selects_the_masked_rows():
     assert rows_to_reset(np.array([False, True, True]), 3).tolist() == [1, 2]
     with pytest.raises(ValueError, match=r"got int64\(3,\)"):
         rows_to_reset(np.zeros(3, dtype=np.int64), 3)
+
+
+@pytest.mark.parametrize("name", ["mass-law", "open-loop", "optimal-open-loop", "ppo"])
+def test_a_bad_mask_is_refused_before_the_first_call_too(name):
+    from ascent_gym.agents.registry import build_policy
+    from ascent_gym.envs.task.task import AscentTask
+
+    policy = build_policy(name, AscentTask.from_options(), batched=True)
+    policy.reset(np.array([True, False]))  # no memory yet: nothing to forget, the mask is fine
+    for bad in (np.array([1, 0]), np.zeros((2, 2), dtype=bool)):
+        with pytest.raises(ValueError, match="reset mask must be a 1-D bool array"):
+            policy.reset(bad)
