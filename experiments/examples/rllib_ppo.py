@@ -12,7 +12,7 @@ would fight the version this project needs), so run this in its own environment:
 The env is registered with Ray's registry by a creator function (RLlib builds one env per
 env runner in its own process). Evaluate what it learns through this project's protocol by
 wrapping the trained RLModule as a policy (``python:module:attr``, a factory
-``attr(env, batched=...)`` returning an object with ``reset()`` and ``__call__(obs)``).
+``attr(task, batched=...)`` returning an object with ``reset(mask=None)`` and ``__call__(obs)``).
 """
 
 from __future__ import annotations
