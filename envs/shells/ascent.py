@@ -177,16 +177,16 @@ class AscentEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode at ignition (see the class docstring)."""
         super().reset(seed=require_seed(seed))
+        #: The episode's generator (Gymnasium's ``np_random``), looked up once per episode.
+        self._rng = self.np_random
         if not self._step_limit_checked:
             self._step_limit_checked = True
             _warn_if_truncating(self, _enclosing_step_limit(self))
         task = self.task
-        episode = self._episode = task.begin(
-            task.start(self.np_random, task.dispersions_for(options))
-        )
+        episode = self._episode = task.begin(task.start(self._rng, task.dispersions_for(options)))
         info = task.reset_info(episode)
         self._history = [self._history_row()] if self.render_mode else []
-        return task.observe(episode, self.np_random), info
+        return task.observe(episode, self._rng), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Hold the commanded pitch for one control interval (see the class docstring)."""
@@ -194,8 +194,8 @@ class AscentEnv(gym.Env):
         if episode is None or not episode.engine_on:
             raise RuntimeError("the episode has ended (or never started): call reset()")
         task = self.task
-        termination = task.step(episode, require_action_value(action))
-        info = task.step_info(episode)
+        obs, termination, info = task.advance(episode, require_action_value(action), self._rng)
+        assert info is not None
         reward = 0.0
         if termination is not None:
             reward, end = task.outcome(episode, termination)
@@ -204,7 +204,7 @@ class AscentEnv(gym.Env):
             self._history.append(self._history_row())
             if self.render_mode == "human":
                 self.render()
-        return task.observe(episode, self.np_random), reward, termination is not None, False, info
+        return obs, reward, termination is not None, False, info
 
     # --------------------------------------------------------------------------------------
     def _history_row(self) -> tuple[float, float, float, float, float]:

@@ -111,7 +111,8 @@ def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | N
         return "cutoff"
     if event == EVENT_PROPELLANT_EXHAUSTED:
         return "propellant_exhausted"
-    if reentered(config, radius_m):
+    # reentered(config, radius_m), written out: this runs on every single-env step
+    if radius_m - config.scenario.body.radius_m < config.altitude_floor_m:
         return "reentry"
     return None
 

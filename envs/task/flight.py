@@ -66,11 +66,11 @@ def fly_episode(
         spent += time.perf_counter() - t0
         if stop is not None and stop():
             return EpisodeFlight(obs, action, None, False, steps, spent, steps_info)
-        termination = task.step(episode, require_action_value(action))
+        obs, termination, info = task.advance(
+            episode, require_action_value(action), rng, info=steps_info is not None
+        )
         steps += 1
-        obs = task.observe(episode, rng)
-        if steps_info is not None:
-            info = task.step_info(episode)
+        if steps_info is not None and info is not None:
             if termination is not None:
                 info.update(task.outcome(episode, termination)[1])
             steps_info.append(info)

@@ -91,7 +91,6 @@ class EpisodeBatch:
         self.mass_flow_kg_s = np.zeros(n)
         self.pointing_error_rad = np.zeros(n)
         self.engine_on = np.ones(n, dtype=bool)
-        self.starts: list[EpisodeStart | None] = [None] * n
 
     @property
     def pitch_rad(self) -> np.ndarray:
@@ -185,6 +184,22 @@ class AscentTask:
 
     def step(self, episode: Episode, action: float) -> str | None:
         """Hold ``action`` (a finite float) for one interval; why the episode ended, or None."""
+        return self.advance(episode, action, None, observe=False, info=False)[1]
+
+    def advance(
+        self,
+        episode: Episode,
+        action: float,
+        rng: np.random.Generator | None,
+        *,
+        observe: bool = True,
+        info: bool = True,
+    ) -> tuple[np.ndarray | None, str | None, dict[str, Any] | None]:
+        """:meth:`step`, then :meth:`observe` and :meth:`step_info`, in one call.
+
+        ``(observation, termination, info)``, each None when not asked for. One call because
+        the single env steps in a few microseconds, where each Python call counts.
+        """
         dt, dry, mu, substeps, cutoff, limit = self._constants
         start = episode.start
         command = episode.command_rad = pitch_command(action, limit)
@@ -202,13 +217,29 @@ class AscentTask:
             substeps=substeps,
             cutoff=cutoff,
         )
-        episode.state = res.state
-        episode.time_s += res.elapsed_s
+        state = episode.state = res.state
+        time_s = episode.time_s = episode.time_s + res.elapsed_s
         episode.steps += 1
-        termination = termination_of(self.config, res.event, res.state[0])
+        config = self.config
+        termination = termination_of(config, res.event, state[0])
         if termination is not None:
             episode.engine_on = False
-        return termination
+        obs = None
+        if observe:
+            obs = self.codec.encode(
+                state[0],
+                state[2],
+                state[3],
+                state[4],
+                start.thrust_n / state[4] if termination is None else 0.0,  # thrust_acceleration
+                command,
+                time_s,
+            )
+            sigma = config.observation_noise
+            if sigma > 0.0:
+                assert rng is not None
+                obs = (obs + rng.normal(0.0, sigma, OBSERVATION_SIZE)).astype(np.float32)
+        return obs, termination, step_info(config, time_s, state, pitch) if info else None
 
     def observe(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
         """The observation of ``episode`` (noise, if any, drawn from ``rng``)."""
@@ -256,7 +287,6 @@ class AscentTask:
         batch.mass_flow_kg_s[i] = start.mass_flow_kg_s
         batch.pointing_error_rad[i] = start.pointing_error_rad
         batch.engine_on[i] = True
-        batch.starts[i] = start
 
     def step_rows(self, batch: EpisodeBatch, actions: np.ndarray, rows: np.ndarray) -> BatchStep:
         """Hold ``actions[rows]`` (finite, shape ``(N,)``) for one interval on those rows."""

@@ -28,6 +28,6 @@ def test_monte_carlo_sample_i_is_protocol_episode_i_and_vector_row_i():
     for i, record in enumerate(mc.records):
         episode = task.start(sample_generator(suite.seed, i))
         assert episode.sample == record.sample
-        assert vec.unwrapped._batch.starts[i].sample == record.sample
+        assert vec.unwrapped._batch.pointing_error_rad[i] == record.sample.engine.pitch_error_rad
     # and the draws differ from sample to sample
     assert len({r.sample for r in mc.records}) == n
