@@ -14,7 +14,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ascent_gym.envs.shells.render import draw, speed
+from ascent_gym.envs.shells.render import draw_frame, speed
 from ascent_gym.envs.task.files import write_bytes_atomic
 
 FIGURES = Path(__file__).resolve().parents[1] / "figures"
@@ -45,7 +45,7 @@ def nominal_episode_figure(path: Path = FIGURES / "nominal_episode.png") -> dict
         f"{sc.name}, nominal, open-loop targeted burn: {info['termination']} at "
         f"{info['burn_time_s']:.1f} s, insertion error {info['insertion_error_km']:.3f} km"
     )
-    draw(figure, rows, sc.body.radius_m, sc.target.periapsis_altitude_m, title)
+    draw_frame(figure, rows, sc.body.radius_m, sc.target.periapsis_altitude_m, title)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
     write_bytes_atomic(path, buffer.getvalue())

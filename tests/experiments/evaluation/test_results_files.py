@@ -488,3 +488,13 @@ def test_percentiles_with_an_escape_are_infinite_or_exact_never_nan():
     assert s["p95"] == inf and s["max"] == inf and s["median"] == 0.1
     assert not any(np.isnan(v) for k, v in s.items() if not isinstance(v, list))
     assert not any(np.isnan(v).any() for v in s.values() if isinstance(v, list))
+
+
+def test_the_nominal_episode_figure_is_written_from_the_protocols_flight(tmp_path):
+    """make_figures' nominal episode: the open-loop plan's nominal insertion, and a PNG."""
+    from ascent_gym.experiments.reports.make_figures import nominal_episode_figure
+
+    path = tmp_path / "nominal.png"
+    info = nominal_episode_figure(path)
+    assert info["termination"] == "cutoff" and info["insertion_error_km"] < 0.1
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
