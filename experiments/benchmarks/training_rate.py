@@ -11,7 +11,8 @@ Set-ups: the plain agent as trained (SB3 ``DummyVecEnv`` of single envs with the
 hold; a decision is 5 env steps), the same on ``SubprocVecEnv`` (2 processes), the native
 vector env through the SB3 adapter (one decision per env step), and the residual agent as
 trained (``DummyVecEnv`` of ``ResidualWindowEnv``; each of its decisions also carries the
-guidance-only flight up to the window). Env-steps count every ``env.step`` of AscentEnv.
+guidance-only flight up to the window). Env-steps count every control interval flown: each
+``env.step``, and the residual env's guidance-only flight through the task's episode loop.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.training_rate [--rollouts R] [--docs]``.
 With ``--docs`` the run's figures are also written between this benchmark's markers of
@@ -38,13 +39,20 @@ END = "<!-- end of training rate -->"
 
 
 class _StepCounter(gym.Wrapper):
-    """Counts env.step calls of the wrapped env in a class-level counter (per process)."""
+    """Counts the control intervals the wrapped env flies (per process, class-level counter).
+
+    The count is of the episode's own steps, so the residual env's guidance-only flight to its
+    window (through the task's episode loop, not ``env.step``) counts as well.
+    """
 
     count = 0
 
     def step(self, action: Any) -> Any:
-        _StepCounter.count += 1
-        return self.env.step(action)
+        before = self.env.unwrapped.episode.steps
+        out = self.env.step(action)
+        _StepCounter.count += self.env.unwrapped.episode.steps - before
+        return out
+
 
 
 def _ppo(env: Any, hp: dict[str, Any], sde: bool) -> Any:
@@ -139,8 +147,16 @@ def main() -> None:
             gym.make_vec("AscentEnv-v0", num_envs=n, vectorization_mode="vector_entry_point")
         )
 
+    class _CountedWindow(ResidualWindowEnv):
+        """The residual env, also counting the guidance's steps to the window in each reset."""
+
+        def reset(self, **kwargs: Any) -> Any:
+            out = super().reset(**kwargs)
+            _StepCounter.count += self.env.unwrapped.episode.steps
+            return out
+
     def residual() -> gym.Env:
-        return ResidualWindowEnv(
+        return _CountedWindow(
             _StepCounter(gym.make("AscentEnv-v0")),
             float(res["residual_scale"]),
             float(res["residual_window_s"]),
