@@ -54,7 +54,6 @@ class _StepCounter(gym.Wrapper):
         return out
 
 
-
 def _ppo(env: Any, hp: dict[str, Any], sde: bool) -> Any:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
