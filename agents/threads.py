@@ -2,11 +2,11 @@
 
 torch's default (one thread per core) makes the small networks here slower, not faster: their
 matrix products are too small to split, and the threads contend with the environments and with
-each other. Measured (issue 13): default SB3 PPO trains at 137 steps/s with torch's default
-threads and at 1100 steps/s with one. Evaluation and training set the count through
-:func:`set_torch_threads`; the count travels to worker processes in the environment variable
-:data:`TORCH_THREADS_ENV` (local workers, and Ray workers of an instance started here,
-inherit it; a remote Ray cluster's workers use the default, one).
+each other (SB3 PPO trained 8x slower with torch's default threads here). Evaluation and
+training set the count through :func:`set_torch_threads`, which also writes it to the
+environment variable :data:`TORCH_THREADS_ENV` for processes started later; the evaluation
+executors pass the caller's count with every chunk, so local, fork-server and Ray workers
+(remote ones included) use it whatever environment they started with.
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ def torch_threads() -> int:
     return _checked(raw, TORCH_THREADS_ENV)
 
 
-def set_torch_threads(threads: int | None = None) -> int:
+def set_torch_threads(threads: int | None = None, *, export: bool = True) -> int:
     """Give torch ``threads`` threads here (default: :func:`torch_threads`); return the count.
 
-    An explicit count is also written to :data:`TORCH_THREADS_ENV`, so worker processes started
-    after this call use it too.
+    An explicit count is also written to :data:`TORCH_THREADS_ENV` (unless ``export`` is
+    False, as in a worker told its count), so processes started after this call use it too.
 
     Raises
     ------
@@ -59,7 +59,8 @@ def set_torch_threads(threads: int | None = None) -> int:
         count = torch_threads()
     else:
         count = _checked(threads, "torch threads")
-        os.environ[TORCH_THREADS_ENV] = str(count)
+        if export:
+            os.environ[TORCH_THREADS_ENV] = str(count)
     import torch
 
     if torch.get_num_threads() != count:

@@ -220,18 +220,32 @@ def check_executor(executor: str, workers: int | None) -> None:
         require_positive_int("workers", workers)
 
 
-def _guarded(function: Callable[..., Any], args: tuple[Any, ...], chunk: list[int]) -> Any:
-    """Worker side: run one chunk; an exception becomes a :class:`ChunkFailure`."""
+def _guarded(
+    function: Callable[..., Any], args: tuple[Any, ...], chunk: list[int], threads: int = 1
+) -> Any:
+    """Worker side: run one chunk on ``threads`` torch threads; an exception is a ChunkFailure.
+
+    The count comes from the caller (:func:`map_chunks` reads it when the chunk is submitted),
+    not from the worker's environment: a fork-server worker inherits the environment the fork
+    server started with, not the one the caller has now.
+    """
     try:  # one core per worker unless told otherwise: workers are the parallelism
         from ascent_gym.agents.threads import set_torch_threads
 
-        set_torch_threads()
+        set_torch_threads(threads, export=False)
     except ImportError:  # pragma: no cover (torch is a dependency)
         pass
     try:
         return function(*args, chunk)
     except Exception as err:  # reported with its items; other chunks go on
         return ChunkFailure(tuple(chunk), f"{type(err).__name__}: {err}", traceback.format_exc())
+
+
+def _threads_here() -> int:
+    """The torch thread count chunks get: the caller's (``$ASCENT_TORCH_THREADS`` or 1)."""
+    from ascent_gym.agents.threads import torch_threads
+
+    return torch_threads()
 
 
 def ray_module() -> Any:
@@ -275,7 +289,7 @@ def map_chunks(
     outcomes: list[Any] = [None] * len(chunks)
     if executor == "serial" or (executor == "local" and len(chunks) <= 1):
         for k, chunk in enumerate(chunks):
-            outcomes[k] = _guarded(function, args, chunk)
+            outcomes[k] = _guarded(function, args, chunk, _threads_here())
             if progress is not None:
                 progress(outcomes[k])
     elif executor == "local":
@@ -286,12 +300,13 @@ def map_chunks(
         shared = ray.put(args)
         cpus = int(ray.cluster_resources().get("CPU", workers or 1))
         window = max(1, IN_FLIGHT_PER_WORKER * cpus)
+        threads = _threads_here()
         refs: dict[Any, int] = {}
         upcoming = iter(enumerate(chunks))
         try:
             while True:
                 for k, chunk in upcoming:  # top up the window, building chunks as needed
-                    refs[remote.remote(function, shared, chunk)] = k
+                    refs[remote.remote(function, shared, chunk, threads)] = k
                     if len(refs) >= window:
                         break
                 if not refs:
@@ -348,9 +363,10 @@ def _map_local(
         with _sigterm_raises():
             futures: dict[Any, int] = {}
             upcoming = iter(enumerate(chunks))
+            threads = _threads_here()
             while True:
                 for k, chunk in upcoming:
-                    futures[pool.submit(_guarded, function, args, chunk)] = k
+                    futures[pool.submit(_guarded, function, args, chunk, threads)] = k
                     if len(futures) >= IN_FLIGHT_PER_WORKER * count:
                         break
                 if not futures:

@@ -1,5 +1,6 @@
 import json
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -196,3 +197,37 @@ def test_cli_writes_a_failed_campaign_only_as_a_partial_file(tmp_path, capsys):
     assert "episode 5 (seed" in err and "sensor fault" in err
     # the leaderboard ignores it (and says there is nothing to rank)
     assert main(["leaderboard", "--results", str(tmp_path)]) == 1
+
+
+_THREADS_AFTER_RAY = """
+import torch
+
+
+def threads(chunk):
+    return torch.get_num_threads()
+
+
+if __name__ == "__main__":
+    import ray
+    from ascent_gym.agents.threads import set_torch_threads
+    from ascent_gym.experiments.evaluation.executors import map_chunks
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    first = map_chunks(threads, (), [[0], [1]], executor="local", workers=2)
+    set_torch_threads(2)  # after the fork server started with the old environment
+    second = map_chunks(threads, (), [[0], [1]], executor="local", workers=2)
+    print(first, second)
+"""
+
+
+@pytest.mark.ray
+def test_fork_server_workers_get_the_callers_torch_thread_count(tmp_path):
+    """With Ray up, local workers come from a fork server: they still get today's count."""
+    script = tmp_path / "threads_after_ray.py"
+    script.write_text(_THREADS_AFTER_RAY)
+    env = {k: v for k, v in os.environ.items() if k != "ASCENT_TORCH_THREADS"}
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[1, 1] [2, 2]"
