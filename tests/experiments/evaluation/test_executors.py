@@ -223,6 +223,7 @@ if __name__ == "__main__":
 @pytest.mark.ray
 def test_fork_server_workers_get_the_callers_torch_thread_count(tmp_path):
     """With Ray up, local workers come from a fork server: they still get today's count."""
+    pytest.importorskip("ray")  # the ray extra (the quick start does not install it)
     script = tmp_path / "threads_after_ray.py"
     script.write_text(_THREADS_AFTER_RAY)
     env = {k: v for k, v in os.environ.items() if k != "ASCENT_TORCH_THREADS"}
