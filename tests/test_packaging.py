@@ -115,6 +115,7 @@ def test_imports_go_down_the_layers_only():
     assert bad == []
 
 
+@pytest.mark.slow
 def test_registration_follows_gymnasium_in_either_import_order():
     """``import ascent_gym.envs`` before or after gymnasium: the env is registered either way."""
     for code in (

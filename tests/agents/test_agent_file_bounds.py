@@ -43,6 +43,7 @@ def _metadata(folder, **architecture):
     (folder / "metadata.json").write_text(json.dumps(meta))
 
 
+@pytest.mark.slow
 def test_the_shipped_agent_is_inside_every_bound(agent, env):
     PPOAgent(agent, env)
     assert len(read_agent_files(agent)[1]) < MAX_WEIGHTS_BYTES // 100

@@ -51,6 +51,7 @@ def test_same_seed_same_training_curve(tmp_path):
     assert len(res.episodes) == 2
 
 
+@pytest.mark.slow
 def test_residual_agent_starts_from_the_mass_law(tmp_path):
     record = _run(tmp_path, "r", agent="ppo-residual")
     # the untrained residual's deterministic action is near zero: on the same selection
@@ -199,6 +200,7 @@ def test_tensorboard_without_the_package_is_a_clear_error(tmp_path, monkeypatch)
         train(TrainConfig(out=str(tmp_path / "tb"), tensorboard=str(tmp_path / "logs")))
 
 
+@pytest.mark.slow
 def test_frozen_normalisation_keeps_the_statistics_it_froze(tmp_path):
     freeze = [{"ascent_gym.agents.callbacks.FreezeNormalization": {"at_fraction": 0.0}}]
 

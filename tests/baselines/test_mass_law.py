@@ -167,6 +167,7 @@ def test_document_law_misses_the_lofted_centaur_for_two_measured_reasons():
     assert abs(short["periapsis_error_m"]) < 100.0 and abs(short["apoapsis_error_m"]) < 100.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ASCENT)
 def test_tuned_law_meets_the_nominal_targets_on_every_ascent_preset(name):
     """``mass-law-tuned`` (current radius, 5 s switch): measured at most 31 m and +0.026 %.
@@ -188,6 +189,7 @@ def _p95(spec, name):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ASCENT)
 def test_dispersed_95th_percentile_of_each_height_error_under_0_5_km(name):
     """200 dispersed episodes, guidance knowing the true mass but only the nominal engine.

@@ -147,6 +147,7 @@ def test_env_flight_agrees_with_the_oracle_within_1_m_on_our_vehicles(name):
     _check_agreement(name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LOW_TW_PARAMS)
 def test_low_thrust_to_weight_stages_meet_0_1_km_nominal(name):
     """T/W 0.10-0.12, 720-870 s burns: the terminal hold engages and the errors stay small.

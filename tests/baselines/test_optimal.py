@@ -16,6 +16,7 @@ from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.suite import Suite
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["falcon9-leo200", "sivb-parking185", "centaur-leo185"])
 def test_optimum_meets_the_boundary_conditions_and_is_a_minimum(name):
     sc = SCENARIOS[name]

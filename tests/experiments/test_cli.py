@@ -132,6 +132,7 @@ def test_target_loi_json_rows(tmp_path, capsys):
     assert losses == sorted(losses) and losses[0] < 0.05 < 1.0 < losses[-1]
 
 
+@pytest.mark.slow
 def test_target_scenario_monte_carlo(tmp_path, capsys):
     import json
 

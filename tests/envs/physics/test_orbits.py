@@ -624,6 +624,7 @@ def test_kepler_full_period_and_back(state: tuple[np.ndarray, np.ndarray], frac:
     assert_state_close(orbits.kepler_propagate(*mid, -dt, MU_EARTH), (r, v), rtol=2e-9)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(random_states(), st.floats(-3.0, 3.0))
 def test_kepler_matches_mean_anomaly_route(

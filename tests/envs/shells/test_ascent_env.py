@@ -203,6 +203,7 @@ _ACTION = st.one_of(
     seed=st.integers(0, 2**32 - 1),
     actions=st.lists(_ACTION, min_size=30, max_size=400),
 )
+@pytest.mark.slow
 def test_any_finite_actions_keep_everything_finite(config, interval, noise, seed, actions):
     env = AscentEnv(control_interval_s=interval, observation_noise=noise, **config)
     obs, info = env.reset(seed=seed)

@@ -234,6 +234,7 @@ def test_an_escape_with_infinite_errors_is_a_valid_file(runs, tmp_path):
     assert "| mass-law |" in leaderboard.render([back])
 
 
+@pytest.mark.slow
 def test_partial_files_are_skipped_alike_by_leaderboard_and_plot(files, tmp_path, capsys):
     partial = tmp_path / "x__falcon9-leo200.partial.json"
     doc = _doc(files["open-loop"])
