@@ -11,15 +11,13 @@ from gymnasium.wrappers import TimeLimit
 
 from ascent_gym.envs.shells.render import FrameRenderer, speed
 from ascent_gym.envs.shells.spaces import action_space, observation_space
-from ascent_gym.envs.task.codec import ObservationCodec
-from ascent_gym.envs.task.config import AscentConfig
+from ascent_gym.envs.shells.task_views import TaskViews
 from ascent_gym.envs.task.episode import step_limit_warning
-from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.inputs import require_action_value, require_seed
 from ascent_gym.envs.task.task import AscentTask, Episode
 
 
-class AscentEnv(gym.Env):
+class AscentEnv(TaskViews, gym.Env):
     """Upper-stage powered ascent to a target orbit, steered by the thrust pitch.
 
     ## Description
@@ -151,21 +149,6 @@ class AscentEnv(gym.Env):
         self._episode: Episode | None = None
         self._history: list[tuple[float, float, float, float, float]] = []
         self._renderer: FrameRenderer | None = None
-
-    @property
-    def config(self) -> AscentConfig:
-        """The task's resolved options."""
-        return self.task.config
-
-    @property
-    def codec(self) -> ObservationCodec:
-        """The task's observation codec."""
-        return self.task.codec
-
-    @property
-    def plan(self) -> IgnitionPlan:
-        """The task's ignition plan."""
-        return self.task.plan
 
     @property
     def episode(self) -> Episode | None:

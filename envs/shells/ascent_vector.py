@@ -33,11 +33,9 @@ from gymnasium.vector.utils import batch_space
 
 from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.shells.spaces import action_space, observation_space
+from ascent_gym.envs.shells.task_views import TaskViews
 from ascent_gym.envs.targeting.dispersions import episode_seed
-from ascent_gym.envs.task.codec import ObservationCodec
-from ascent_gym.envs.task.config import AscentConfig
 from ascent_gym.envs.task.episode import reset_info, step_limit_warning
-from ascent_gym.envs.task.ignition import IgnitionPlan
 from ascent_gym.envs.task.inputs import require_actions, require_seed
 from ascent_gym.envs.task.task import STEP_KEYS, AscentTask
 
@@ -59,7 +57,7 @@ def _add(info: dict[str, Any], key: str, index: int, value: Any, n: int) -> None
     mask[index] = True
 
 
-class AscentVectorEnv(VectorEnv):
+class AscentVectorEnv(TaskViews, VectorEnv):
     """A batch of :class:`~ascent_gym.envs.shells.ascent.AscentEnv` (see the module docstring).
 
     Spaces, rewards and ``info`` keys are the single env's, batched: the reward of each
@@ -104,21 +102,6 @@ class AscentVectorEnv(VectorEnv):
         self.restarted = np.zeros(num_envs, dtype=bool)
         self._started = np.zeros(num_envs, dtype=bool)  # stepping before reset is an error
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
-
-    @property
-    def config(self) -> AscentConfig:
-        """The task's resolved options."""
-        return self.task.config
-
-    @property
-    def codec(self) -> ObservationCodec:
-        """The task's observation codec."""
-        return self.task.codec
-
-    @property
-    def plan(self) -> IgnitionPlan:
-        """The task's ignition plan."""
-        return self.task.plan
 
     # --------------------------------------------------------------------------------------
     def _start(self, i: int, options: dict[str, Any] | None, info: dict[str, Any]) -> None:

@@ -129,6 +129,8 @@ class AscentTask:
             self.config.substeps,
             sc.cutoff_rule,
             self.config.pitch_limit_rad,
+            self.config.observation_noise,
+            self.codec.encode,
         )
         object.__setattr__(self, "_constants", constants)
 
@@ -200,7 +202,7 @@ class AscentTask:
         ``(observation, termination, info)``, each None when not asked for. One call because
         the single env steps in a few microseconds, where each Python call counts.
         """
-        dt, dry, mu, substeps, cutoff, limit = self._constants
+        dt, dry, mu, substeps, cutoff, limit, sigma, encode = self._constants
         start = episode.start
         command = episode.command_rad = pitch_command(action, limit)
         pitch = episode.pitch_rad = command + start.pointing_error_rad
@@ -226,7 +228,7 @@ class AscentTask:
             episode.engine_on = False
         obs = None
         if observe:
-            obs = self.codec.encode(
+            obs = encode(
                 state[0],
                 state[2],
                 state[3],
@@ -235,7 +237,6 @@ class AscentTask:
                 command,
                 time_s,
             )
-            sigma = config.observation_noise
             if sigma > 0.0:
                 assert rng is not None
                 obs = (obs + rng.normal(0.0, sigma, OBSERVATION_SIZE)).astype(np.float32)
