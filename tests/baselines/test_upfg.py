@@ -1,0 +1,142 @@
+import math
+
+import numpy as np
+import pytest
+
+from ascent_gym.baselines.upfg import UpfgGuidance, UpfgState, upfg_pass
+from ascent_gym.envs.shells.ascent import AscentEnv
+from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.experiments.evaluation.flights import trace_episode
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
+
+
+def factory(task, batched):
+    return UpfgGuidance(task, batched=batched)
+
+
+#: Nominal height errors reached (m, periapsis and apoapsis) are all under 10 m; the short
+#: burns are in the fast subset, the long ones (~750 steps) are slow.
+NOMINAL = [
+    pytest.param("falcon9-leo200", id="falcon9-leo200"),
+    pytest.param("sivb-parking185", id="sivb-parking185"),
+    pytest.param("falcon9-200x400", marks=pytest.mark.slow, id="falcon9-200x400"),
+    pytest.param("centaur-leo185", marks=pytest.mark.slow, id="centaur-leo185"),
+]
+
+
+@pytest.mark.parametrize("name", NOMINAL)
+def test_nominal_insertion_within_10_m(name):
+    """The nominal burn reaches cutoff with both heights within 10 m of the target."""
+    final = trace_episode(factory, Suite(name, episodes=1, dispersions=False), 0)[-1]
+    assert final["termination"] == "cutoff"
+    assert abs(final["periapsis_error_m"]) < 10.0
+    assert abs(final["apoapsis_error_m"]) < 10.0
+
+
+def test_batched_equals_unbatched_on_dispersed_episodes():
+    """A batch guides its rows one by one with the same arithmetic: records equal bit for bit."""
+    suite = Suite("sivb-parking185", episodes=2)
+    batched = evaluate(factory, suite, batched=True, executor="serial").episodes
+    single = evaluate(factory, suite, batched=False, executor="serial").episodes
+    assert batched == single
+    assert all(r["termination"] == "cutoff" for r in batched)
+
+
+@pytest.mark.slow
+def test_batched_equals_unbatched_on_the_default_suite():
+    suite = Suite(episodes=8)
+    assert (
+        evaluate(factory, suite, batched=True).episodes
+        == evaluate(factory, suite, batched=False).episodes
+    )
+
+
+def test_reset_mask_forgets_only_its_rows():
+    """A reset row restarts as a fresh policy would; the other row keeps its memory."""
+    task = AscentTask.from_options(scenario="sivb-parking185", dispersions=False)
+    obs = trace_obs(task)
+    pair = UpfgGuidance(task, batched=True)
+    alone = UpfgGuidance(task)
+    fresh = UpfgGuidance(task)
+    for o in obs[:5]:
+        pair(np.stack([o, o]))
+        alone(o)
+    pair.reset(np.array([True, False]))
+    for o in obs[5:]:
+        both = pair(np.stack([o, o]))
+        assert both[1, 0] == alone(o)[0]
+        assert both[0, 0] == fresh(o)[0]
+    with pytest.raises(ValueError):
+        pair.reset(np.array([True]))
+
+
+def trace_obs(task, steps=10):
+    """Observations of the first steps of the nominal episode, flown level."""
+    env = AscentEnv(scenario=task.scenario.name, dispersions=False)
+    o, _ = env.reset(seed=0)
+    out = [o]
+    for _ in range(steps - 1):
+        o, *_ = env.step(np.zeros(1, dtype=np.float32))
+        out.append(o)
+    return out
+
+
+@pytest.mark.parametrize(
+    "bad", [np.full(8, np.nan), np.zeros(8), np.full(8, np.inf), np.full(8, -1e30)]
+)
+def test_degenerate_observation_gives_a_finite_action(bad):
+    task = AscentTask.from_options(scenario="falcon9-leo200", dispersions=False)
+    policy = UpfgGuidance(task)
+    for _ in range(3):
+        action = policy(bad.astype(np.float32))
+        assert action.shape == (1,) and action.dtype == np.float32
+        assert np.all(np.isfinite(action))
+    good = trace_obs(task, 2)
+    assert np.all(np.isfinite(policy(good[0])))
+
+
+def test_pass_rejects_degenerate_time_to_go():
+    """t_go <= 0 (no velocity to gain) is refused, so the policy holds its last command."""
+    zero = np.zeros(3)
+    state = UpfgState(zero, zero, zero, np.array([7e6, 0.0, 0.0]), 0.0)
+    with pytest.raises(FloatingPointError):
+        upfg_pass(
+            state,
+            np.array([7e6, 0, 0]),
+            np.array([0, 7e3, 0]),
+            0.0,
+            10.0,
+            3e3,
+            7e6,
+            7.5e3,
+            np.array([0.0, 0.0, 1.0]),
+            3.986e14,
+        )
+
+
+def test_cold_start_converges_on_time_to_go_and_direction():
+    """The first call iterates to a solution whose t_go matches the nominal burn."""
+    task = AscentTask.from_options(scenario="falcon9-leo200", dispersions=False)
+    policy = UpfgGuidance(task)
+    policy(trace_obs(task, 1)[0])
+    t_go = float(policy.time_to_go_s[0])
+    plan_burn = task.codec.planned_burn_time_s
+    assert math.isfinite(t_go) and abs(t_go - plan_burn) < 0.05 * plan_burn
+    assert policy.update_count[0] == 1
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"terminal_s": -1.0},
+        {"update_interval_s": 0.0},
+        {"passes": 0},
+        {"passes": True},
+        {"relaxation": 0.0},
+    ],
+)
+def test_bad_settings_are_refused(options):
+    task = AscentTask.from_options(scenario="falcon9-leo200", dispersions=False)
+    with pytest.raises(ValueError):
+        UpfgGuidance(task, **options)
