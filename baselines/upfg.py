@@ -37,9 +37,10 @@ velocity change less the mean of the gravity at both ends).
 The vectors are 3-D so that a 3-D environment can reuse the arithmetic; on the planar
 ``AscentEnv`` the frame is inertial, fixed at ignition, with the orbit in its x-y plane: the
 position direction is ``(cos phi, sin phi, 0)`` where ``phi`` is the downrange angle the policy
-integrates itself (``v_h / r``, trapezoidal, as :class:`~ascent_gym.baselines.open_loop.
-OpenLoopPolicy` does). The pitch above the local horizontal is the angle of ``i_F`` from the
-local horizontal at the interval's mid-point (the action is held over the interval).
+integrates itself (``v_h / r``, trapezoidal, as
+:class:`~ascent_gym.baselines.open_loop.OpenLoopPolicy` does). The pitch above the local
+horizontal is the angle of ``i_F`` from the local horizontal at the interval's mid-point (the
+action is held over the interval).
 
 The guidance updates at 1 Hz on the policy's own clock (calls times the control interval, as
 :class:`~ascent_gym.baselines.mass_law.MassLawGuidance`); between updates it commands from the
@@ -51,12 +52,16 @@ centaur-leo185 by 900 m), while the frozen law's own error over the last seconds
 (4 s to 8 s all give under 21 m on every ascent preset, 6 s under 6 m).
 
 Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, anything
-nonfinite) is discarded and the previous law is held (at the first call: zero pitch), so an
-episode sees no NaN and no exception.
+nonfinite) is discarded and the previous law keeps steering; a nonfinite observation or
+command holds the last pitch (zero before the first update), so an episode sees no NaN and no
+exception.
 
-Approximations: one stage of constant thrust and nominal exhaust velocity (the thrust from the
-sensed acceleration times the mass), no throttling, no coast, no yaw steering (the target plane
-is the orbit plane); the downrange angle is the policy's integral, not a navigated position.
+Approximations: one stage of constant thrust and nominal exhaust velocity (the thrust is the
+sensed acceleration times the mass, so ``tau = m v_e / F = v_e / a_T`` needs no mass), no
+throttling, no coast, no yaw steering (the target plane is the orbit plane); the downrange
+angle is the policy's integral, not a navigated position; the sensed thrust velocity between
+updates is the velocity change less the trapezoidal mean gravity (only the first guess of the
+next update depends on it).
 """
 
 from __future__ import annotations
@@ -375,7 +380,9 @@ class UpfgGuidance:
     def _row_pitch(self, row: _Row, radius: float, v_r: float, v_h: float, accel: float) -> float:
         dt = self.control_interval_s
         owned = row.calls * dt
-        rate = v_h / radius if radius > 0.0 else 0.0
+        rate = v_h / radius if radius > 0.0 else math.nan
+        if not math.isfinite(rate):
+            rate = row.rate  # a degenerate observation must not poison the downrange integral
         if row.calls == 0:
             row.downrange = 0.0
         else:

@@ -140,3 +140,16 @@ def test_bad_settings_are_refused(options):
     task = AscentTask.from_options(scenario="falcon9-leo200", dispersions=False)
     with pytest.raises(ValueError):
         UpfgGuidance(task, **options)
+
+
+def test_a_degenerate_observation_mid_flight_does_not_stop_the_guidance():
+    """A NaN observation holds the last command; the next good one updates the guidance again."""
+    task = AscentTask.from_options(scenario="sivb-parking185", dispersions=False)
+    obs = trace_obs(task, 4)
+    policy = UpfgGuidance(task)
+    first = policy(obs[0])
+    held = policy(np.full(8, np.nan, dtype=np.float32))
+    assert held[0] == first[0]
+    policy(obs[2])
+    assert policy.update_count[0] == 2
+    assert np.all(np.isfinite(policy(obs[3])))
