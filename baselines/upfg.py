@@ -51,10 +51,10 @@ amplify small state errors into attitude swings (with 2 s, falcon9-leo200 misses
 centaur-leo185 by 900 m), while the frozen law's own error over the last seconds is a few metres
 (4 s to 8 s all give under 21 m on every ascent preset, 6 s under 6 m).
 
-Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, anything
-nonfinite) is discarded and the previous law keeps steering; a nonfinite observation or
-command holds the last pitch (zero before the first update), so an episode sees no NaN and no
-exception.
+Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, a failed
+conic, anything nonfinite) is discarded and the previous law keeps steering; a nonfinite
+observation or command holds the last pitch (zero before the first update), so an episode sees
+no NaN and no exception.
 
 Approximations: one stage of constant thrust and nominal exhaust velocity (the thrust is the
 sensed acceleration times the mass, so ``tau = m v_e / F = v_e / a_T`` needs no mass), no
@@ -367,7 +367,7 @@ class UpfgGuidance:
                 sol = new
                 if done:
                     break
-        except (FloatingPointError, ZeroDivisionError, ValueError, OverflowError):
+        except (FloatingPointError, ZeroDivisionError, ValueError, OverflowError, RuntimeError):
             return
         row.solution = sol
         row.velocity = v
