@@ -45,11 +45,21 @@ action is held over the interval).
 The guidance updates at 1 Hz on the policy's own clock (calls times the control interval, as
 :class:`~ascent_gym.baselines.mass_law.MassLawGuidance`); between updates it commands from the
 last linear tangent law. Once an update finds ``t_go`` below ``terminal_s`` (default 6 s) the
-updates stop and the last law flies to cutoff: as ``t_go -> 0`` the corrector divides by
-``t_go`` (``1.2 r_thrust / t_go``) and by ``Q - S J/L ~ t_go^3``, so the last seconds' updates
-amplify small state errors into attitude swings (with 2 s, falcon9-leo200 misses by 130 m and
-centaur-leo185 by 900 m), while the frozen law's own error over the last seconds is a few metres
-(4 s to 8 s all give under 21 m on every ascent preset, 6 s under 6 m).
+predictor-corrector stops: as ``t_go -> 0`` it divides by ``t_go`` (``1.2 r_thrust / t_go``)
+and by ``Q - S J/L ~ t_go^3``, so the last seconds' updates amplify small state errors into
+attitude swings (frozen at 2 s, falcon9-leo200 misses by 130 m and centaur-leo185 by 900 m;
+4 s to 8 s give under 21 m on every ascent preset, 6 s under 6 m). What steers after that is
+``terminal_mode``:
+
+* ``"freeze"``: the last linear tangent law flies open loop to cutoff. Nominally accurate, but
+  the episode's pitch pointing error is then uncorrected for 6 s: dispersed falcon9-leo200
+  (a circular target, where the flight-path angle at cutoff moves both heights) misses by a
+  insertion error median 81 m, p95 227 m (200 episodes).
+* ``"velocity"`` (default): every call, the pitch is the direction of the velocity still to be
+  gained in the local frame, ``atan2(-v_r + (mu/r^2 - v_h^2/r) t_go, v_T - v_h)`` (radial speed
+  zero and horizontal speed ``v_T`` at cutoff; the position is no longer steered, which over
+  the last 6 s costs metres). Feedback on ``v_r`` cancels the pointing error: dispersed
+  falcon9-leo200 insertion error median 10 m, p95 31 m (200 episodes; mass-law 144 m, 357 m).
 
 Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, a failed
 conic, anything nonfinite) is discarded and the previous law keeps steering; a nonfinite
@@ -80,6 +90,12 @@ from ascent_gym.envs.physics.orbits import kepler_propagate
 UPDATE_INTERVAL_S = 1.0
 #: Below this t_go the updates stop and the last linear tangent law flies to cutoff.
 TERMINAL_S = 6.0
+#: The velocity terminal mode holds its last pitch below this t_go (0: it steers to cutoff; a
+#: hold of 0.3 s, 0.6 s, 2 s raises the dispersed falcon9-leo200 median from 9 m to 14, 20,
+#: 189 m, because the held pitch carries the episode's pointing error to cutoff).
+TERMINAL_HOLD_S = 0.0
+#: Terminal phases: the last linear tangent law frozen, or velocity feedback (the default).
+TERMINAL_MODES = ("velocity", "freeze")
 #: Convergence: t_go change and v_go direction change between passes.
 TGO_TOLERANCE_S = 1e-2
 DIRECTION_TOLERANCE_RAD = 1e-5
@@ -245,6 +261,9 @@ class UpfgGuidance:
         Predictor-corrector passes allowed per update after the cold start.
     relaxation : float
         Fraction of the velocity miss removed per pass, in (0, 1].
+    terminal_mode : str
+        Below ``terminal_s``: ``"velocity"`` (feedback on the velocity to be gained) or
+        ``"freeze"`` (the last linear tangent law flies to cutoff); see the module docstring.
     """
 
     def __init__(
@@ -256,6 +275,7 @@ class UpfgGuidance:
         update_interval_s: float = UPDATE_INTERVAL_S,
         passes: int = UPDATE_PASSES,
         relaxation: float = RELAXATION,
+        terminal_mode: str = "velocity",
     ) -> None:
         for name, value in (("terminal_s", terminal_s), ("update_interval_s", update_interval_s)):
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -270,6 +290,8 @@ class UpfgGuidance:
             raise ValueError(f"relaxation = {relaxation!r} must be a number")
         if not 0.0 < relaxation <= 1.0:
             raise ValueError(f"relaxation = {relaxation!r} must be in (0, 1]")
+        if terminal_mode not in TERMINAL_MODES:
+            raise ValueError(f"terminal_mode = {terminal_mode!r} must be one of {TERMINAL_MODES}")
         task = task_of(task)
         self.batched = batched
         self.codec = task.codec
@@ -284,6 +306,7 @@ class UpfgGuidance:
         self.update_interval_s = float(update_interval_s)
         self.passes = int(passes)
         self.relaxation = float(relaxation)
+        self.terminal_mode = terminal_mode
         self._rows: list[_Row] | None = None
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -377,6 +400,30 @@ class UpfgGuidance:
         if sol.t_go < self.terminal_s:
             row.terminal = True
 
+    def _terminal_velocity_pitch(
+        self, row: _Row, radius: float, v_r: float, v_h: float, accel: float
+    ) -> float:
+        """Terminal steering on the velocity to be gained alone (``terminal_mode="velocity"``).
+
+        The remaining horizontal speed and the radial speed that cancels ``v_r`` and the net
+        downward acceleration ``mu/r^2 - v_h^2/r`` over the remaining ``t_go``: a feedback law
+        that corrects a pointing error the frozen law would carry to cutoff. Held in the last
+        :data:`TERMINAL_HOLD_S`, where the direction of a vanishing ``v_go`` is noise.
+        """
+        dvh = self.target_speed - v_h
+        net = self.mu / radius**2 - v_h * v_h / radius
+        if not (accel > 0.0 and math.isfinite(accel) and dvh > 0.0):
+            return row.pitch
+        tau = self.exhaust_velocity / accel
+        t_go = tau * (1.0 - math.exp(-dvh / self.exhaust_velocity))
+        if t_go < TERMINAL_HOLD_S:
+            return row.pitch
+        mid = 0.5 * self.control_interval_s
+        pitch = math.atan2(-v_r + net * max(t_go - mid, 0.0), dvh)
+        if math.isfinite(pitch):
+            row.pitch = pitch
+        return row.pitch
+
     def _row_pitch(self, row: _Row, radius: float, v_r: float, v_h: float, accel: float) -> float:
         dt = self.control_interval_s
         owned = row.calls * dt
@@ -400,6 +447,8 @@ class UpfgGuidance:
         sol = row.solution
         if sol is None or not finite:
             return row.pitch
+        if row.terminal and self.terminal_mode == "velocity":
+            return self._terminal_velocity_pitch(row, radius, v_r, v_h, accel)
         # The linear tangent law at the interval's mid-point, as a pitch there.
         mid = owned + 0.5 * dt
         i_f = sol.lam + sol.lam_dot * (mid - sol.t_lambda)
