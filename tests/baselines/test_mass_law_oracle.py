@@ -178,15 +178,20 @@ def test_inner_loop_runs_once_per_second_at_any_control_interval(name, dt):
     assert oracle.time_s - 11.0 < updates - 1 <= oracle.time_s - 9.0
 
 
-def test_vector_autoreset_restarts_the_inner_loop_of_the_rows_reset_only():
-    """``reset(env.restarted)`` gives an autoreset row a fresh clock; the others keep theirs."""
-    envs = gym.make_vec(
+def _nominal_sivb_pair():
+    """Two undispersed sivb-parking185 episodes in the native vector env (they end together)."""
+    return gym.make_vec(
         "AscentEnv-v0",
         num_envs=2,
         vectorization_mode="vector_entry_point",
         scenario="sivb-parking185",
         dispersions=False,
     )
+
+
+def test_vector_autoreset_restarts_the_inner_loop_of_the_rows_reset_only():
+    """``reset(env.restarted)`` gives an autoreset row a fresh clock; the others keep theirs."""
+    envs = _nominal_sivb_pair()
     policy = ml.MassLawGuidance(envs, batched=True)
     single = ml.MassLawGuidance(envs, batched=False)
     obs, _ = envs.reset(seed=[1, 2])
@@ -206,13 +211,7 @@ def test_vector_autoreset_restarts_the_inner_loop_of_the_rows_reset_only():
 
 def test_the_guidance_never_guesses_a_new_episode_from_the_clock():
     """Without ``reset(mask)`` an autoreset row keeps its memory: nothing is inferred."""
-    envs = gym.make_vec(
-        "AscentEnv-v0",
-        num_envs=2,
-        vectorization_mode="vector_entry_point",
-        scenario="sivb-parking185",
-        dispersions=False,
-    )
+    envs = _nominal_sivb_pair()
     policy = ml.MassLawGuidance(envs, batched=True)
     obs, _ = envs.reset(seed=[1, 2])
     counts = []
