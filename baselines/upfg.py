@@ -240,6 +240,10 @@ class _Row:
     terminal: bool = False
     pitch: float = 0.0
     updates: int = 0
+    cold_passes: int = 0
+    passes_total: int = 0
+    passes_max: int = 0
+    unconverged: int = 0
 
 
 class UpfgGuidance:
@@ -335,6 +339,31 @@ class UpfgGuidance:
             return np.zeros(1, dtype=np.int64)
         return np.array([row.updates for row in self._rows], dtype=np.int64)
 
+    def _counts(self, name: str) -> np.ndarray:
+        if self._rows is None:
+            return np.zeros(1, dtype=np.int64)
+        return np.array([getattr(row, name) for row in self._rows], dtype=np.int64)
+
+    @property
+    def cold_start_passes(self) -> np.ndarray:
+        """Predictor-corrector passes the cold start took per row (0 before it)."""
+        return self._counts("cold_passes")
+
+    @property
+    def update_passes_total(self) -> np.ndarray:
+        """Passes of all in-flight updates (after the cold start) per row."""
+        return self._counts("passes_total")
+
+    @property
+    def update_passes_max(self) -> np.ndarray:
+        """Most passes one in-flight update took per row."""
+        return self._counts("passes_max")
+
+    @property
+    def unconverged_updates(self) -> np.ndarray:
+        """Updates per row that used every pass allowed without meeting both tolerances."""
+        return self._counts("unconverged")
+
     def _update(self, row: _Row, r: np.ndarray, v: np.ndarray, t: float, accel: float) -> None:
         """Advance ``row.solution`` by a few passes; on degenerate numbers keep the old one."""
         try:
@@ -368,6 +397,8 @@ class UpfgGuidance:
                 t_go = tau * (1.0 - math.exp(-big_l / self.exhaust_velocity))
                 sol.r_grav = -0.5 * self.mu * r / float(np.linalg.norm(r)) ** 3 * t_go**2
             limit = COLD_START_PASSES if cold else self.passes
+            done = False
+            used = 0
             for k in range(limit):
                 new = upfg_pass(
                     sol,
@@ -388,6 +419,7 @@ class UpfgGuidance:
                     and _angle(new.v_go, sol.v_go) < DIRECTION_TOLERANCE_RAD
                 )
                 sol = new
+                used = k + 1
                 if done:
                     break
         except (FloatingPointError, ZeroDivisionError, ValueError, OverflowError, RuntimeError):
@@ -397,6 +429,13 @@ class UpfgGuidance:
         row.gravity = -self.mu * r / float(np.linalg.norm(r)) ** 3
         row.time_of_update = t
         row.updates += 1
+        if cold:
+            row.cold_passes = used
+        else:
+            row.passes_total += used
+            row.passes_max = max(row.passes_max, used)
+        if not done:
+            row.unconverged += 1
         if sol.t_go < self.terminal_s:
             row.terminal = True
 
