@@ -1,249 +1,160 @@
-"""Unified Powered Flight Guidance (UPFG, the Shuttle's PEG) for a single constant-thrust burn.
+"""UPFG (the Shuttle's Powered Explicit Guidance) as a policy on ``AscentEnv`` observations.
 
-The guidance of Brand, Brown and Higgins (1973), "Space Shuttle GN&C Equation Document", and
-Jaggers (1977), reduced to one stage: the thrust direction follows the linear tangent law
-``i_F(t) = unit(lambda + lambda_dot (t - t_lambda))``, and a predictor-corrector finds the
-velocity to be gained ``v_go`` that puts the vehicle at the target radius with the target speed
-and zero flight-path angle (insertion at periapsis, the environment's cutoff rule). Each update:
+The guidance equations (thrust integrals, linear tangent steering, conic gravity, the adaptive
+relaxed predictor-corrector and its convergence test) are in
+:mod:`ascent_gym.baselines.upfg_solver`, in 3-D with a target plane; this module flies them on
+the planar task. It steers only from what a flight computer has: the decoded observation
+(radius, radial and horizontal speed, sensed thrust acceleration), the vehicle's nominal
+exhaust velocity and the target; never the episode's dispersions.
 
-* thrust integrals from the rocket equation with ``tau = v_e / a_T`` (``a_T`` the sensed thrust
-  acceleration, ``v_e`` the nominal exhaust velocity): ``L = |v_go|``,
-  ``t_go = tau (1 - exp(-L / v_e))``, ``J = L tau - v_e t_go``, ``S = -J + L t_go``,
-  ``Q = S tau - v_e t_go^2 / 2``, ``P = Q tau - v_e t_go^3 / 6``, ``H = J t_go - Q``;
-* ``lambda = unit(v_go)``, ``r_go`` from the target position less the coast and gravity terms
-  plus ``r_bias``, its free downrange component chosen so that ``lambda . r_go = S``;
-  ``lambda_dot = (r_go - S lambda) / (Q - S J / L)``, ``t_lambda = t + J / L``;
-* the thrust-only velocity and position gains ``v_thrust``, ``r_thrust`` of the turning law
-  (second order in the turning angle), ``r_bias = r_go - r_thrust``;
-* gravity over the burn by a conic extrapolation: the coast of the substitute state
-  ``r - r_thrust/10 - v_thrust t_go/30``, ``v + 1.2 r_thrust/t_go - v_thrust/10`` for ``t_go``
-  (:func:`~ascent_gym.envs.physics.orbits.kepler_propagate`) gives ``v_grav``, ``r_grav``;
-* the predicted cutoff state sets the target direction (its projection into the orbit plane,
-  at the target radius) and the target velocity; ``v_go -= k v_miss``.
-
-The corrector is relaxed (``k`` = :data:`RELAXATION`, 0.5; the textbook ``k = 1`` is
-``relaxation=1.0``): on a long burn the target point moves downrange with ``t_go``, which turns
-the target velocity, and the undamped iteration falls into a period-2 oscillation (on
-centaur-leo185, a 785 s burn over ~40 deg of arc, ``t_go`` alternates between 731 s and 785 s
-at the cold start and never settles); halving the step makes it contract. The passes repeat
-until ``t_go`` changes by less than :data:`TGO_TOLERANCE_S` *and* ``v_go`` turns by less than
-:data:`DIRECTION_TOLERANCE_RAD`: on a low thrust-to-weight stage ``t_go`` barely depends on the
-direction, so a ``t_go`` test alone stops with the steering unconverged. The first call (cold
-start, ``v_go`` = target velocity minus the current one, gravity the current field over the
-first estimate of ``t_go``) iterates up to :data:`COLD_START_PASSES` passes, later updates up
-to ``passes`` (default 10) from the previous solution less the thrust velocity sensed since (the
-velocity change less the mean of the gravity at both ends).
-
-The vectors are 3-D so that a 3-D environment can reuse the arithmetic; on the planar
-``AscentEnv`` the frame is inertial, fixed at ignition, with the orbit in its x-y plane: the
-position direction is ``(cos phi, sin phi, 0)`` where ``phi`` is the downrange angle the policy
-integrates itself (``v_h / r``, trapezoidal, as
+Frame: on the planar ``AscentEnv`` the frame is inertial, fixed at ignition, with the orbit in
+its x-y plane (target normal ``+z``): the position direction is ``(cos phi, sin phi, 0)``
+where ``phi`` is the downrange angle the policy integrates itself (``v_h / r``, trapezoidal, as
 :class:`~ascent_gym.baselines.open_loop.OpenLoopPolicy` does). The pitch above the local
 horizontal is the angle of ``i_F`` from the local horizontal at the interval's mid-point (the
 action is held over the interval).
 
 The guidance updates at 1 Hz on the policy's own clock (calls times the control interval, as
 :class:`~ascent_gym.baselines.mass_law.MassLawGuidance`); between updates it commands from the
-last linear tangent law. Once an update finds ``t_go`` below ``terminal_s`` (default 6 s) the
-predictor-corrector stops: as ``t_go -> 0`` it divides by ``t_go`` (``1.2 r_thrust / t_go``)
+last linear tangent law. The first update (cold start) iterates up to
+:data:`COLD_START_PASSES` passes, later ones up to ``passes`` (default 10) from the previous
+solution less the thrust velocity sensed since (the velocity change less the mean of the
+gravity at both ends; only the first guess of the next update depends on it).
+
+Terminal phase: once an update finds ``t_go`` below ``terminal_s`` (default 6 s) the
+predictor-corrector stops. As ``t_go -> 0`` it divides by ``t_go`` (``1.2 r_thrust / t_go``)
 and by ``Q - S J/L ~ t_go^3``, so the last seconds' updates amplify small state errors into
 attitude swings (frozen at 2 s, falcon9-leo200 misses by 130 m and centaur-leo185 by 900 m;
-4 s to 8 s give under 21 m on every ascent preset, 6 s under 6 m). What steers after that is
+4 s to 8 s give under 21 m on every ascent preset, 6 s under 10 m). What steers after that is
 ``terminal_mode``:
 
-* ``"freeze"``: the last linear tangent law flies open loop to cutoff. Nominally accurate, but
-  the episode's pitch pointing error is then uncorrected for 6 s: dispersed falcon9-leo200
-  (a circular target, where the flight-path angle at cutoff moves both heights) misses by a
-  insertion error median 81 m, p95 227 m (200 episodes).
 * ``"velocity"`` (default): every call, the pitch is the direction of the velocity still to be
   gained in the local frame, ``atan2(-v_r + (mu/r^2 - v_h^2/r) t_go, v_T - v_h)`` (radial speed
   zero and horizontal speed ``v_T`` at cutoff; the position is no longer steered, which over
-  the last 6 s costs metres). Feedback on ``v_r`` cancels the pointing error: dispersed
-  falcon9-leo200 insertion error median 10 m, p95 31 m (200 episodes; mass-law 144 m, 357 m).
+  the last 6 s costs metres). Feedback on ``v_r`` cancels the episode's pitch pointing error,
+  which the frozen law would carry to cutoff: dispersed falcon9-leo200 (a circular target,
+  where the flight-path angle at cutoff moves both heights) insertion error median 10 m, p95
+  31 m against 81 m, 227 m frozen (200 episodes).
+* ``"freeze"``: the last linear tangent law flies open loop to cutoff.
 
-Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, a failed
+Fallback: an update whose numbers are degenerate (``a_T <= 0``, ``t_go <= 0``, an unconverged
 conic, anything nonfinite) is discarded and the previous law keeps steering; a nonfinite
 observation or command holds the last pitch (zero before the first update), so an episode sees
 no NaN and no exception.
 
-Approximations: one stage of constant thrust and nominal exhaust velocity (the thrust is the
-sensed acceleration times the mass, so ``tau = m v_e / F = v_e / a_T`` needs no mass), no
-throttling, no coast, no yaw steering (the target plane is the orbit plane); the downrange
-angle is the policy's integral, not a navigated position; the sensed thrust velocity between
-updates is the velocity change less the trapezoidal mean gravity (only the first guess of the
-next update depends on it).
+Approximations beyond the solver's: the downrange angle is the policy's integral, not a
+navigated position; no yaw steering (the target plane is the orbit plane).
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
-from ascent_gym.envs.physics.orbits import kepler_propagate
+from ascent_gym.baselines.upfg_solver import (
+    ARRAY,
+    FLOAT,
+    RELAXATION,
+    UpfgSolution,
+    UpfgTarget,
+    cold_start,
+    thrust_direction,
+    upfg_update,
+)
 
 #: Guidance update period on the policy's own clock (as the mass-law's inner loop).
 UPDATE_INTERVAL_S = 1.0
-#: Below this t_go the updates stop and the last linear tangent law flies to cutoff.
+#: Below this t_go the updates stop and the terminal mode steers to cutoff.
 TERMINAL_S = 6.0
-#: The velocity terminal mode holds its last pitch below this t_go (0: it steers to cutoff; a
-#: hold of 0.3 s, 0.6 s, 2 s raises the dispersed falcon9-leo200 median from 9 m to 14, 20,
-#: 189 m, because the held pitch carries the episode's pointing error to cutoff).
-TERMINAL_HOLD_S = 0.0
-#: Terminal phases: the last linear tangent law frozen, or velocity feedback (the default).
+#: Terminal phases: velocity feedback (the default) or the last linear tangent law frozen.
 TERMINAL_MODES = ("velocity", "freeze")
-#: Convergence: t_go change and v_go direction change between passes.
-TGO_TOLERANCE_S = 1e-2
-DIRECTION_TOLERANCE_RAD = 1e-5
-#: Passes allowed at the cold start (first call) and at each later update.
+#: Passes allowed at the cold start (first update) and at each later update.
 COLD_START_PASSES = 40
 UPDATE_PASSES = 10
-#: Fraction of the velocity miss removed per pass (1: the textbook corrector).
-RELAXATION = 0.5
 _CLOCK_SLACK_S = 1e-9
-_NORMAL = np.array([0.0, 0.0, 1.0])  # orbit-plane normal of the planar env's frame
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v / n if n > 0.0 else v
+_NORMAL = (0.0, 0.0, 1.0)  # orbit-plane normal of the planar env's frame
+_SOLUTION_FIELDS = 20
 
 
 @dataclass
-class UpfgState:
-    """The guidance solution carried between updates (inertial frame, SI units)."""
+class _Memory:
+    """Per-row state: clocks, downrange integral, last solution and the sensed-velocity base."""
 
-    v_go: np.ndarray
-    r_grav: np.ndarray
-    r_bias: np.ndarray
-    r_d: np.ndarray
-    t_go: float
-    lam: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    lam_dot: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    t_lambda: float = 0.0
+    calls: np.ndarray
+    next_update: np.ndarray
+    downrange: np.ndarray
+    rate: np.ndarray
+    solved: np.ndarray
+    solution: np.ndarray  # (n, 20): the UpfgSolution fields flattened
+    relaxation: np.ndarray
+    velocity: np.ndarray  # (n, 3) at the last update
+    gravity: np.ndarray  # (n, 3) at the last update
+    time_of_update: np.ndarray
+    terminal: np.ndarray
+    pitch: np.ndarray
+    updates: np.ndarray
+    cold_passes: np.ndarray
+    passes_total: np.ndarray
+    passes_max: np.ndarray
+    unconverged: np.ndarray
 
+    @classmethod
+    def fresh(cls, n: int) -> _Memory:
+        def zeros() -> np.ndarray:
+            return np.zeros(n)
 
-def upfg_pass(
-    state: UpfgState,
-    r: np.ndarray,
-    v: np.ndarray,
-    t: float,
-    thrust_acceleration: float,
-    exhaust_velocity: float,
-    target_radius: float,
-    target_speed: float,
-    normal: np.ndarray,
-    mu: float,
-    relaxation: float = 1.0,
-) -> UpfgState:
-    """One predictor-corrector pass from the current state ``r, v`` at time ``t``.
+        def counts() -> np.ndarray:
+            return np.zeros(n, dtype=np.int64)
 
-    ``normal`` is the unit normal of the target plane (along the angular momentum). Returns the
-    new solution; raises ``FloatingPointError`` on degenerate numbers (the caller holds).
-    """
-    ve = exhaust_velocity
-    tau = ve / thrust_acceleration
-    v_go = state.v_go
-    big_l = float(np.linalg.norm(v_go))
-    t_go = tau * (1.0 - math.exp(-big_l / ve))
-    if not (t_go > 0.0 and math.isfinite(t_go) and big_l > 0.0):
-        raise FloatingPointError("degenerate time to go")
-    big_j = big_l * tau - ve * t_go
-    big_s = -big_j + t_go * big_l
-    big_q = big_s * tau - 0.5 * ve * t_go**2
-    big_p = big_q * tau - ve * t_go**3 / 6.0
-    big_h = big_j * t_go - big_q
-    lam = v_go / big_l
-    iy = -normal
-    # Position to go: the downrange component is free, set so that lambda . r_go = S.
-    r_go = state.r_d - (r + v * t_go + state.r_grav)
-    iz = _unit(np.cross(state.r_d, iy))
-    r_go_xy = r_go - float(np.dot(iz, r_go)) * iz
-    lam_iz = float(np.dot(lam, iz))
-    if abs(lam_iz) < 1e-9:
-        raise FloatingPointError("thrust direction normal to the free direction")
-    r_go_z = (big_s - float(np.dot(lam, r_go_xy))) / lam_iz
-    r_go = r_go_xy + r_go_z * iz + state.r_bias
-    denominator = big_q - big_s * big_j / big_l
-    lam_dot = (r_go - big_s * lam) / denominator
-    t_lambda = t + big_j / big_l
-    # Thrust-only gains of the turning law, to second order in the turning angle.
-    i_f = _unit(lam - lam_dot * (big_j / big_l))
-    phi = math.acos(min(1.0, max(-1.0, float(np.dot(i_f, lam)))))
-    phi_dot = -phi * big_l / big_j
-    turn = _unit(lam_dot)
-    v_thrust = (
-        big_l - 0.5 * big_l * phi**2 - big_j * phi * phi_dot - 0.5 * big_h * phi_dot**2
-    ) * lam
-    v_thrust = v_thrust - (big_l * phi + big_j * phi_dot) * turn
-    r_thrust = (
-        big_s - 0.5 * big_s * phi**2 - big_q * phi * phi_dot - 0.5 * big_p * phi_dot**2
-    ) * lam
-    r_thrust = r_thrust - (big_s * phi + big_q * phi_dot) * turn
-    r_bias = r_go - r_thrust
-    # Gravity over the burn: conic coast of the substitute state.
-    rc1 = r - 0.1 * r_thrust - (t_go / 30.0) * v_thrust
-    vc1 = v + 1.2 * r_thrust / t_go - 0.1 * v_thrust
-    rc2, vc2 = kepler_propagate(rc1, vc1, t_go, mu)
-    v_grav = vc2 - vc1
-    r_grav = rc2 - rc1 - vc1 * t_go
-    # Predicted cutoff state; target at the target radius in the plane, zero flight-path angle.
-    r_p = r + v * t_go + r_grav + r_thrust
-    r_p = r_p - float(np.dot(r_p, iy)) * iy
-    ix = _unit(r_p)
-    r_d = target_radius * ix
-    v_d = target_speed * np.cross(ix, iy)
-    v_p = v + v_thrust + v_grav
-    v_go = v_go - relaxation * (v_p - v_d)
-    new = UpfgState(v_go, r_grav, r_bias, r_d, t_go, lam, lam_dot, t_lambda)
-    for x in (v_go, r_grav, r_bias, r_d, lam, lam_dot):
-        if not np.all(np.isfinite(x)):
-            raise FloatingPointError("nonfinite guidance solution")
-    if not math.isfinite(t_lambda):
-        raise FloatingPointError("nonfinite guidance solution")
-    return new
+        return cls(
+            calls=counts(),
+            next_update=zeros(),
+            downrange=zeros(),
+            rate=zeros(),
+            solved=np.zeros(n, dtype=bool),
+            solution=np.zeros((n, _SOLUTION_FIELDS)),
+            relaxation=np.full(n, RELAXATION),
+            velocity=np.zeros((n, 3)),
+            gravity=np.zeros((n, 3)),
+            time_of_update=zeros(),
+            terminal=np.zeros(n, dtype=bool),
+            pitch=zeros(),
+            updates=counts(),
+            cold_passes=counts(),
+            passes_total=counts(),
+            passes_max=counts(),
+            unconverged=counts(),
+        )
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        blank = _Memory.fresh(rows.size)
+        for name, value in vars(blank).items():
+            getattr(self, name)[rows] = value
 
 
-def cold_start(
-    r: np.ndarray, v: np.ndarray, target_radius: float, target_speed: float, normal: np.ndarray
-) -> UpfgState:
-    """The first guess: the target straight ahead along the current downrange direction."""
-    ix = _unit(r)
-    r_d = target_radius * ix
-    v_d = target_speed * np.cross(ix, -normal)
-    v_go = v_d - v
-    return UpfgState(v_go, np.zeros(3), np.zeros(3), r_d, 0.0)
+def _solution_of(flat: np.ndarray) -> UpfgSolution:
+    """Columns of ``(m, 20)`` as a solution of arrays (or a 20-vector as one of floats)."""
+    x = [flat[..., j] for j in range(_SOLUTION_FIELDS)]
+    return UpfgSolution(
+        (x[0], x[1], x[2]),
+        (x[3], x[4], x[5]),
+        (x[6], x[7], x[8]),
+        (x[9], x[10], x[11]),
+        x[12],
+        (x[13], x[14], x[15]),
+        (x[16], x[17], x[18]),
+        x[19],
+    )
 
 
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    c = float(np.dot(a, b)) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-300)
-    return math.acos(min(1.0, max(-1.0, c)))
-
-
-@dataclass
-class _Row:
-    """One row's memory: its clock, downrange integral, last state and guidance solution."""
-
-    calls: int = 0
-    next_update: float = 0.0
-    downrange: float = 0.0
-    rate: float = 0.0
-    time: float = 0.0
-    solution: UpfgState | None = None
-    velocity: np.ndarray | None = None
-    gravity: np.ndarray | None = None
-    time_of_update: float = 0.0
-    terminal: bool = False
-    pitch: float = 0.0
-    updates: int = 0
-    cold_passes: int = 0
-    passes_total: int = 0
-    passes_max: int = 0
-    unconverged: int = 0
+def _flat(solution: UpfgSolution) -> list[Any]:
+    s = solution
+    return [*s.v_go, *s.r_grav, *s.r_bias, *s.r_d, s.t_go, *s.lam, *s.lam_dot, s.t_lambda]
 
 
 class UpfgGuidance:
@@ -255,16 +166,17 @@ class UpfgGuidance:
         The task it flies: codec, scenario (nominal engine, target, body), control interval
         and pitch limit.
     batched : bool
-        Take ``(N, 8)`` observations instead of one ``(8,)``; rows are guided one by one with
-        the same arithmetic, so a batch equals its rows flown alone bit for bit.
+        Take ``(N, 8)`` observations instead of one ``(8,)``. Rows are solved together as
+        arrays (one due row as floats) with the same arithmetic, so a batch equals its rows
+        flown alone bit for bit.
     terminal_s : float
-        Stop updating once ``t_go`` falls below this; the last law flies to cutoff.
+        Stop updating once ``t_go`` falls below this; the terminal mode steers to cutoff.
     update_interval_s : float
         Guidance update period on the policy's own clock.
     passes : int
         Predictor-corrector passes allowed per update after the cold start.
     relaxation : float
-        Fraction of the velocity miss removed per pass, in (0, 1].
+        Each row's first corrector relaxation, in (0, 1]; it adapts from there.
     terminal_mode : str
         Below ``terminal_s``: ``"velocity"`` (feedback on the velocity to be gained) or
         ``"freeze"`` (the last linear tangent law flies to cutoff); see the module docstring.
@@ -304,45 +216,55 @@ class UpfgGuidance:
         self.pitch_limit_rad = float(task.config.pitch_limit_rad)
         self.exhaust_velocity = float(sc.vehicle.engine.exhaust_velocity_m_s)
         self.mu = float(sc.body.mu_m3_s2)
-        self.target_radius = float(sc.target.periapsis_radius_m(sc.body))
-        self.target_speed = float(sc.target.periapsis_speed_m_s(sc.body))
+        self.target = UpfgTarget(
+            float(sc.target.periapsis_radius_m(sc.body)),
+            float(sc.target.periapsis_speed_m_s(sc.body)),
+            _NORMAL,
+        )
         self.terminal_s = float(terminal_s)
         self.update_interval_s = float(update_interval_s)
         self.passes = int(passes)
         self.relaxation = float(relaxation)
         self.terminal_mode = terminal_mode
-        self._rows: list[_Row] | None = None
+        self._memory: _Memory | None = None
+
+    @property
+    def target_radius(self) -> float:
+        """Cutoff radius (m): the target's periapsis."""
+        return self.target.radius_m
+
+    @property
+    def target_speed(self) -> float:
+        """Cutoff speed (m/s), horizontal: the target's periapsis speed."""
+        return self.target.speed_m_s
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Forget the rows in ``mask`` (every row for None): they start a new episode."""
-        if self._rows is None:
+        if self._memory is None:
             check_mask(mask)
             return
-        rows = rows_to_reset(mask, len(self._rows))
+        rows = rows_to_reset(mask, self._memory.calls.shape[0])
         if rows is None:
-            self._rows = None
+            self._memory = None
             return
-        for i in rows:
-            self._rows[int(i)] = _Row()
+        self._memory.reset_rows(np.asarray(rows))
+
+    def _counts(self, name: str) -> np.ndarray:
+        if self._memory is None:
+            return np.zeros(1, dtype=np.int64)
+        return getattr(self._memory, name).copy()
 
     @property
     def time_to_go_s(self) -> np.ndarray:
         """``t_go`` per row as the last update found it (``inf`` before the first)."""
-        if self._rows is None:
+        if self._memory is None:
             return np.full(1, np.inf)
-        return np.array([row.solution.t_go if row.solution else np.inf for row in self._rows])
+        return np.where(self._memory.solved, self._memory.solution[:, 12], np.inf)
 
     @property
     def update_count(self) -> np.ndarray:
         """Successful guidance updates per row since its reset."""
-        if self._rows is None:
-            return np.zeros(1, dtype=np.int64)
-        return np.array([row.updates for row in self._rows], dtype=np.int64)
-
-    def _counts(self, name: str) -> np.ndarray:
-        if self._rows is None:
-            return np.zeros(1, dtype=np.int64)
-        return np.array([getattr(row, name) for row in self._rows], dtype=np.int64)
+        return self._counts("updates")
 
     @property
     def cold_start_passes(self) -> np.ndarray:
@@ -364,158 +286,195 @@ class UpfgGuidance:
         """Updates per row that used every pass allowed without meeting both tolerances."""
         return self._counts("unconverged")
 
-    def _update(self, row: _Row, r: np.ndarray, v: np.ndarray, t: float, accel: float) -> None:
-        """Advance ``row.solution`` by a few passes; on degenerate numbers keep the old one."""
-        try:
-            if not (accel > 0.0 and math.isfinite(accel)):
-                raise FloatingPointError("no sensed thrust")
-            cold = row.solution is None
-            if cold:
-                sol = cold_start(r, v, self.target_radius, self.target_speed, _NORMAL)
-            else:
-                assert row.solution is not None
-                sol = row.solution
-                if row.velocity is not None and row.gravity is not None:
-                    # Thrust velocity sensed since the last update: dv less the mean gravity.
-                    gravity = -self.mu * r / float(np.linalg.norm(r)) ** 3
-                    dt = t - row.time_of_update
-                    sensed = v - row.velocity - 0.5 * (gravity + row.gravity) * dt
-                    sol = UpfgState(
-                        sol.v_go - sensed,
-                        sol.r_grav,
-                        sol.r_bias,
-                        sol.r_d,
-                        sol.t_go,
-                        sol.lam,
-                        sol.lam_dot,
-                        sol.t_lambda,
-                    )
-            if cold:
-                # The first pass's gravity: the current field held over the estimated burn.
-                tau = self.exhaust_velocity / accel
-                big_l = float(np.linalg.norm(sol.v_go))
-                t_go = tau * (1.0 - math.exp(-big_l / self.exhaust_velocity))
-                sol.r_grav = -0.5 * self.mu * r / float(np.linalg.norm(r)) ** 3 * t_go**2
-            limit = COLD_START_PASSES if cold else self.passes
-            done = False
-            used = 0
-            for k in range(limit):
-                new = upfg_pass(
-                    sol,
-                    r,
-                    v,
-                    t,
-                    accel,
-                    self.exhaust_velocity,
-                    self.target_radius,
-                    self.target_speed,
-                    _NORMAL,
-                    self.mu,
-                    self.relaxation,
-                )
-                done = (
-                    k > 0
-                    and abs(new.t_go - sol.t_go) < TGO_TOLERANCE_S
-                    and _angle(new.v_go, sol.v_go) < DIRECTION_TOLERANCE_RAD
-                )
-                sol = new
-                used = k + 1
-                if done:
-                    break
-        except (FloatingPointError, ZeroDivisionError, ValueError, OverflowError, RuntimeError):
-            return
-        row.solution = sol
-        row.velocity = v
-        row.gravity = -self.mu * r / float(np.linalg.norm(r)) ** 3
-        row.time_of_update = t
-        row.updates += 1
-        if cold:
-            row.cold_passes = used
-        else:
-            row.passes_total += used
-            row.passes_max = max(row.passes_max, used)
-        if not done:
-            row.unconverged += 1
-        if sol.t_go < self.terminal_s:
-            row.terminal = True
+    def _update(
+        self,
+        mem: _Memory,
+        rows: np.ndarray,
+        r: np.ndarray,
+        v: np.ndarray,
+        t: np.ndarray,
+        accel: np.ndarray,
+    ) -> None:
+        """Advance the due ``rows``' solutions; a degenerate row keeps its previous one.
 
-    def _terminal_velocity_pitch(
-        self, row: _Row, radius: float, v_r: float, v_h: float, accel: float
-    ) -> float:
-        """Terminal steering on the velocity to be gained alone (``terminal_mode="velocity"``).
-
-        The remaining horizontal speed and the radial speed that cancels ``v_r`` and the net
-        downward acceleration ``mu/r^2 - v_h^2/r`` over the remaining ``t_go``: a feedback law
-        that corrects a pointing error the frozen law would carry to cutoff. Held in the last
-        :data:`TERMINAL_HOLD_S`, where the direction of a vanishing ``v_go`` is noise.
+        ``r``, ``v`` are ``(m, 3)``, ``t`` and ``accel`` ``(m,)``, for the rows in order. One
+        row is solved as floats, several as arrays (the same arithmetic).
         """
-        dvh = self.target_speed - v_h
-        net = self.mu / radius**2 - v_h * v_h / radius
-        if not (accel > 0.0 and math.isfinite(accel) and dvh > 0.0):
-            return row.pitch
-        tau = self.exhaust_velocity / accel
-        t_go = tau * (1.0 - math.exp(-dvh / self.exhaust_velocity))
-        if t_go < TERMINAL_HOLD_S:
-            return row.pitch
-        mid = 0.5 * self.control_interval_s
-        pitch = math.atan2(-v_r + net * max(t_go - mid, 0.0), dvh)
-        if math.isfinite(pitch):
-            row.pitch = pitch
-        return row.pitch
-
-    def _row_pitch(self, row: _Row, radius: float, v_r: float, v_h: float, accel: float) -> float:
-        dt = self.control_interval_s
-        owned = row.calls * dt
-        rate = v_h / radius if radius > 0.0 else math.nan
-        if not math.isfinite(rate):
-            rate = row.rate  # a degenerate observation must not poison the downrange integral
-        if row.calls == 0:
-            row.downrange = 0.0
+        cold = ~mem.solved[rows]
+        gravity = -self.mu * r / np.linalg.norm(r, axis=1, keepdims=True) ** 3
+        # Warm start: the previous solution less the thrust velocity sensed since (the
+        # velocity change less the trapezoidal mean gravity).
+        dt = (t - mem.time_of_update[rows])[:, None]
+        sensed = v - mem.velocity[rows] - 0.5 * (gravity + mem.gravity[rows]) * dt
+        warm = mem.solution[rows].copy()
+        warm[:, 0:3] -= sensed
+        fine = np.isfinite(accel) & (accel > 0.0)
+        limit = np.where(cold, COLD_START_PASSES, self.passes)
+        if rows.size == 1:
+            i = 0
+            if not fine[0]:
+                return
+            vr = (float(r[i, 0]), float(r[i, 1]), float(r[i, 2]))
+            vv = (float(v[i, 0]), float(v[i, 1]), float(v[i, 2]))
+            a = float(accel[i])
+            if cold[i]:
+                start = cold_start(vr, vv, a, self.exhaust_velocity, self.target, self.mu, FLOAT)
+            else:
+                start = _solution_of(warm[i])
+                start = _solution_of(np.array([float(x) for x in _flat(start)]))
+            out = upfg_update(
+                start,
+                float(mem.relaxation[rows[i]]),
+                vr,
+                vv,
+                float(t[i]),
+                a,
+                self.exhaust_velocity,
+                self.target,
+                self.mu,
+                int(limit[i]),
+                FLOAT,
+            )
+            ok = np.array([bool(out.ok)])
+            flat = np.array([_flat(out.solution)], dtype=float)
+            relaxation = np.array([out.relaxation], dtype=float)
+            used = np.array([out.passes], dtype=np.int64)
+            converged = np.array([bool(out.converged)])
         else:
-            row.downrange += 0.5 * (rate + row.rate) * dt
-        row.rate = rate
-        phi = row.downrange
-        ux = np.array([math.cos(phi), math.sin(phi), 0.0])
-        uh = np.cross(_NORMAL, ux)
-        finite = all(math.isfinite(x) for x in (radius, v_r, v_h, phi)) and radius > 0.0
-        if finite and not row.terminal and owned >= row.next_update - _CLOCK_SLACK_S:
-            self._update(row, radius * ux, v_r * ux + v_h * uh, owned, accel)
-            ticks = math.floor((owned + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
-            row.next_update = ticks * self.update_interval_s
-        row.calls += 1
-        sol = row.solution
-        if sol is None or not finite:
-            return row.pitch
-        if row.terminal and self.terminal_mode == "velocity":
-            return self._terminal_velocity_pitch(row, radius, v_r, v_h, accel)
-        # The linear tangent law at the interval's mid-point, as a pitch there.
-        mid = owned + 0.5 * dt
-        i_f = sol.lam + sol.lam_dot * (mid - sol.t_lambda)
-        phi_mid = phi + rate * 0.5 * dt
-        ux_mid = np.array([math.cos(phi_mid), math.sin(phi_mid), 0.0])
-        uh_mid = np.cross(_NORMAL, ux_mid)
-        pitch = math.atan2(float(np.dot(i_f, ux_mid)), float(np.dot(i_f, uh_mid)))
-        if math.isfinite(pitch):
-            row.pitch = pitch
-        return row.pitch
+            with np.errstate(all="ignore"):
+                vr = (r[:, 0], r[:, 1], r[:, 2])
+                vv = (v[:, 0], v[:, 1], v[:, 2])
+                safe = np.where(fine, accel, 1.0)
+                fresh = cold_start(vr, vv, safe, self.exhaust_velocity, self.target, self.mu, ARRAY)
+                start = np.where(cold[:, None], np.stack(_flat(fresh), axis=1), warm)
+                out = upfg_update(
+                    _solution_of(start),
+                    mem.relaxation[rows],
+                    vr,
+                    vv,
+                    t,
+                    safe,
+                    self.exhaust_velocity,
+                    self.target,
+                    self.mu,
+                    limit,
+                    ARRAY,
+                )
+            ok = np.asarray(out.ok) & fine
+            flat = np.stack([np.asarray(x, dtype=float) for x in _flat(out.solution)], axis=1)
+            relaxation = np.asarray(out.relaxation, dtype=float)
+            used = np.asarray(out.passes, dtype=np.int64)
+            converged = np.asarray(out.converged, dtype=bool)
+        good = rows[ok]
+        if good.size == 0:
+            return
+        cold_ok = cold[ok]
+        mem.solution[good] = flat[ok]
+        mem.relaxation[good] = relaxation[ok]
+        mem.solved[good] = True
+        mem.velocity[good] = v[ok]
+        mem.gravity[good] = gravity[ok]
+        mem.time_of_update[good] = t[ok]
+        mem.updates[good] += 1
+        used_ok = used[ok]
+        mem.cold_passes[good] = np.where(cold_ok, used_ok, mem.cold_passes[good])
+        mem.passes_total[good] += np.where(cold_ok, 0, used_ok)
+        mem.passes_max[good] = np.maximum(mem.passes_max[good], np.where(cold_ok, 0, used_ok))
+        mem.unconverged[good] += ~converged[ok]
+        mem.terminal[good] |= flat[ok, 12] < self.terminal_s
 
     def pitch(self, observation: np.ndarray) -> np.ndarray:
         """Pitch commands (rad) above the local horizontal for observations ``(N, 8)``."""
         obs = np.atleast_2d(observation)
         phys = self.codec.decode(obs)
         n = obs.shape[0]
-        if self._rows is None or len(self._rows) != n:
-            self._rows = [_Row() for _ in range(n)]
-        out = np.empty(n)
-        for i, row in enumerate(self._rows):
-            out[i] = self._row_pitch(
-                row,
-                float(phys.radius_m[i]),
-                float(phys.radial_speed_m_s[i]),
-                float(phys.horizontal_speed_m_s[i]),
-                float(phys.thrust_acceleration_m_s2[i]),
+        mem = self._memory
+        if mem is None or mem.calls.shape[0] != n:
+            mem = self._memory = _Memory.fresh(n)
+        dt = self.control_interval_s
+        radius = np.asarray(phys.radius_m, dtype=float)
+        v_r = np.asarray(phys.radial_speed_m_s, dtype=float)
+        v_h = np.asarray(phys.horizontal_speed_m_s, dtype=float)
+        accel = np.asarray(phys.thrust_acceleration_m_s2, dtype=float)
+        owned = mem.calls * dt
+        with np.errstate(all="ignore"):
+            rate = np.where(radius > 0.0, v_h / radius, np.nan)
+        # A degenerate observation must not poison the downrange integral.
+        rate = np.where(np.isfinite(rate), rate, mem.rate)
+        mem.downrange = np.where(mem.calls == 0, 0.0, mem.downrange + 0.5 * (rate + mem.rate) * dt)
+        mem.rate = rate
+        phi = mem.downrange
+        finite = (
+            np.isfinite(radius)
+            & np.isfinite(v_r)
+            & np.isfinite(v_h)
+            & np.isfinite(phi)
+            & (radius > 0.0)
+        )
+        due = finite & ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
+        if np.any(due):
+            rows = np.flatnonzero(due)
+            c, s = np.cos(phi[rows]), np.sin(phi[rows])
+            zero = np.zeros(rows.size)
+            r = np.stack([radius[rows] * c, radius[rows] * s, zero], axis=1)
+            v = np.stack(
+                [v_r[rows] * c - v_h[rows] * s, v_r[rows] * s + v_h[rows] * c, zero], axis=1
             )
-        return out
+            self._update(mem, rows, r, v, owned[rows], accel[rows])
+            ticks = np.floor((owned[rows] + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
+            mem.next_update[rows] = ticks * self.update_interval_s
+        mem.calls += 1
+        steer = finite & mem.solved
+        with np.errstate(all="ignore"):
+            if self.terminal_mode == "velocity":
+                law = np.where(
+                    mem.terminal,
+                    self._terminal_pitch(mem, radius, v_r, v_h, accel),
+                    self._law_pitch(mem, owned, phi, rate),
+                )
+            else:
+                law = self._law_pitch(mem, owned, phi, rate)
+        use = steer & np.isfinite(law)
+        mem.pitch = np.where(use, law, mem.pitch)
+        return mem.pitch.copy()
+
+    def _law_pitch(
+        self, mem: _Memory, owned: np.ndarray, phi: np.ndarray, rate: np.ndarray
+    ) -> np.ndarray:
+        """The linear tangent law at the interval's mid-point, as a pitch there."""
+        dt = self.control_interval_s
+        sol = _solution_of(mem.solution)
+        i_f = thrust_direction(sol, owned + 0.5 * dt, ARRAY)
+        phi_mid = phi + rate * 0.5 * dt
+        c, s = np.cos(phi_mid), np.sin(phi_mid)
+        up = i_f[0] * c + i_f[1] * s
+        along = -i_f[0] * s + i_f[1] * c
+        return np.arctan2(up, along)
+
+    def _terminal_pitch(
+        self,
+        mem: _Memory,
+        radius: np.ndarray,
+        v_r: np.ndarray,
+        v_h: np.ndarray,
+        accel: np.ndarray,
+    ) -> np.ndarray:
+        """Terminal steering on the velocity still to be gained (``terminal_mode="velocity"``).
+
+        The remaining horizontal speed, and the radial speed that cancels ``v_r`` and the net
+        downward acceleration ``mu/r^2 - v_h^2/r`` over the remaining ``t_go`` (from the rocket
+        equation), evaluated at the interval's mid-point: a feedback law that corrects a
+        pointing error the frozen law would carry to cutoff. NaN (the last pitch is held) where
+        no speed is left to gain or no thrust is sensed.
+        """
+        dvh = self.target.speed_m_s - v_h
+        net = self.mu / radius**2 - v_h * v_h / radius
+        live = (accel > 0.0) & np.isfinite(accel) & (dvh > 0.0)
+        tau = self.exhaust_velocity / np.where(live, accel, 1.0)
+        t_go = tau * (1.0 - np.exp(-dvh / self.exhaust_velocity))
+        mid = 0.5 * self.control_interval_s
+        pitch = np.arctan2(-v_r + net * np.maximum(t_go - mid, 0.0), dvh)
+        return np.where(live, pitch, np.nan)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """Action(s) in [-1, 1] for the observation(s)."""

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from ascent_gym.baselines.upfg import UpfgGuidance, UpfgState, upfg_pass
+from ascent_gym.baselines.upfg import UpfgGuidance
+from ascent_gym.baselines.upfg_solver import UpfgSolution, UpfgTarget, upfg_pass
 from ascent_gym.envs.shells.ascent import AscentEnv
 from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.experiments.evaluation.flights import trace_episode
@@ -108,23 +109,13 @@ def test_degenerate_observation_gives_a_finite_action(bad):
     assert np.all(np.isfinite(policy(good[0])))
 
 
-def test_pass_rejects_degenerate_time_to_go():
-    """t_go <= 0 (no velocity to gain) is refused, so the policy holds its last command."""
-    zero = np.zeros(3)
-    state = UpfgState(zero, zero, zero, np.array([7e6, 0.0, 0.0]), 0.0)
-    with pytest.raises(FloatingPointError):
-        upfg_pass(
-            state,
-            np.array([7e6, 0, 0]),
-            np.array([0, 7e3, 0]),
-            0.0,
-            10.0,
-            3e3,
-            7e6,
-            7.5e3,
-            np.array([0.0, 0.0, 1.0]),
-            3.986e14,
-        )
+def test_pass_flags_degenerate_time_to_go():
+    """t_go <= 0 (no velocity to gain) comes back not ok, so the policy holds its last command."""
+    zero = (0.0, 0.0, 0.0)
+    state = UpfgSolution(zero, zero, zero, (7e6, 0.0, 0.0), 0.0, zero, zero, 0.0)
+    target = UpfgTarget(7e6, 7.5e3, (0.0, 0.0, 1.0))
+    _, _, ok = upfg_pass(state, (7e6, 0.0, 0.0), (0.0, 7e3, 0.0), 0.0, 10.0, 3e3, target, 3.986e14)
+    assert not ok
 
 
 def test_cold_start_converges_on_time_to_go_and_direction():
