@@ -47,6 +47,12 @@ def _mass_law_tuned(task: AscentTask, batched: bool) -> Any:
     return MassLawGuidance.tuned(task, batched=batched)
 
 
+def _upfg(task: AscentTask, batched: bool) -> Any:
+    from ascent_gym.baselines.upfg import UpfgGuidance
+
+    return UpfgGuidance(task, batched=batched)
+
+
 def _open_loop(task: AscentTask, batched: bool) -> Any:
     from ascent_gym.baselines.open_loop import OpenLoopPolicy
 
@@ -82,6 +88,13 @@ POLICIES: dict[str, PolicyEntry] = {
             "baseline",
             "the mass-law guidance with its two documented departures (TUNED_SETTINGS)",
             _mass_law_tuned,
+        ),
+        PolicyEntry(
+            "upfg",
+            "baseline",
+            "Unified Powered Flight Guidance (the Shuttle's PEG): linear tangent steering, "
+            "thrust integrals, conic gravity, predictor-corrector",
+            _upfg,
         ),
         PolicyEntry(
             "open-loop",

@@ -42,6 +42,7 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
         "optimal-open-loop",
         "ppo",
         "ppo-residual",
+        "upfg",
     ]
     assert "Training budget: `ppo`" in out
 
@@ -171,7 +172,7 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
     args = ["leaderboard", "--run", "--episodes", "4", "--results", str(tmp_path)]
     assert main([*args, "--executor", "serial"]) == 0
     out = capsys.readouterr().out
-    assert "6 results files written" in out
+    assert "7 results files written" in out
     rows = {line.split("|")[2].strip() for line in out.splitlines() if line.startswith("|    ")}
     assert rows == {
         "mass-law",
@@ -180,6 +181,7 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
         "optimal-open-loop",
         "ppo",
         "ppo-residual",
+        "upfg",
     }
     assert "vs mass-law" in out
     # agents fly only the scenario they were trained on
@@ -206,4 +208,5 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
         "mass-law-tuned",
         "open-loop",
         "optimal-open-loop",
+        "upfg",
     ]
