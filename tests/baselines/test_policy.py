@@ -22,7 +22,9 @@ STATEFUL = ("mass-law", "mass-law-tuned", "upfg", "open-loop", "ppo", "ppo-resid
 #: The same, the agents (~1 s each: torch) and the tuned law (the mass-law's memory again)
 #: outside the fast subset.
 STATEFUL_PARAMS = [
-    name if name in ("mass-law", "upfg", "open-loop") else pytest.param(name, marks=pytest.mark.slow)
+    name
+    if name in ("mass-law", "upfg", "open-loop")
+    else pytest.param(name, marks=pytest.mark.slow)
     for name in STATEFUL
 ]
 #: Three dispersed episodes in a batch, and the fresh episode row 1 restarts with after an odd
