@@ -137,9 +137,9 @@ class _Memory:
             getattr(self, name)[rows] = value
 
 
-def _solution_of(flat: np.ndarray) -> UpfgSolution:
-    """Columns of ``(m, 20)`` as a solution of arrays (or a 20-vector as one of floats)."""
-    x = [flat[..., j] for j in range(_SOLUTION_FIELDS)]
+def _solution_of(flat: np.ndarray | list[float]) -> UpfgSolution:
+    """Columns of ``(m, 20)`` as a solution of arrays (or a list of 20 floats as one of floats)."""
+    x = list(flat) if isinstance(flat, list) else [flat[:, j] for j in range(_SOLUTION_FIELDS)]
     return UpfgSolution(
         (x[0], x[1], x[2]),
         (x[3], x[4], x[5]),
@@ -320,8 +320,8 @@ class UpfgGuidance:
             if cold[i]:
                 start = cold_start(vr, vv, a, self.exhaust_velocity, self.target, self.mu, FLOAT)
             else:
-                start = _solution_of(warm[i])
-                start = _solution_of(np.array([float(x) for x in _flat(start)]))
+                # Python floats, not numpy scalars: the float path is ~10x cheaper on them.
+                start = _solution_of(warm[i].tolist())
             out = upfg_update(
                 start,
                 float(mem.relaxation[rows[i]]),
