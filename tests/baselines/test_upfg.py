@@ -1,4 +1,5 @@
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -167,3 +168,38 @@ def test_dispersed_default_suite_within_100_m():
     errors = [abs(r["insertion_error_km"]) for r in records]
     assert all(r["termination"] == "cutoff" for r in records)
     assert np.percentile(errors, 95) < 0.1
+
+
+def test_propellant_short_of_the_target_flies_to_burnout_without_nan():
+    """A stage that cannot reach the orbit: the guidance keeps steering (finite actions, no
+    exception) and the episode ends at burnout, below the target speed."""
+    import dataclasses
+
+    from ascent_gym.envs.task.flight import fly_episode
+    from ascent_gym.envs.task.scenarios import SCENARIOS
+
+    base = SCENARIOS["sivb-parking185"]
+    vehicle = base.vehicle
+    # 60 % of what the nominal 127.5 s burn needs.
+    needed = vehicle.engine.mass_flow_kg_s * 127.5
+    short = dataclasses.replace(vehicle, dry_mass_kg=vehicle.gross_mass_kg - 0.6 * needed)
+    scenario = dataclasses.replace(base, name="sivb-short", vehicle=short)
+    with warnings.catch_warnings():  # no ignition plan reaches the orbit: it ignites at staging
+        warnings.simplefilter("ignore")
+        task = AscentTask.from_options(scenario=scenario, dispersions=False)
+    policy = UpfgGuidance(task)
+    actions = []
+
+    def watched(obs):
+        action = policy(obs)
+        actions.append(action.copy())
+        return action
+
+    rng = np.random.default_rng(0)
+    episode = task.begin(task.start(rng))
+    flight = fly_episode(task, episode, watched, rng)
+    assert np.all(np.isfinite(np.concatenate(actions)))
+    assert flight.termination == "propellant_exhausted"
+    _, info = task.outcome(episode, flight.termination)
+    assert info["periapsis_error_m"] < -100e3
+    assert policy.update_count[0] > 10
