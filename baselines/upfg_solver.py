@@ -35,7 +35,8 @@ momentum). One pass (:func:`upfg_pass`), in the order of the equation document:
    ``t_go`` gives ``v_grav`` and ``r_grav`` (the equation document's substitute arc, which
    matches the powered arc's gravity integrals for a linearly varying thrust displacement).
 5. Prediction and target: ``r_p = r + v t_go + r_grav + r_thrust`` projected into the plane
-   sets ``i_x``; ``r_d = r_T i_x``, ``v_d = v_T (i_x x i_y)``; the miss ``v_p - v_d`` with
+   sets ``i_x``; ``r_d = r_T i_x``, ``v_d = v_T (cos gamma_T (i_x x i_y) + sin gamma_T i_x)``
+   (``gamma_T`` the target flight-path angle, 0 for the environments); the miss ``v_p - v_d`` with
    ``v_p = v + v_thrust + v_grav``.
 
 The corrector ``v_go <- v_go - k (v_p - v_d)`` (:func:`upfg_update`) is relaxed. On a long burn
@@ -275,11 +276,26 @@ def conic_coast(
 
 
 class UpfgTarget(NamedTuple):
-    """Cutoff target: radius and speed at zero flight-path angle, in the plane of ``normal``."""
+    """Cutoff target: radius, speed and flight-path angle, in the plane of ``normal``.
+
+    The environments cut off at the target's periapsis (flight-path angle 0); a nonzero angle
+    targets another point of an orbit through that radius.
+    """
 
     radius_m: float
     speed_m_s: float
     normal: Vector
+    flight_path_angle_rad: float = 0.0
+
+
+def _target_velocity(target: UpfgTarget, ix: Vector, iy: Vector) -> Vector:
+    """The target velocity at the target point ``r_T ix``, tilted up by the flight-path angle.
+
+    Horizontal is along ``ix x iy`` (the downrange direction of motion in the plane).
+    """
+    gamma = target.flight_path_angle_rad
+    horizontal = _mul(target.speed_m_s * math.cos(gamma), cross(ix, iy))
+    return _add(horizontal, _mul(target.speed_m_s * math.sin(gamma), ix))
 
 
 def plane_normal(inclination_rad: float, ascending_node_rad: float) -> Vector:
@@ -373,7 +389,7 @@ def upfg_pass(
     r_p = _sub(r_p, _mul(dot(r_p, iy), iy))
     ix = unit(r_p, xp)
     r_d = _mul(target.radius_m, ix)
-    v_d = _mul(target.speed_m_s, cross(ix, iy))
+    v_d = _target_velocity(target, ix, iy)
     miss = _sub(_add(_add(v, v_thrust), v_grav), v_d)
     for x in (*miss, *r_grav, *r_bias, *lam_dot, t_lambda):
         ok = ok & xp.isfinite(x)
@@ -399,7 +415,7 @@ def cold_start(
     iy = _mul(-1.0, target.normal)
     ix = unit(_sub(position_m, _mul(dot(position_m, iy), iy)), xp)
     r_d = _mul(target.radius_m, ix)
-    v_go = _sub(_mul(target.speed_m_s, cross(ix, iy)), velocity_m_s)
+    v_go = _sub(_target_velocity(target, ix, iy), velocity_m_s)
     tau = exhaust_velocity_m_s / thrust_acceleration_m_s2
     t_go = thrust_integrals(norm(v_go, xp), tau, exhaust_velocity_m_s, xp).t_go
     radius = norm(position_m, xp)
