@@ -14,9 +14,12 @@ b. The own vehicles (:func:`own_vehicles`) span T/W 0.2 to 1.5 at ignition, burn
 c. Convergence of the predictor-corrector per scenario: cold-start passes, mean and most
    passes per in-flight update, updates that hit the pass limit.
 d. Stress cases where published implementations fail, read from the committed scenario files
-   of ``upfg_scenarios/`` (:data:`STRESS`): T/W 0.12, a burn of under 20 s, a handoff above
-   the target that must be flown downward, a burn over 900 s. A flight that raises is reported,
-   not raised.
+   of ``upfg_scenarios/`` (:data:`STRESS`): T/W 0.12 (PEGAS, the kOS port of UPFG, reports no
+   convergence for an upper stage of 0.12 at ignition: github.com/Noiredd/PEGAS issue 57), a
+   final burn of under 20 s (a stage that burns ~10 s ends before its guidance converges:
+   issue 52), a handoff above the target that must be flown downward (a lofted first stage
+   makes UPFG burn down, and fail to converge in extreme cases: issue 9), a burn over 900 s.
+   A flight that raises is reported, not raised.
 e. Every ascent preset under its dispersions (``--episodes`` episodes of the protocol's suite,
    seed 0, batched): median and p95 of each height error, and the paired comparison of the
    insertion error (upfg minus mass-law) the leaderboard uses. Target: upfg's p95 no worse than
@@ -68,10 +71,12 @@ END = "<!-- end of upfg tables -->"
 SCENARIO_DIR = Path(__file__).resolve().parent / "upfg_scenarios"
 #: The stress cases: scenario file stem, and what it stresses.
 STRESS = {
-    "upfg-tw012": "T/W 0.12 at ignition (PEGAS reports no convergence there)",
-    "upfg-short-burn": "final burn of ~18 s, ignition plan converged",
-    "upfg-short-burn-fallback": "~18 s burn from a staging state the targeter cannot plan",
-    "upfg-lofted-handoff": "handoff 55 km above the target, climbing: flown downward",
+    "upfg-tw012": "T/W 0.12 at ignition (PEGAS issue 57: no convergence)",
+    "upfg-short-burn": "final burn of ~18 s (PEGAS issue 52), ignition plan converged",
+    "upfg-short-burn-fallback": "~18 s estimated burn to a target 5 km above staging; the "
+    "targeter finds no plan",
+    "upfg-lofted-handoff": "handoff 55 km above the target, climbing: flown downward "
+    "(PEGAS issue 9)",
     "upfg-long-burn": "burn of ~1020 s (T/W 0.27)",
 }
 #: The own vehicle whose pitch profiles the figure shows.
@@ -82,6 +87,7 @@ HEIGHT_TARGET_M = 10.0
 EXCESS_TARGET_PCT = {"centaur-leo185": 0.05}
 EXCESS_TARGET_DEFAULT_PCT = 0.01
 COST_BATCH = 4096
+COST_REPEATS = 3
 
 
 def _scenario(name: str, vehicle: Any, staging: Any, orbit: Any, what: str) -> Scenario:
@@ -372,18 +378,19 @@ def convergence_table(cases: list[Case]) -> str:
 def stress_table(cases: list[Case]) -> str:
     """Part d: what each law does on each stress case."""
     lines = [
-        "| stress case | what | T/W | planned burn [s] | plan | policy | end "
+        "| stress case | what | T/W | planned burn [s] | plan | policy | end | burn [s] "
         "| periapsis err [m] | apoapsis err [m] | over optimum |",
-        "|---|---|---:|---:|---|---|---|---:|---:|---:|",
+        "|---|---|---:|---:|---|---|---|---:|---:|---:|---:|",
     ]
     for case in cases:
         for policy in POLICIES:
             flight = case.flights[policy]
             pe, ap, _, excess, _ = _flight_cells(case, policy)
             end = flight.record["termination"] if flight.record else flight.error
+            burn = f"{flight.record['burn_time_s']:.1f}" if flight.record else "-"
             lines.append(
                 f"| {case.name} | {STRESS[case.name]} | {_tw(case.scenario):.2f} | "
-                f"{case.planned_burn_s:.1f} | {case.plan} | {policy} | {end} | "
+                f"{case.planned_burn_s:.1f} | {case.plan} | {policy} | {end} | {burn} | "
                 f"{pe.split(' ')[0]} | {ap} | {excess} |"
             )
     return "\n".join(lines)
@@ -460,11 +467,13 @@ def dispersed_table(runs: list[Dispersed], episodes: int) -> str:
     return "\n".join(lines)
 
 
-def _mid_flight(num_envs: int | None, steps: int = 100) -> tuple[Any, Any, np.ndarray]:
-    """An env, its task and an observation ``steps`` control intervals (1 s) into the burn.
+def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) -> float:
+    """Seconds per policy call over the first ``calls`` updates after the cold start.
 
-    The first ``steps`` are flown by the mass-law; falcon9-leo200, nominal for one state,
-    dispersed rows for the batch.
+    falcon9-leo200 from ignition: one nominal env for one state, the vector env (dispersed
+    rows) for a batch. The control interval is 1 s and both laws update at 1 Hz, so every
+    call is a due update on a new state; the first call (UPFG's cold start) and the env's steps
+    are not timed.
     """
     import gymnasium as gym
 
@@ -472,27 +481,11 @@ def _mid_flight(num_envs: int | None, steps: int = 100) -> tuple[Any, Any, np.nd
 
     if num_envs is None:
         env: Any = gym.make("AscentEnv-v0", dispersions=False)
-        task = env.unwrapped.task
-        policy = MassLawGuidance(task)
+        policy = make(env.unwrapped.task)
     else:
         env = AscentVectorEnv(num_envs=num_envs)
-        task = env.task
-        policy = MassLawGuidance(task, batched=True)
+        policy = make(env.task, batched=True)
     obs, _ = env.reset(seed=0)
-    for _ in range(steps):
-        obs, *_ = env.step(policy(obs))
-    return env, task, obs
-
-
-def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) -> float:
-    """Seconds per policy call, each call a due update on a new state of one flight.
-
-    The policy takes over 100 s into the burn; its first call (the cold start) is not timed,
-    nor are the env's steps between the calls. The control interval is 1 s and both laws update
-    at 1 Hz, so every call updates.
-    """
-    env, task, obs = _mid_flight(num_envs)
-    policy = make(task, batched=num_envs is not None)
     obs, *_ = env.step(policy(obs))
     spent = 0.0
     for _ in range(calls):
@@ -505,11 +498,17 @@ def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) ->
 
 
 def cost() -> dict[str, float]:
-    """Part f: seconds per call, every call an update, one state and a batch of 4096 rows."""
+    """Part f: seconds per call, every call an update, one state and a batch of 4096 rows.
+
+    Each is the fastest of :data:`COST_REPEATS` flights, the least disturbed by the machine's
+    other load.
+    """
     out = {}
     for policy, make in (("upfg", UpfgGuidance), ("mass-law", MassLawGuidance)):
-        out[f"{policy} single"] = _time_updates(make, None, 100)
-        out[f"{policy} batch"] = _time_updates(make, COST_BATCH, 3)
+        for label, rows, calls in (("single", None, 300), ("batch", COST_BATCH, 20)):
+            out[f"{policy} {label}"] = min(
+                _time_updates(make, rows, calls) for _ in range(COST_REPEATS)
+            )
     return out
 
 
@@ -519,9 +518,10 @@ def cost_table(c: dict[str, float]) -> str:
     batch = c["upfg batch"] / c["mass-law batch"]
     return "\n".join(
         [
-            "Guidance cost on falcon9-leo200 from 100 s into the burn (each call a 1 Hz "
-            "update on the next state of the flight; the cold start not timed), measured on: "
-            + machine_summary(),
+            "Guidance cost on falcon9-leo200: mean time per call over the first 300 s (one "
+            "state) or 20 s (batch) of the burn after the first call (UPFG's cold start), each "
+            f"call a 1 Hz update on the next state of the flight, fastest of {COST_REPEATS} "
+            "flights; measured on: " + machine_summary(),
             "",
             "| case | upfg | mass-law | ratio | upfg target |",
             "|---|---:|---:|---:|---|",
