@@ -104,7 +104,7 @@ class _Memory:
     unconverged: np.ndarray
 
     @classmethod
-    def fresh(cls, n: int) -> _Memory:
+    def fresh(cls, n: int, relaxation: float = RELAXATION) -> _Memory:
         def zeros() -> np.ndarray:
             return np.zeros(n)
 
@@ -118,7 +118,7 @@ class _Memory:
             rate=zeros(),
             solved=np.zeros(n, dtype=bool),
             solution=np.zeros((n, _SOLUTION_FIELDS)),
-            relaxation=np.full(n, RELAXATION),
+            relaxation=np.full(n, relaxation),
             velocity=np.zeros((n, 3)),
             gravity=np.zeros((n, 3)),
             time_of_update=zeros(),
@@ -131,8 +131,8 @@ class _Memory:
             unconverged=counts(),
         )
 
-    def reset_rows(self, rows: np.ndarray) -> None:
-        blank = _Memory.fresh(rows.size)
+    def reset_rows(self, rows: np.ndarray, relaxation: float) -> None:
+        blank = _Memory.fresh(rows.size, relaxation)
         for name, value in vars(blank).items():
             getattr(self, name)[rows] = value
 
@@ -247,7 +247,7 @@ class UpfgGuidance:
         if rows is None:
             self._memory = None
             return
-        self._memory.reset_rows(np.asarray(rows))
+        self._memory.reset_rows(np.asarray(rows), self.relaxation)
 
     def _counts(self, name: str) -> np.ndarray:
         if self._memory is None:
@@ -390,7 +390,7 @@ class UpfgGuidance:
         n = obs.shape[0]
         mem = self._memory
         if mem is None or mem.calls.shape[0] != n:
-            mem = self._memory = _Memory.fresh(n)
+            mem = self._memory = _Memory.fresh(n, self.relaxation)
         dt = self.control_interval_s
         radius = np.asarray(phys.radius_m, dtype=float)
         v_r = np.asarray(phys.radial_speed_m_s, dtype=float)

@@ -203,3 +203,15 @@ def test_propellant_short_of_the_target_flies_to_burnout_without_nan():
     _, info = task.outcome(episode, flight.termination)
     assert info["periapsis_error_m"] < -100e3
     assert policy.update_count[0] > 10
+
+
+def test_the_first_relaxation_is_the_one_asked_for():
+    """``relaxation`` sets each row's first corrector step: the cold start differs with it."""
+    task = AscentTask.from_options(scenario="falcon9-leo200", dispersions=False)
+    obs = trace_obs(task, 1)[0]
+    passes = set()
+    for relaxation in (0.5, 0.9):
+        policy = UpfgGuidance(task, relaxation=relaxation)
+        policy(obs)
+        passes.add(int(policy.cold_start_passes[0]))
+    assert len(passes) == 2
