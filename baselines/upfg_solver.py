@@ -53,11 +53,11 @@ than :data:`TGO_TOLERANCE_S` *and* ``v_go`` turned by less than
 :data:`DIRECTION_TOLERANCE_RAD`: on a low thrust-to-weight stage ``t_go`` barely depends on the
 direction, so a ``t_go`` test alone stops with the steering still off.
 
-Every function works on floats (``xp=FLOAT``, the math module: one state in microseconds) or on
-numpy arrays of rows (``xp=ARRAY``) with the same arithmetic, so a row of a batch equals the
-same state solved alone bit for bit. Vectors are 3-tuples of components. Degenerate rows (a
-nonfinite number, ``t_go <= 0``, an unconverged conic) come back with ``ok`` false, never as an
-exception.
+Every function works on floats (``xp=FLOAT``: one state in microseconds, with numpy's kernels
+for ``exp``, ``cos``, ``acos`` and the like) or on numpy arrays of rows (``xp=ARRAY``) with the
+same arithmetic, so a row of a batch equals the same state solved alone bit for bit. Vectors
+are 3-tuples of components. Degenerate rows (a nonfinite number, ``t_go <= 0``, an unconverged
+conic) come back with ``ok`` false, never as an exception.
 
 Approximations, each named where it is made: one stage of constant thrust and nominal exhaust
 velocity (``tau`` from the sensed acceleration, so no mass is needed); no coast, no throttle;
@@ -67,6 +67,7 @@ the second-order thrust gains (step 3); the substitute conic for gravity (step 4
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -93,14 +94,28 @@ def _where_float(condition: Any, a: Any, b: Any) -> Any:
     return a if condition else b
 
 
+def _on_float(ufunc: np.ufunc) -> Callable[[float], float]:
+    """``ufunc`` applied to one float: numpy's kernel, the one its arrays use.
+
+    The math module's ``exp``, ``acos``, ``cosh`` and ``sinh`` differ from numpy's SIMD kernels in
+    the last bit for some inputs on AVX-512 CPUs, which would break the float path's bit-for-bit
+    equality with a row of an array (``sqrt`` is correctly rounded in both).
+    """
+
+    def on_float(x: float) -> float:
+        return float(ufunc(x))
+
+    return on_float
+
+
 FLOAT = SimpleNamespace(
     sqrt=math.sqrt,
-    exp=math.exp,
-    cos=math.cos,
-    sin=math.sin,
-    cosh=math.cosh,
-    sinh=math.sinh,
-    acos=math.acos,
+    exp=_on_float(np.exp),
+    cos=_on_float(np.cos),
+    sin=_on_float(np.sin),
+    cosh=_on_float(np.cosh),
+    sinh=_on_float(np.sinh),
+    acos=_on_float(np.arccos),
     abs=abs,
     isfinite=math.isfinite,
     minimum=min,
@@ -210,9 +225,9 @@ def _stumpff(z: Any, xp: SimpleNamespace) -> tuple[Any, Any]:
             return series_c2, series_c3
         if z > 0.0:
             s = math.sqrt(z)
-            return (1.0 - math.cos(s)) / z, (s - math.sin(s)) / (z * s)
+            return (1.0 - xp.cos(s)) / z, (s - xp.sin(s)) / (z * s)
         s = math.sqrt(-z)
-        return (math.cosh(s) - 1.0) / -z, (math.sinh(s) - s) / (-z * s)
+        return (xp.cosh(s) - 1.0) / -z, (xp.sinh(s) - s) / (-z * s)
     with np.errstate(all="ignore"):
         pos = np.sqrt(np.where(z > 0.0, z, 1.0))
         neg = np.sqrt(np.where(z < 0.0, -z, 1.0))
@@ -474,16 +489,17 @@ def upfg_update(
     constants = (exhaust_velocity_m_s, target, mu_m3_s2)
     if not xp.array:
         k, change, used, done, ok = relaxation, math.nan, 0, False, True
-        while used < max_passes and not done:
-            try:
-                solution, k, change, done, ok = _pass_and_correct(
-                    solution, k, change, used == 0, state, constants, xp
-                )
-            except (ZeroDivisionError, ValueError, OverflowError):
-                ok = False
-            used += 1
-            if not ok:
-                break
+        with np.errstate(all="ignore"):
+            while used < max_passes and not done:
+                try:
+                    solution, k, change, done, ok = _pass_and_correct(
+                        solution, k, change, used == 0, state, constants, xp
+                    )
+                except (ZeroDivisionError, ValueError, OverflowError):
+                    ok = False
+                used += 1
+                if not ok:
+                    break
         return UpfgUpdate(solution, k, used, done, ok)
     n = np.shape(time_s)[0]
     limit = np.broadcast_to(np.asarray(max_passes), (n,))
