@@ -5,7 +5,7 @@ The guidance of Brand, Brown and Higgins (1973), "Space Shuttle GN&C Equation Do
 guidance and trajectory optimization problem for rocket propelled vehicles", reduced to one
 stage. The thrust direction follows the linear tangent law
 
-    i_F(t) = unit(lambda + lambda_dot (t - t_lambda)),   lambda . lambda_dot = 0,
+    i_F(t) = unit(lambda + lambda_dot (t - t_lambda)),   lambda . lambda_dot ~ 0,
 
 and a predictor-corrector finds the velocity to be gained ``v_go`` that puts the vehicle at
 the target radius, with the target speed and zero flight-path angle (insertion at periapsis,
@@ -25,6 +25,10 @@ momentum). One pass (:func:`upfg_pass`), in the order of the equation document:
    that ``lambda . r_go = S`` (to first order the thrust displaces the vehicle by ``S lambda +
    (Q - S J / L) lambda_dot``), plus ``r_bias``; then ``lambda_dot = (r_go - S lambda) / (Q - S J
    / L)`` and ``t_lambda = t + J / L`` (which makes ``lambda`` the mean thrust direction).
+   Adding ``r_bias`` after the downrange choice, as the equation document and PEGAS do, leaves
+   ``lambda . unit(lambda_dot)`` at -0.05 to -0.15 once converged instead of 0; adding it first
+   makes the orthogonality exact but lengthens the flat-Earth closed-loop burn (1.5 ms over the
+   minimum time becomes 9.2 ms), so the document's order is kept.
 3. The thrust-only gains of this law to second order in its turning angle ``phi`` (between
    ``i_F(t)`` and ``lambda``; ``phi_dot = -phi L / J``): ``v_thrust = (L - L phi^2/2 - J phi
    phi_dot - H phi_dot^2/2) lambda - (L phi + J phi_dot) i_turn``, ``r_thrust`` the same with
@@ -248,8 +252,8 @@ def conic_coast(
     most :data:`CONIC_ITERATIONS` steps (a row stops once its step is below
     ``1e-13 |chi|``; ``ok`` is false where it did not). It serves the substitute arcs of UPFG,
     near-circular coasts of under an orbit, where the robust
-    :func:`~ascent_gym.envs.physics.orbits.kepler_propagate` (which this matches to about
-    1e-9 relative, tested) would cost ten times more and has no batch form.
+    :func:`~ascent_gym.envs.physics.orbits.kepler_propagate` (which this matches to 3e-15
+    relative from 1 ms to one orbit, tested) would cost ten times more and has no batch form.
     """
     sqrt_mu = math.sqrt(mu_m3_s2)
     r0 = norm(position_m, xp)
