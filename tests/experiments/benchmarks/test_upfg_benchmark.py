@@ -115,3 +115,16 @@ def test_the_tables_say_error_for_a_flight_that_raised():
     )
     assert "| error | error |" in bench.nominal_table([case])
     assert "| x | error |" in bench.convergence_table([case])
+
+
+@pytest.mark.slow
+def test_upfg_converges_on_the_t_over_w_012_stage():
+    """The low-thrust trap: t_go hardly depends on the direction there, so a t_go-only test
+    stops early and the direction bias builds until the burn runs out. Converging on the
+    direction too, UPFG inserts within 15 m (measured +4.8 / +14.6 m; most updates still use
+    all ten passes, which the benchmark's convergence table reports)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flight = bench.fly_nominal(str(bench.stress_path("upfg-tw012")), "upfg")
+    _assert_inserted(flight, 15.0)
+    assert flight.counters["update_count"] > 500  # 1 Hz over the ~610 s burn
