@@ -87,9 +87,11 @@ MIN_RELAXATION = 0.15
 #: A t_go change ratio below this (an oscillating or fast mode) adapts the relaxation.
 _ADAPT_BELOW = 0.95
 _TINY_TGO_CHANGE_S = 1e-9
-#: Newton iterations of the universal Kepler equation, and its convergence (relative step).
+#: Newton iterations of the universal Kepler equation, and its convergence: a step below this
+#: fraction of chi is the last one (Newton is quadratic: the error left after it is about
+#: e/2 (step/chi)^2 < 1e-16 of chi).
 CONIC_ITERATIONS = 12
-_CONIC_TOLERANCE = 1e-13
+_CONIC_TOLERANCE = 1e-8
 #: Below this |z| the Stumpff functions use their series (no cancellation).
 _STUMPFF_SERIES = 1e-2
 _FREE_DIRECTION_FLOOR = 1e-9
@@ -249,8 +251,9 @@ def conic_coast(
 
     Universal variable with the Lagrange ``f, g`` coefficients from the initial state, Newton on
     the universal Kepler equation from the elliptic guess ``chi = sqrt(mu) dt alpha`` for at
-    most :data:`CONIC_ITERATIONS` steps (a row stops once its step is below
-    ``1e-13 |chi|``; ``ok`` is false where it did not). It serves the substitute arcs of UPFG,
+    most :data:`CONIC_ITERATIONS` steps (a row stops after a step below ``1e-8 |chi|``, which
+    leaves under 1e-16 of ``chi`` by Newton's quadratic convergence; ``ok`` is false where no
+    step got there). It serves the substitute arcs of UPFG,
     near-circular coasts of under an orbit, where the robust
     :func:`~ascent_gym.envs.physics.orbits.kepler_propagate` (which this matches to 3e-15
     relative from 1 ms to one orbit, tested) would cost ten times more and has no batch form.

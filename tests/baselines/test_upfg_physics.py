@@ -175,14 +175,14 @@ def test_conic_coast_matches_the_dynamics_core_with_the_engine_off(eccentricity,
 
 
 def test_conic_coast_flags_what_it_cannot_solve():
-    """A nonfinite state, a coast its 12 Newton steps do not settle to 1e-13 (e = 0.99, 300 000
+    """A nonfinite state, a coast its 12 Newton steps do not settle to 1e-8 (e = 0.9999, 300 000
     s), a zero radius, a hyperbolic coast whose ``cosh`` overflows and an infinite duration come
     back ``ok`` false in a batch beside a good row, which is unchanged. As floats the first two
     do too; the zero radius raises ZeroDivisionError there (``upfg_update`` catches it)."""
     leo = ((7e6, 0.0, 0.0), (0.0, 7.5e3, 0.0), 600.0)
     bad = [
         ((math.nan, 0.0, 0.0), (0.0, 7e3, 0.0), 10.0),
-        ((7e6, 0.0, 0.0), (0.0, math.sqrt(MU / 7e6 * 1.99), 0.0), 3e5),
+        ((7e6, 0.0, 0.0), (0.0, math.sqrt(MU / 7e6 * 1.9999), 0.0), 3e5),
         ((0.0, 0.0, 0.0), (0.0, 7e3, 0.0), 10.0),
         ((7e6, 0.0, 0.0), (0.0, 3e4, 0.0), 1e6),
         ((7e6, 0.0, 0.0), (0.0, 7.5e3, 0.0), math.inf),
