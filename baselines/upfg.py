@@ -60,9 +60,12 @@ from ascent_gym.baselines.upfg_solver import (
     ARRAY,
     FLOAT,
     RELAXATION,
+    SOLUTION_FIELDS,
     UpfgSolution,
     UpfgTarget,
     cold_start,
+    solution_fields,
+    solution_from_fields,
     thrust_direction,
     upfg_update,
 )
@@ -78,7 +81,6 @@ COLD_START_PASSES = 40
 UPDATE_PASSES = 10
 _CLOCK_SLACK_S = 1e-9
 _NORMAL = (0.0, 0.0, 1.0)  # orbit-plane normal of the planar env's frame
-_SOLUTION_FIELDS = 20
 
 
 @dataclass
@@ -90,7 +92,7 @@ class _Memory:
     downrange: np.ndarray
     rate: np.ndarray
     solved: np.ndarray
-    solution: np.ndarray  # (n, 20): the UpfgSolution fields flattened
+    solution: np.ndarray  # (n, SOLUTION_FIELDS): the UpfgSolution fields flattened
     relaxation: np.ndarray
     velocity: np.ndarray  # (n, 3) at the last update
     gravity: np.ndarray  # (n, 3) at the last update
@@ -117,7 +119,7 @@ class _Memory:
             downrange=zeros(),
             rate=zeros(),
             solved=np.zeros(n, dtype=bool),
-            solution=np.zeros((n, _SOLUTION_FIELDS)),
+            solution=np.zeros((n, SOLUTION_FIELDS)),
             relaxation=np.full(n, relaxation),
             velocity=np.zeros((n, 3)),
             gravity=np.zeros((n, 3)),
@@ -138,23 +140,10 @@ class _Memory:
 
 
 def _solution_of(flat: np.ndarray | list[float]) -> UpfgSolution:
-    """Columns of ``(m, 20)`` as a solution of arrays (or a list of 20 floats as one of floats)."""
-    x = list(flat) if isinstance(flat, list) else [flat[:, j] for j in range(_SOLUTION_FIELDS)]
-    return UpfgSolution(
-        (x[0], x[1], x[2]),
-        (x[3], x[4], x[5]),
-        (x[6], x[7], x[8]),
-        (x[9], x[10], x[11]),
-        x[12],
-        (x[13], x[14], x[15]),
-        (x[16], x[17], x[18]),
-        x[19],
-    )
-
-
-def _flat(solution: UpfgSolution) -> list[Any]:
-    s = solution
-    return [*s.v_go, *s.r_grav, *s.r_bias, *s.r_d, s.t_go, *s.lam, *s.lam_dot, s.t_lambda]
+    """A stored ``(m, SOLUTION_FIELDS)`` block as a solution of arrays (a list: of floats)."""
+    if isinstance(flat, list):
+        return solution_from_fields(flat)
+    return solution_from_fields([flat[:, j] for j in range(SOLUTION_FIELDS)])
 
 
 class UpfgGuidance:
@@ -336,7 +325,7 @@ class UpfgGuidance:
                 FLOAT,
             )
             ok = np.array([bool(out.ok)])
-            flat = np.array([_flat(out.solution)], dtype=float)
+            flat = np.array([solution_fields(out.solution)], dtype=float)
             relaxation = np.array([out.relaxation], dtype=float)
             used = np.array([out.passes], dtype=np.int64)
             converged = np.array([bool(out.converged)])
@@ -346,7 +335,7 @@ class UpfgGuidance:
                 vv = (v[:, 0], v[:, 1], v[:, 2])
                 safe = np.where(fine, accel, 1.0)
                 fresh = cold_start(vr, vv, safe, self.exhaust_velocity, self.target, self.mu, ARRAY)
-                start = np.where(cold[:, None], np.stack(_flat(fresh), axis=1), warm)
+                start = np.where(cold[:, None], np.stack(solution_fields(fresh), axis=1), warm)
                 out = upfg_update(
                     _solution_of(start),
                     mem.relaxation[rows],
@@ -361,7 +350,9 @@ class UpfgGuidance:
                     ARRAY,
                 )
             ok = np.asarray(out.ok) & fine
-            flat = np.stack([np.asarray(x, dtype=float) for x in _flat(out.solution)], axis=1)
+            flat = np.stack(
+                [np.asarray(x, dtype=float) for x in solution_fields(out.solution)], axis=1
+            )
             relaxation = np.asarray(out.relaxation, dtype=float)
             used = np.asarray(out.passes, dtype=np.int64)
             converged = np.asarray(out.converged, dtype=bool)

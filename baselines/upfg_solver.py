@@ -258,12 +258,29 @@ def conic_coast(
     :func:`~ascent_gym.envs.physics.orbits.kepler_propagate` (which this matches to 3e-15
     relative from 1 ms to one orbit, tested) would cost ten times more and has no batch form.
     """
+    position, velocity, ok, _ = _conic(position_m, velocity_m_s, dt_s, mu_m3_s2, 0.0, xp)
+    return position, velocity, ok
+
+
+def _conic(
+    position_m: Vector,
+    velocity_m_s: Vector,
+    dt_s: Any,
+    mu_m3_s2: float,
+    guess: Any,
+    xp: SimpleNamespace,
+) -> tuple[Vector, Vector, Any, Any]:
+    """:func:`conic_coast` started from ``guess`` where it is positive, with the anomaly found.
+
+    The previous pass's universal anomaly is within a fraction of a percent of the next one's,
+    so Newton starts on its quadratic tail (one or two steps fewer than the elliptic guess).
+    """
     sqrt_mu = math.sqrt(mu_m3_s2)
     r0 = norm(position_m, xp)
     sigma0 = dot(position_m, velocity_m_s) / sqrt_mu
     alpha = 2.0 / r0 - dot(velocity_m_s, velocity_m_s) / mu_m3_s2
     target = sqrt_mu * dt_s
-    chi = target * xp.where(alpha > 0.0, alpha, 1.0 / r0)
+    chi = xp.where(guess > 0.0, guess, target * xp.where(alpha > 0.0, alpha, 1.0 / r0))
     done = False if not xp.array else np.zeros(np.shape(chi), dtype=bool)
     for _ in range(CONIC_ITERATIONS):
         z = alpha * chi * chi
@@ -294,7 +311,7 @@ def conic_coast(
     g_dot = 1.0 - u2 / safe
     velocity = _add(_mul(f_dot, position_m), _mul(g_dot, velocity_m_s))
     ok = done & (radius > 0.0) & xp.isfinite(chi)
-    return position, velocity, ok
+    return position, velocity, ok, chi
 
 
 class UpfgTarget(NamedTuple):
@@ -345,6 +362,11 @@ class UpfgSolution(NamedTuple):
     lam: Vector
     lam_dot: Vector
     t_lambda: Any
+    chi: Any = 0.0  # the gravity conic's universal anomaly (0: none yet), its next first guess
+
+
+#: Number of scalar fields of a flattened :class:`UpfgSolution`.
+SOLUTION_FIELDS = 21
 
 
 def upfg_pass(
@@ -402,7 +424,7 @@ def upfg_pass(
     # Gravity over the burn: the conic coast of the substitute state.
     rc1 = _sub(_sub(r, _mul(0.1, r_thrust)), _mul(t_go / 30.0, v_thrust))
     vc1 = _sub(_add(v, _mul(1.2 / safe_t, r_thrust)), _mul(0.1, v_thrust))
-    rc2, vc2, coasted = conic_coast(rc1, vc1, safe_t, mu_m3_s2, xp)
+    rc2, vc2, coasted, chi = _conic(rc1, vc1, safe_t, mu_m3_s2, solution.chi, xp)
     ok = ok & coasted
     v_grav = _sub(vc2, vc1)
     r_grav = _sub(_sub(rc2, rc1), _mul(t_go, vc1))
@@ -415,7 +437,7 @@ def upfg_pass(
     miss = _sub(_add(_add(v, v_thrust), v_grav), v_d)
     for x in (*miss, *r_grav, *r_bias, *lam_dot, t_lambda):
         ok = ok & xp.isfinite(x)
-    new = UpfgSolution(v_go, r_grav, r_bias, r_d, t_go, lam, lam_dot, t_lambda)
+    new = UpfgSolution(v_go, r_grav, r_bias, r_d, t_go, lam, lam_dot, t_lambda, chi)
     return new, miss, ok
 
 
@@ -444,7 +466,7 @@ def cold_start(
     r_grav = _mul(-0.5 * mu_m3_s2 / (radius * radius * radius) * t_go * t_go, position_m)
     zero = 0.0 * radius
     zeros = (zero, zero, zero)
-    return UpfgSolution(v_go, r_grav, zeros, r_d, t_go, zeros, zeros, zero)
+    return UpfgSolution(v_go, r_grav, zeros, r_d, t_go, zeros, zeros, zero, zero)
 
 
 class UpfgUpdate(NamedTuple):
@@ -531,11 +553,11 @@ def upfg_update(
     used = np.zeros(n, dtype=np.int64)
     done = np.zeros(n, dtype=bool)
     ok = np.ones(n, dtype=bool)
-    fields = [np.array(np.broadcast_to(x, (n,)), dtype=float) for x in _flatten(solution)]
+    fields = [np.array(np.broadcast_to(x, (n,)), dtype=float) for x in solution_fields(solution)]
     rows = np.arange(n)
     with np.errstate(all="ignore"):
         while rows.size:
-            sub = _unflatten([f[rows] for f in fields])
+            sub = solution_from_fields([f[rows] for f in fields])
             sub_state = tuple(_take(x, rows) for x in state)
             new, k_r, change_r, done_r, ok_r = _pass_and_correct(
                 sub, k[rows], change[rows], False, sub_state, constants, xp
@@ -544,13 +566,13 @@ def upfg_update(
             # The first pass of a row compares against its warm start: recompute its flags.
             done_r = done_r & ~first
             change_r = np.where(first, math.nan, change_r)
-            for f, x in zip(fields, _flatten(new), strict=True):
+            for f, x in zip(fields, solution_fields(new), strict=True):
                 f[rows] = x
             k[rows], change[rows], done[rows], ok[rows] = k_r, change_r, done_r, ok_r
             used[rows] += 1
             keep = ~done_r & ok_r & (used[rows] < limit[rows])
             rows = rows[keep]
-    return UpfgUpdate(_unflatten(fields), k, used, done, ok)
+    return UpfgUpdate(solution_from_fields(fields), k, used, done, ok)
 
 
 def _take(x: Any, rows: np.ndarray) -> Any:
@@ -559,12 +581,14 @@ def _take(x: Any, rows: np.ndarray) -> Any:
     return x[rows]
 
 
-def _flatten(solution: UpfgSolution) -> list[Any]:
+def solution_fields(solution: UpfgSolution) -> list[Any]:
+    """The solution as :data:`SOLUTION_FIELDS` scalars (floats or arrays), for storage."""
     s = solution
-    return [*s.v_go, *s.r_grav, *s.r_bias, *s.r_d, s.t_go, *s.lam, *s.lam_dot, s.t_lambda]
+    return [*s.v_go, *s.r_grav, *s.r_bias, *s.r_d, s.t_go, *s.lam, *s.lam_dot, s.t_lambda, s.chi]
 
 
-def _unflatten(x: list[Any]) -> UpfgSolution:
+def solution_from_fields(x: list[Any]) -> UpfgSolution:
+    """The inverse of :func:`solution_fields`."""
     return UpfgSolution(
         (x[0], x[1], x[2]),
         (x[3], x[4], x[5]),
@@ -574,6 +598,7 @@ def _unflatten(x: list[Any]) -> UpfgSolution:
         (x[13], x[14], x[15]),
         (x[16], x[17], x[18]),
         x[19],
+        x[20],
     )
 
 
