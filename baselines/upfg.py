@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -216,6 +217,11 @@ class UpfgGuidance:
         self.relaxation = float(relaxation)
         self.terminal_mode = terminal_mode
         self._memory: _Memory | None = None
+        #: Time spent inside the guidance equations (``upfg_update``), and how many times they
+        #: ran (once per due row solved alone, once per batch of due rows): the solver's cost
+        #: apart from the policy's decoding and memory, which the cost benchmark reports.
+        self.solver_seconds = 0.0
+        self.solver_calls = 0
 
     @property
     def target_radius(self) -> float:
@@ -311,6 +317,7 @@ class UpfgGuidance:
             else:
                 # Python floats, not numpy scalars: the float path is ~10x cheaper on them.
                 start = _solution_of(warm[i].tolist())
+            t0 = time.perf_counter()
             out = upfg_update(
                 start,
                 float(mem.relaxation[rows[i]]),
@@ -324,6 +331,8 @@ class UpfgGuidance:
                 int(limit[i]),
                 FLOAT,
             )
+            self.solver_seconds += time.perf_counter() - t0
+            self.solver_calls += 1
             ok = np.array([bool(out.ok)])
             flat = np.array([solution_fields(out.solution)], dtype=float)
             relaxation = np.array([out.relaxation], dtype=float)
@@ -336,6 +345,7 @@ class UpfgGuidance:
                 safe = np.where(fine, accel, 1.0)
                 fresh = cold_start(vr, vv, safe, self.exhaust_velocity, self.target, self.mu, ARRAY)
                 start = np.where(cold[:, None], np.stack(solution_fields(fresh), axis=1), warm)
+                t0 = time.perf_counter()
                 out = upfg_update(
                     _solution_of(start),
                     mem.relaxation[rows],
@@ -349,6 +359,8 @@ class UpfgGuidance:
                     limit,
                     ARRAY,
                 )
+                self.solver_seconds += time.perf_counter() - t0
+                self.solver_calls += 1
             ok = np.asarray(out.ok) & fine
             flat = np.stack(
                 [np.asarray(x, dtype=float) for x in solution_fields(out.solution)], axis=1
@@ -356,6 +368,25 @@ class UpfgGuidance:
             relaxation = np.asarray(out.relaxation, dtype=float)
             used = np.asarray(out.passes, dtype=np.int64)
             converged = np.asarray(out.converged, dtype=bool)
+        if rows.size == 1:  # plain indexing: a third of the masked form's cost on one row
+            if not ok[0]:
+                return
+            j = int(rows[0])
+            mem.solution[j] = flat[0]
+            mem.relaxation[j] = relaxation[0]
+            mem.solved[j] = True
+            mem.velocity[j] = v[0]
+            mem.gravity[j] = gravity[0]
+            mem.time_of_update[j] = t[0]
+            mem.updates[j] += 1
+            if cold[0]:
+                mem.cold_passes[j] = used[0]
+            else:
+                mem.passes_total[j] += used[0]
+                mem.passes_max[j] = max(mem.passes_max[j], used[0])
+            mem.unconverged[j] += not converged[0]
+            mem.terminal[j] |= flat[0, 12] < self.terminal_s
+            return
         good = rows[ok]
         if good.size == 0:
             return
@@ -416,15 +447,19 @@ class UpfgGuidance:
             mem.next_update[rows] = ticks * self.update_interval_s
         mem.calls += 1
         steer = finite & mem.solved
+        terminal = mem.terminal if self.terminal_mode == "velocity" else np.zeros(n, dtype=bool)
         with np.errstate(all="ignore"):
-            if self.terminal_mode == "velocity":
+            # Each law only where it steers (elementwise: the same numbers as evaluating both).
+            if terminal.all():
+                law = self._terminal_pitch(mem, radius, v_r, v_h, accel)
+            elif not terminal.any():
+                law = self._law_pitch(mem, owned, phi, rate)
+            else:
                 law = np.where(
-                    mem.terminal,
+                    terminal,
                     self._terminal_pitch(mem, radius, v_r, v_h, accel),
                     self._law_pitch(mem, owned, phi, rate),
                 )
-            else:
-                law = self._law_pitch(mem, owned, phi, rate)
         use = steer & np.isfinite(law)
         mem.pitch = np.where(use, law, mem.pitch)
         return mem.pitch.copy()

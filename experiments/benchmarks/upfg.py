@@ -467,8 +467,13 @@ def dispersed_table(runs: list[Dispersed], episodes: int) -> str:
     return "\n".join(lines)
 
 
-def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) -> float:
-    """Seconds per policy call over the first ``calls`` updates after the cold start.
+def _time_updates(
+    make: Callable[..., Any], num_envs: int | None, calls: int
+) -> tuple[float, float]:
+    """Seconds per policy call, and per run of the guidance equations inside those calls.
+
+    The calls are the first ``calls`` updates after the cold start; the equations' time is
+    UPFG's ``solver_seconds`` (NaN for a policy without that instrument).
 
     falcon9-leo200 from ignition: one nominal env for one state, the vector env (dispersed
     rows) for a batch. The control interval is 1 s and both laws update at 1 Hz, so every
@@ -487,6 +492,8 @@ def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) ->
         policy = make(env.task, batched=True)
     obs, _ = env.reset(seed=0)
     obs, *_ = env.step(policy(obs))
+    solver_s = getattr(policy, "solver_seconds", math.nan)
+    solver_calls = getattr(policy, "solver_calls", 0)
     spent = 0.0
     for _ in range(calls):
         t0 = time.perf_counter()
@@ -494,11 +501,16 @@ def _time_updates(make: Callable[..., Any], num_envs: int | None, calls: int) ->
         spent += time.perf_counter() - t0
         obs, *_ = env.step(action)
     env.close()
-    return spent / calls
+    runs = getattr(policy, "solver_calls", 0) - solver_calls
+    solver = (getattr(policy, "solver_seconds", math.nan) - solver_s) / runs if runs else math.nan
+    return spent / calls, solver
 
 
 def cost() -> dict[str, float]:
     """Part f: seconds per call, every call an update, one state and a batch of 4096 rows.
+
+    ``"upfg single solver"`` and ``"upfg batch solver"`` are the seconds inside the guidance
+    equations per run (NaN for the mass-law, which has no such instrument).
 
     Each is the fastest of :data:`COST_REPEATS` flights, the least disturbed by the machine's
     other load.
@@ -506,9 +518,9 @@ def cost() -> dict[str, float]:
     out = {}
     for policy, make in (("upfg", UpfgGuidance), ("mass-law", MassLawGuidance)):
         for label, rows, calls in (("single", None, 300), ("batch", COST_BATCH, 20)):
-            out[f"{policy} {label}"] = min(
-                _time_updates(make, rows, calls) for _ in range(COST_REPEATS)
-            )
+            runs = [_time_updates(make, rows, calls) for _ in range(COST_REPEATS)]
+            out[f"{policy} {label}"] = min(run[0] for run in runs)
+            out[f"{policy} {label} solver"] = min(run[1] for run in runs)
     return out
 
 
@@ -529,6 +541,10 @@ def cost_table(c: dict[str, float]) -> str:
             f"{1e6 * c['mass-law single']:.1f} us | {single:.1f} | < 200 us |",
             f"| batch of {COST_BATCH}, per call | {1e3 * c['upfg batch']:.1f} ms | "
             f"{1e3 * c['mass-law batch']:.1f} ms | {batch:.1f} | < 50 ms |",
+            f"| one state, the guidance equations alone (`upfg_update`) | "
+            f"{1e6 * c['upfg single solver']:.1f} us | | | < 200 us |",
+            f"| batch of {COST_BATCH}, the guidance equations alone | "
+            f"{1e3 * c['upfg batch solver']:.1f} ms | | | < 50 ms |",
         ]
     )
 
