@@ -35,9 +35,9 @@ from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.shells.spaces import action_space, observation_space
 from ascent_gym.envs.shells.task_views import TaskViews
 from ascent_gym.envs.targeting.dispersions import episode_seed
-from ascent_gym.envs.task.episode import reset_info, step_limit_warning
-from ascent_gym.envs.task.inputs import require_actions, require_seed
-from ascent_gym.envs.task.task import STEP_KEYS, AscentTask
+from ascent_gym.envs.task.episode import step_limit_warning
+from ascent_gym.envs.task.inputs import require_seed
+from ascent_gym.envs.task.task import AscentTask
 
 
 def _add(info: dict[str, Any], key: str, index: int, value: Any, n: int) -> None:
@@ -50,6 +50,8 @@ def _add(info: dict[str, Any], key: str, index: int, value: Any, n: int) -> None
         if key not in info:
             if isinstance(value, str):
                 info[key] = np.full(n, None, dtype=object)
+            elif isinstance(value, bool):
+                info[key] = np.zeros(n, dtype=bool)
             else:
                 info[key] = np.zeros(n, dtype=np.float64)
         info[key][index] = value
@@ -70,6 +72,8 @@ class AscentVectorEnv(TaskViews, VectorEnv):
         "render_modes": [],
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    #: The task class this shell is over (the 3-D vector env changes only this and the spaces).
+    task_type: ClassVar[type] = AscentTask
 
     def __init__(
         self,
@@ -87,12 +91,11 @@ class AscentVectorEnv(TaskViews, VectorEnv):
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
         #: The task this env is a shell over (policies are built from it).
-        self.task = AscentTask.from_options(**options)
+        self.task = self.task_type.from_options(**options)
         message = step_limit_warning(self.config, max_episode_steps, self.plan.burn_time_s)
         if message:
             gym.logger.warn("%s", message)  # the message is not a format string
-        self.single_action_space = action_space()
-        self.single_observation_space = observation_space()
+        self.single_action_space, self.single_observation_space = self._single_spaces()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._batch = self.task.batch(num_envs)
@@ -104,14 +107,20 @@ class AscentVectorEnv(TaskViews, VectorEnv):
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(num_envs)]
 
     # --------------------------------------------------------------------------------------
+    def _single_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+        """The action and observation spaces of one sub-environment."""
+        return action_space(), observation_space()
+
     def _start(self, i: int, options: dict[str, Any] | None, info: dict[str, Any]) -> None:
         start = self.task.start(self._rngs[i], self.task.dispersions_for(options))
         self.task.begin_row(self._batch, i, start)
-        for key, value in reset_info(start).items():
+        for key, value in self.task.start_info(start).items():
             _add(info, key, i, value, self.num_envs)
 
     def _step_info(self, info: dict[str, Any]) -> None:
-        for key, value in zip(STEP_KEYS, self.task.step_columns(self._batch), strict=True):
+        for key, value in zip(
+            self.task.step_keys, self.task.step_columns(self._batch), strict=True
+        ):
             info[key] = np.array(value, dtype=np.float64)
             info["_" + key] = np.ones(self.num_envs, dtype=bool)
 
@@ -162,14 +171,14 @@ class AscentVectorEnv(TaskViews, VectorEnv):
                 f"sub-environment(s) {np.flatnonzero(~self._started).tolist()} never reset: "
                 "call reset() before step()"
             )
-        a = require_actions(actions, (n, 1))
+        a = self.task.action_rows(actions, n)
         info: dict[str, Any] = {}
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         resetting = self._autoreset.copy()
         rows = np.flatnonzero(~resetting)
-        report = self.task.step_rows(self._batch, a[:, 0], rows)
+        report = self.task.step_rows(self._batch, a, rows)
         for i, termination in zip(report.ended.tolist(), report.terminations, strict=True):
             terminated[i] = True
             rewards[i], end = self.task.row_outcome(self._batch, i, termination)

@@ -44,6 +44,9 @@ def draw_frame(
 class FrameRenderer:
     """Renders frames for ``rgb_array`` mode, or a live window for ``human`` mode."""
 
+    #: Draws one frame from a history (the 3-D env's renderer replaces it).
+    draw = staticmethod(draw_frame)
+
     def __init__(self, mode: str, body_radius_m: float, target_altitude_m: float) -> None:
         self.mode = mode
         self.body_radius_m = body_radius_m
@@ -61,7 +64,7 @@ class FrameRenderer:
 
     def render(self, history: Sequence[tuple[float, ...]], title: str) -> np.ndarray | None:
         """Draw and return an ``(H, W, 3)`` uint8 frame (``rgb_array``) or refresh the window."""
-        draw_frame(self.figure, history, self.body_radius_m, self.target_altitude_m, title)
+        self.draw(self.figure, history, self.body_radius_m, self.target_altitude_m, title)
         if self._window is not None:
             import matplotlib.pyplot as plt
 

@@ -117,20 +117,37 @@ def termination_of(config: AscentConfig, event: int, radius_m: float) -> str | N
     return None
 
 
+def score_terms(
+    config: AscentConfig,
+    termination: str,
+    insertion_error_km: float,
+    radius_m: float,
+    speed_squared_m2_s2: float,
+    mass_kg: float,
+) -> tuple[float, dict[str, float]]:
+    """Propellant used and the unweighted reward terms of an ended episode, any geometry.
+
+    What the reward needs of the end state is its radius, speed and mass besides the
+    insertion error, so the planar and the 3-D task score through this one function.
+    """
+    sc = config.scenario
+    used = sc.vehicle.gross_mass_kg - mass_kg
+    energy = specific_energy(radius_m, speed_squared_m2_s2, sc.body.mu_m3_s2)
+    sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
+    progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
+    terms = terminal_terms(
+        termination, insertion_error_km, used / sc.vehicle.propellant_mass_kg, progress
+    )
+    return used, terms
+
+
 def end_of_episode(
     config: AscentConfig, state: Any, time_s: float, termination: str
 ) -> tuple[float, dict[str, Any]]:
     """Reward and the end-of-episode info keys."""
     r, _, vr, vh, m = state
-    sc = config.scenario
-    ins = insertion(sc, r, vr, vh)
-    used = sc.vehicle.gross_mass_kg - m
-    energy = specific_energy(r, vr * vr + vh * vh, sc.body.mu_m3_s2)
-    sma = 0.5 * (sc.target.periapsis_radius_m(sc.body) + sc.target.apoapsis_radius_m(sc.body))
-    progress = energy_progress(energy, sc.body.radius_m, sc.body.mu_m3_s2, sma)
-    terms = terminal_terms(
-        termination, ins.insertion_error_km, used / sc.vehicle.propellant_mass_kg, progress
-    )
+    ins = insertion(config.scenario, r, vr, vh)
+    used, terms = score_terms(config, termination, ins.insertion_error_km, r, vr * vr + vh * vh, m)
     info = {
         "periapsis_altitude_m": ins.periapsis_altitude_m,
         "apoapsis_altitude_m": ins.apoapsis_altitude_m,

@@ -2,8 +2,9 @@
 
 Every flight of the project goes through :func:`fly_episode` (one episode, the task's float
 path) or :func:`fly_batch` (rows of an :class:`~ascent_gym.envs.task.task.EpisodeBatch`, the
-array path): the evaluation protocol and its trajectory traces, the quick-start demo, the
-residual agent's training env (the guidance's flight up to the agent's window) and the tests.
+array path), of the planar task or the 3-D one (each task checks its own actions): the
+evaluation protocol and its trajectory traces, the quick-start demo, the residual agent's
+training env (the guidance's flight up to the agent's window) and the tests.
 The caller starts the episodes and calls ``policy.reset`` for them (the loops never restart an
 episode); both check every action as the envs do, so a policy flown here meets exactly what it
 meets in ``AscentEnv`` / ``AscentVectorEnv``.
@@ -18,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.task.inputs import require_action_value, require_actions
 from ascent_gym.envs.task.task import AscentTask, Episode, EpisodeBatch
+from ascent_gym.envs.task.task3d import Ascent3DTask, Episode3D, EpisodeBatch3D
 
 
 @dataclass
@@ -40,8 +41,8 @@ class EpisodeFlight:
 
 
 def fly_episode(
-    task: AscentTask,
-    episode: Episode,
+    task: AscentTask | Ascent3DTask,
+    episode: Episode | Episode3D,
     policy: Callable[[np.ndarray], np.ndarray],
     rng: np.random.Generator,
     *,
@@ -67,7 +68,7 @@ def fly_episode(
         if stop is not None and stop():
             return EpisodeFlight(obs, action, None, False, steps, spent, steps_info)
         obs, termination, info = task.advance(
-            episode, require_action_value(action), rng, info=steps_info is not None
+            episode, task.action_value(action), rng, info=steps_info is not None
         )
         steps += 1
         if steps_info is not None and info is not None:
@@ -91,8 +92,8 @@ class BatchFlight:
 
 
 def fly_batch(
-    task: AscentTask,
-    batch: EpisodeBatch,
+    task: AscentTask | Ascent3DTask,
+    batch: EpisodeBatch | EpisodeBatch3D,
     policy: Callable[[np.ndarray], np.ndarray],
     rngs: Sequence[np.random.Generator],
     *,
@@ -113,8 +114,7 @@ def fly_batch(
         actions = policy(obs)
         spent += time.perf_counter() - t0
         steps += 1
-        a = require_actions(actions, (n, 1))
-        report = task.step_rows(batch, a[:, 0], np.flatnonzero(active))
+        report = task.step_rows(batch, task.action_rows(actions, n), np.flatnonzero(active))
         for i, termination in zip(report.ended.tolist(), report.terminations, strict=True):
             terminations[i] = termination
             active[i] = False

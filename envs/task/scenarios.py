@@ -132,6 +132,52 @@ class TargetOrbit:
 
 
 @dataclass(frozen=True)
+class TargetOrbit3D(TargetOrbit):
+    """A target orbit whose plane is fixed in inertial space: the 3-D task's target.
+
+    A subclass rather than a new field of :class:`TargetOrbit`, so that the planar presets,
+    their scenario files and the fingerprints of their results keep their exact form.
+
+    Parameters
+    ----------
+    periapsis_altitude_m, apoapsis_altitude_m, inclination_rad : float
+        As for :class:`TargetOrbit`; the inclination is now a target, not a label.
+    raan_rad : float
+        Right ascension of the ascending node of the target plane, rad, in [-2 pi, 2 pi]
+        (the staging state's ``raan_rad`` is measured from the same inertial x axis).
+    """
+
+    raan_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_range("TargetOrbit3D", "raan_rad", self.raan_rad, -2 * _PI, 2 * _PI)
+
+    def plane_normal(self) -> tuple[float, float, float]:
+        """Unit normal of the target plane (the direction of its angular momentum)."""
+        si = math.sin(self.inclination_rad)
+        return (
+            math.sin(self.raan_rad) * si,
+            -math.cos(self.raan_rad) * si,
+            math.cos(self.inclination_rad),
+        )
+
+
+def target_node_rad(target: TargetOrbit) -> float:
+    """The ascending node of a target's plane (0 for a planar :class:`TargetOrbit`)."""
+    return target.raan_rad if isinstance(target, TargetOrbit3D) else 0.0
+
+
+def target_plane_normal(target: TargetOrbit) -> tuple[float, float, float]:
+    """Unit normal of a target's plane (about the node of :func:`target_node_rad`)."""
+    if isinstance(target, TargetOrbit3D):
+        return target.plane_normal()
+    return TargetOrbit3D(
+        target.periapsis_altitude_m, target.apoapsis_altitude_m, target.inclination_rad
+    ).plane_normal()
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete, named task: who flies, from where, to which orbit, under which rules.
 
@@ -401,6 +447,91 @@ SCENARIOS: dict[str, Scenario] = {
 
 #: The built-in default scenario.
 DEFAULT_SCENARIO = "falcon9-leo200"
+
+
+# --- 3-D presets (Ascent3DEnv-v0): the staging state carries its own plane -----------------
+# Kept out of SCENARIOS: the planar task reduces a state to (r, v_r, v_h) and would fly them
+# as if the plane were right. All three use the Falcon-9-like stage and staging above, placed
+# 20 deg of argument of latitude past the staging plane's ascending node (a north-easterly
+# ascent some 500-900 km downrange of the node), and the ascent dispersions (cross-track
+# 100 m and 0.5 m/s included).
+# ISS: inclination 51.64 deg (NASA, International Space Station facts and figures). The
+# 200 x 360 km insertion orbit below the station is our choice; the 0.3 deg low staging
+# plane stands for the first stage's guidance error.
+_ISS_INCLINATION_RAD = _deg(51.64)
+# Cape Canaveral's latitude, 28.5 deg, is the least inclination of a due-east launch from it
+# (any launch-site table); the dog-leg raises it by 1.5 deg during the second-stage burn.
+_CAPE_INCLINATION_RAD = _deg(28.5)
+# Sun-synchronous: about 97.4-97.6 deg at 400-600 km (Vallado, Fundamentals of
+# Astrodynamics and Applications, sun-synchronous orbits); 97.5 deg, entered by a 200 x
+# 400 km transfer orbit (circularised later, outside the task), with the staging plane's node
+# 0.15 deg off.
+_SSO_INCLINATION_RAD = _deg(97.5)
+
+
+def _f9_staging_in(inclination_rad: float, raan_rad: float = 0.0) -> InitialState:
+    return InitialState(
+        altitude_m=_F9_STAGING.altitude_m,
+        speed_m_s=_F9_STAGING.speed_m_s,
+        flight_path_angle_rad=_F9_STAGING.flight_path_angle_rad,
+        inclination_rad=inclination_rad,
+        raan_rad=raan_rad,
+        argument_of_latitude_rad=_deg(20.0),
+    )
+
+
+SCENARIOS_3D: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            name="falcon9-iss",
+            description="Falcon-9-like second stage from typical staging to a 200 x 360 km "
+            "orbit in the ISS plane (51.64 deg), staged 0.3 deg low (51.34 deg). The 3-D "
+            "default.",
+            body=EARTH,
+            vehicle=_F9_VEHICLE,
+            initial_state=_f9_staging_in(_ISS_INCLINATION_RAD - _deg(0.3)),
+            target=TargetOrbit3D(
+                periapsis_altitude_m=200e3,
+                apoapsis_altitude_m=360e3,
+                inclination_rad=_ISS_INCLINATION_RAD,
+            ),
+            dispersions=_ASCENT_DISPERSIONS,
+        ),
+        Scenario(
+            name="falcon9-dogleg",
+            description="Falcon-9-like second stage staged in a Cape Canaveral due-east "
+            "plane (28.5 deg) that must dog-leg to 30.0 deg during the burn, into a 200 km "
+            "circular orbit.",
+            body=EARTH,
+            vehicle=_F9_VEHICLE,
+            initial_state=_f9_staging_in(_CAPE_INCLINATION_RAD),
+            target=TargetOrbit3D(
+                periapsis_altitude_m=200e3,
+                apoapsis_altitude_m=200e3,
+                inclination_rad=_CAPE_INCLINATION_RAD + _deg(1.5),
+            ),
+            dispersions=_ASCENT_DISPERSIONS,
+        ),
+        Scenario(
+            name="falcon9-sso",
+            description="Falcon-9-like second stage to a 200 x 400 km sun-synchronous "
+            "transfer orbit (97.5 deg), staged with the plane's node 0.15 deg off.",
+            body=EARTH,
+            vehicle=_F9_VEHICLE,
+            initial_state=_f9_staging_in(_SSO_INCLINATION_RAD, raan_rad=_deg(-0.15)),
+            target=TargetOrbit3D(
+                periapsis_altitude_m=200e3,
+                apoapsis_altitude_m=400e3,
+                inclination_rad=_SSO_INCLINATION_RAD,
+            ),
+            dispersions=_ASCENT_DISPERSIONS,
+        ),
+    )
+}
+
+#: The 3-D task's default scenario.
+DEFAULT_SCENARIO_3D = "falcon9-iss"
 
 
 def scenario_from_name(name: str) -> Scenario:

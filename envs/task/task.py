@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -49,6 +49,7 @@ from ascent_gym.envs.task.ignition import (
     draw_episode_start,
     plan_ignition,
 )
+from ascent_gym.envs.task.inputs import require_action_value, require_actions
 
 #: The ``info`` keys of every step, in order (the vector env's arrays).
 STEP_KEYS = (
@@ -120,6 +121,9 @@ class AscentTask:
     #: The float path's constants, looked up once (the single env steps in ~10 us).
     _constants: tuple[Any, ...] = field(init=False, repr=False, compare=False)
 
+    #: The ``info`` keys of every step (the vector env's arrays).
+    step_keys: ClassVar[tuple[str, ...]] = STEP_KEYS
+
     def __post_init__(self) -> None:
         sc = self.config.scenario
         constants = (
@@ -169,6 +173,18 @@ class AscentTask:
     def dispersions_for(self, options: Mapping[str, Any] | None = None) -> bool:
         """Whether an episode started with reset ``options`` has dispersions (the one switch)."""
         return dispersions_for_reset(self.config.dispersions, options)
+
+    def action_value(self, action: Any) -> float:
+        """A single env's action checked (one-line errors), as what :meth:`advance` takes."""
+        return require_action_value(action)
+
+    def action_rows(self, actions: Any, n: int) -> np.ndarray:
+        """A batch's actions checked, as what :meth:`step_rows` takes (float64 ``(n,)``)."""
+        return require_actions(actions, (n, 1))[:, 0]
+
+    def start_info(self, start: EpisodeStart) -> dict[str, Any]:
+        """The start keys of the reset ``info`` (``episode.reset_info``)."""
+        return reset_info(start)
 
     # ---- one episode, floats ---------------------------------------------------------------
     def start(self, rng: np.random.Generator, dispersions: bool | None = None) -> EpisodeStart:

@@ -1,0 +1,693 @@
+"""``Ascent3DTask``: the gymnasium-free core of the 3-D ascent task, under its two shells.
+
+The same interface as :class:`~ascent_gym.envs.task.task.AscentTask` (``start``, ``begin``,
+``advance``, ``step``, ``observe``, ``step_info``, ``reset_info``, ``outcome``; the array path
+``batch``, ``begin_row``, ``step_rows``, ``observe_rows``, ``step_columns``, ``row_info``,
+``row_outcome``), so the one episode loop (:mod:`ascent_gym.envs.task.flight`) flies it
+unchanged, on the 3-D Cartesian core (:func:`~ascent_gym.envs.physics.dynamics.
+propagate_cartesian` and its batch) the targeter uses.
+
+**Attitude.** The action is ``(pitch, yaw)`` over their limits. Pitch is above the local
+horizontal, yaw out of the **current** orbit plane (towards its normal ``h``), both in the
+local (radial, along-track, cross-track) frame, which the core rebuilds at every RK4 stage;
+the unit thrust vector is ``(sin p, cos p cos y, cos p sin y)``. Why the current plane and not
+the target's: it is the frame the dynamics core steers in and the targeter's yaw is measured
+in (:mod:`ascent_gym.envs.targeting.attitude`); zero yaw then keeps the orbit plane exactly
+(the planar task is the zero-yaw subset, and pitch means what it means there); and the target
+plane's offset is in the observation (components 8-9), so a policy needs no frame of its own.
+
+**Rules.** Termination (cutoff at the exact instant, propellant exhaustion, re-entry), the
+dispersion switch, the action clip, the reward and the step-limit warning are the planar
+task's (:mod:`ascent_gym.envs.task.episode`), applied to the 3-D state; the end-of-episode
+``info`` adds the plane (:mod:`ascent_gym.envs.task.insertion3d`).
+
+**Ignition plan.** The planar plan of the in-plane problem
+(:func:`~ascent_gym.envs.task.ignition.plan_ignition`, the same targeter run, cache and
+fallback) with zero yaw: it sets the ignition time, the first pitch command and the codec's
+time scale. A stated limitation: the plan does not target the plane; closed-loop policies
+steer it out (an open-loop playback of the plan would keep the staging plane's error).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ascent_gym.envs.physics.dynamics import (
+    CartesianState,
+    propagate_cartesian,
+    propagate_cartesian_batch,
+)
+from ascent_gym.envs.physics.orbits import kepler_propagate
+from ascent_gym.envs.targeting.dispersions import (
+    DispersionSample,
+    EngineErrors,
+    apply_state_offset,
+    draw,
+)
+from ascent_gym.envs.task.codec3d import OBSERVATION_SIZE_3D, ObservationCodec3D
+from ascent_gym.envs.task.config import OPTION_NAMES, AscentConfig, make_config
+from ascent_gym.envs.task.episode import (
+    cos_sin,
+    cos_sin_batch,
+    dispersions_for_reset,
+    ends,
+    initial_command,
+    pitch_command,
+    pitch_command_batch,
+    reset_info,
+    score_terms,
+    termination_of,
+    thrust_acceleration,
+)
+from ascent_gym.envs.task.ignition import IgnitionPlan, plan_ignition
+from ascent_gym.envs.task.inputs import require_actions
+from ascent_gym.envs.task.insertion3d import insertion_3d
+from ascent_gym.envs.task.reward import weighted_sum
+from ascent_gym.envs.task.scenarios import (
+    DEFAULT_SCENARIO_3D,
+    SCENARIOS,
+    SCENARIOS_3D,
+    Scenario,
+)
+
+#: Keyword options of the 3-D envs: the planar task's and the yaw limit.
+OPTION_NAMES_3D = (*OPTION_NAMES, "yaw_limit_rad")
+#: Default yaw limit, rad: 10 deg covers the presets' plane changes (a 1.5 deg dog-leg needs a
+#: few degrees of yaw over the burn) with room for a policy to correct its own errors.
+DEFAULT_YAW_LIMIT_RAD = math.radians(10.0)
+#: Action components: pitch and yaw, each in [-1, 1].
+ACTION_SIZE_3D = 2
+
+#: The ``info`` keys of every step, in order (the vector env's arrays).
+STEP_KEYS_3D = (
+    "time_s",
+    "altitude_m",
+    "radial_speed_m_s",
+    "horizontal_speed_m_s",
+    "out_of_plane_m",
+    "out_of_plane_speed_m_s",
+    "mass_kg",
+    "pitch_rad",
+    "yaw_rad",
+)
+
+
+@dataclass(frozen=True)
+class Ascent3DConfig(AscentConfig):
+    """Resolved options of the 3-D task: the planar task's, and the yaw limit (rad)."""
+
+    yaw_limit_rad: float
+
+
+def resolve_scenario_3d(raw: Any) -> Any:
+    """A 3-D preset name to its Scenario; anything else is passed on to the planar resolution.
+
+    Raises
+    ------
+    ValueError
+        On a name that is neither a 3-D nor a planar preset (listing both) nor a file path.
+    """
+    if isinstance(raw, str):
+        if raw in SCENARIOS_3D:
+            return SCENARIOS_3D[raw]
+        if raw not in SCENARIOS and Path(raw).suffix.lower() not in (".toml", ".json"):
+            raise ValueError(
+                f"option scenario: unknown scenario {raw!r}; 3-D presets: {sorted(SCENARIOS_3D)}, "
+                f"planar presets (flown in their own plane): {sorted(SCENARIOS)}"
+            )
+    return raw
+
+
+def make_config_3d(options: Mapping[str, Any]) -> Ascent3DConfig:
+    """Validate the 3-D task's keyword options (see :data:`OPTION_NAMES_3D`).
+
+    Raises
+    ------
+    ValueError
+        Naming the option, as :func:`~ascent_gym.envs.task.config.make_config` does.
+    """
+    unknown = sorted(set(options) - set(OPTION_NAMES_3D))
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown}; options: {list(OPTION_NAMES_3D)}")
+    rest = dict(options)
+    yaw = rest.pop("yaw_limit_rad", DEFAULT_YAW_LIMIT_RAD)
+    rest["scenario"] = resolve_scenario_3d(rest.get("scenario", DEFAULT_SCENARIO_3D))
+    if isinstance(yaw, bool) or not isinstance(yaw, int | float) or not math.isfinite(yaw):
+        raise ValueError(f"option yaw_limit_rad = {yaw!r} must be a finite number")
+    if not 0.0 < yaw <= math.pi / 2:
+        raise ValueError(f"option yaw_limit_rad = {yaw!r} is outside (0, {math.pi / 2:g}]")
+    base = make_config(rest)
+    values = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+    return Ascent3DConfig(**values, yaw_limit_rad=float(yaw))
+
+
+@dataclass(frozen=True)
+class EpisodeStart3D:
+    """Everything a 3-D episode needs at ignition (SI units; the full thrust)."""
+
+    state: CartesianState
+    thrust_n: float
+    mass_flow_kg_s: float
+    exhaust_velocity_m_s: float
+    pointing_error_rad: float
+    yaw_error_rad: float
+    ignition_time_s: float
+    plan: IgnitionPlan
+    sample: DispersionSample | None
+
+
+def draw_episode_start_3d(
+    scenario: Scenario, rng: np.random.Generator | None = None
+) -> EpisodeStart3D:
+    """Cartesian state at ignition, engine and plan of one 3-D episode.
+
+    The same draw as the planar :func:`~ascent_gym.envs.task.ignition.draw_episode_start`
+    (one dispersion sample, nine standard normals, so one seed gives both tasks the same
+    errors), without its planar reduction: the cross-track errors stay in the state, and the
+    yaw error is a pointing error of the full thrust.
+    """
+    plan = plan_ignition(scenario)
+    engine = scenario.vehicle.engine
+    coast = scenario.initial_cartesian_state()
+    if rng is None:
+        sample = None
+        errors = EngineErrors()
+    else:
+        sample = draw(scenario.dispersions, rng)
+        errors = sample.engine
+        coast = apply_state_offset(coast, sample.state_offset)
+    if plan.ignition_time_s > 0.0:
+        r, v = kepler_propagate(
+            np.array(coast[:3]), np.array(coast[3:6]), plan.ignition_time_s, scenario.body.mu_m3_s2
+        )
+        state = CartesianState(*r.tolist(), *v.tolist(), coast[6])
+    else:
+        state = CartesianState(*(float(c) for c in coast))
+    thrust = engine.thrust_n * errors.thrust_factor
+    mdot = engine.mass_flow_kg_s * errors.thrust_factor
+    return EpisodeStart3D(
+        state=state,
+        thrust_n=thrust,
+        mass_flow_kg_s=mdot,
+        exhaust_velocity_m_s=thrust / mdot,
+        pointing_error_rad=errors.pitch_error_rad,
+        yaw_error_rad=errors.yaw_error_rad,
+        ignition_time_s=plan.ignition_time_s,
+        plan=plan,
+        sample=sample,
+    )
+
+
+def require_action_pair(action: Any) -> tuple[float, float]:
+    """The two real, finite components of a single 3-D env's action, as floats.
+
+    The checks of :func:`~ascent_gym.envs.task.inputs.require_actions` with shape ``(2,)``,
+    with a fast path for the ordinary case.
+    """
+    if isinstance(action, np.ndarray) and action.shape == (2,) and action.dtype.kind in "fi":
+        pitch, yaw = action.tolist()
+        if math.isfinite(pitch) and math.isfinite(yaw):
+            return float(pitch), float(yaw)
+    pitch, yaw = require_actions(action, (ACTION_SIZE_3D,)).tolist()
+    return pitch, yaw
+
+
+def kinematics(
+    x: Any, y: Any, z: Any, vx: Any, vy: Any, vz: Any, normal: tuple[float, ...], sqrt: Any
+) -> tuple[Any, Any, Any, Any, Any]:
+    """``(|r|, v_r, v_h, r . n, v . n)`` of Cartesian components (floats or arrays alike).
+
+    ``sqrt`` is ``math.sqrt`` for floats and ``numpy.sqrt`` for arrays (both correctly
+    rounded), so both give the same bits; ``v_h = |r x v| / |r|`` as the cutoff rule has it.
+    """
+    nx, ny, nz = normal
+    r = sqrt(x * x + y * y + z * z)
+    hx = y * vz - z * vy
+    hy = z * vx - x * vz
+    hz = x * vy - y * vx
+    return (
+        r,
+        (x * vx + y * vy + z * vz) / r,
+        sqrt(hx * hx + hy * hy + hz * hz) / r,
+        x * nx + y * ny + z * nz,
+        vx * nx + vy * ny + vz * nz,
+    )
+
+
+def step_info_3d(
+    config: Ascent3DConfig,
+    time_s: float,
+    kin: tuple[float, ...],
+    mass_kg: float,
+    pitch_rad: float,
+    yaw_rad: float,
+) -> dict[str, float]:
+    """Keys reported every step (:data:`STEP_KEYS_3D`)."""
+    r, vr, vh, z, vz = kin
+    return {
+        "time_s": time_s,
+        "altitude_m": r - config.scenario.body.radius_m,
+        "radial_speed_m_s": vr,
+        "horizontal_speed_m_s": vh,
+        "out_of_plane_m": z,
+        "out_of_plane_speed_m_s": vz,
+        "mass_kg": mass_kg,
+        "pitch_rad": pitch_rad,
+        "yaw_rad": yaw_rad,
+    }
+
+
+def end_of_episode_3d(
+    config: Ascent3DConfig, state: tuple[float, ...], time_s: float, termination: str
+) -> tuple[float, dict[str, Any]]:
+    """Reward and the end-of-episode info keys of a 3-D episode.
+
+    The planar task's keys (``insertion_error_km`` now the combined height and plane error of
+    :mod:`~ascent_gym.envs.task.insertion3d`) plus ``height_error_km``, ``inclination_rad``,
+    ``raan_rad``, ``inclination_error_rad``, ``raan_error_rad``, ``wedge_rad``,
+    ``plane_error_km`` and ``success`` (cutoff with both heights within 1 km and the wedge
+    within 0.01 deg).
+    """
+    ins = insertion_3d(config.scenario, state)
+    h = ins.heights
+    x, y, z, vx, vy, vz, m = state
+    used, terms = score_terms(
+        config,
+        termination,
+        ins.insertion_error_km,
+        math.sqrt(x * x + y * y + z * z),
+        vx * vx + vy * vy + vz * vz,
+        m,
+    )
+    info = {
+        "periapsis_altitude_m": h.periapsis_altitude_m,
+        "apoapsis_altitude_m": h.apoapsis_altitude_m,
+        "eccentricity": h.eccentricity,
+        "periapsis_error_m": h.periapsis_error_m,
+        "apoapsis_error_m": h.apoapsis_error_m,
+        "insertion_error_km": ins.insertion_error_km,
+        "height_error_km": ins.height_error_km,
+        "inclination_rad": ins.inclination_rad,
+        "raan_rad": ins.raan_rad,
+        "inclination_error_rad": ins.inclination_error_rad,
+        "raan_error_rad": ins.raan_error_rad,
+        "wedge_rad": ins.wedge_rad,
+        "plane_error_km": ins.plane_error_km,
+        "success": termination == "cutoff" and ins.success,
+        "propellant_used_kg": used,
+        "burn_time_s": time_s,
+        "termination": termination,
+        "reward_terms": terms,
+    }
+    return weighted_sum(terms, config.reward_weights), info
+
+
+def start_info_3d(start: EpisodeStart3D) -> dict[str, Any]:
+    """Keys reported at reset besides the per-step ones: the planar task's and the yaw error."""
+    info = reset_info(start)  # type: ignore[arg-type]  (the same fields, a 3-D state)
+    info["yaw_error_rad"] = start.yaw_error_rad
+    return info
+
+
+class Episode3D:
+    """One 3-D episode's state in Python floats (what the float path steps)."""
+
+    __slots__ = (
+        "command_rad",
+        "engine_on",
+        "pitch_rad",
+        "start",
+        "state",
+        "steps",
+        "time_s",
+        "yaw_command_rad",
+        "yaw_rad",
+    )
+
+    def __init__(self, start: EpisodeStart3D, command_rad: float) -> None:
+        self.start = start
+        self.state: CartesianState = start.state
+        self.time_s = 0.0
+        self.command_rad = command_rad
+        self.yaw_command_rad = 0.0
+        #: The actual thrust pitch and yaw: the commands plus the episode's pointing errors.
+        self.pitch_rad = command_rad + start.pointing_error_rad
+        self.yaw_rad = start.yaw_error_rad
+        self.engine_on = True
+        self.steps = 0
+
+
+class EpisodeBatch3D:
+    """``N`` 3-D episodes' state in arrays, one row per episode (what the array path steps)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.states = np.zeros((n, 7))
+        self.time_s = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.command_rad = np.zeros(n)
+        self.yaw_command_rad = np.zeros(n)
+        self.thrust_n = np.zeros(n)
+        self.mass_flow_kg_s = np.zeros(n)
+        self.pointing_error_rad = np.zeros(n)
+        self.yaw_error_rad = np.zeros(n)
+        self.engine_on = np.ones(n, dtype=bool)
+
+    @property
+    def pitch_rad(self) -> np.ndarray:
+        """The actual thrust pitch of every row."""
+        return self.command_rad + self.pointing_error_rad
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        """The actual thrust yaw of every row."""
+        return self.yaw_command_rad + self.yaw_error_rad
+
+    def row(self, i: int) -> CartesianState:
+        """Row ``i``'s state as a :class:`CartesianState` of floats."""
+        return CartesianState(*self.states[i].tolist())
+
+
+@dataclass(frozen=True)
+class BatchStep3D:
+    """What one array step did: the rows that ended and why, in row order."""
+
+    ended: np.ndarray
+    terminations: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Ascent3DTask:
+    """The 3-D ascent task (see the module docstring); build it with :meth:`from_options`."""
+
+    config: Ascent3DConfig
+    plan: IgnitionPlan
+    codec: ObservationCodec3D
+    #: The float path's constants, looked up once.
+    _constants: tuple[Any, ...] = field(init=False, repr=False, compare=False)
+
+    #: The ``info`` keys of every step (the vector env's arrays).
+    step_keys: ClassVar[tuple[str, ...]] = STEP_KEYS_3D
+    #: Components of one action.
+    action_size: ClassVar[int] = ACTION_SIZE_3D
+    #: Components of one observation.
+    observation_size: ClassVar[int] = OBSERVATION_SIZE_3D
+
+    def __post_init__(self) -> None:
+        sc = self.config.scenario
+        constants = (
+            sc.control_interval_s,
+            sc.vehicle.dry_mass_kg,
+            sc.body.mu_m3_s2,
+            self.config.substeps,
+            sc.cutoff_rule,
+            self.config.pitch_limit_rad,
+            self.config.yaw_limit_rad,
+            self.config.observation_noise,
+            self.codec.encode,
+            self.codec.target_normal,
+        )
+        object.__setattr__(self, "_constants", constants)
+
+    @classmethod
+    def from_options(cls, **options: Any) -> Ascent3DTask:
+        """The task of the env options (``scenario=``, ``yaw_limit_rad=``, ...).
+
+        Raises
+        ------
+        ValueError
+            Naming the option (:func:`make_config_3d`).
+        """
+        return cls.from_config(make_config_3d(options))
+
+    @classmethod
+    def from_config(cls, config: Ascent3DConfig) -> Ascent3DTask:
+        """The task of resolved options (the plan is cached per scenario)."""
+        return _task_3d_of(config)
+
+    # ---- what the task is ------------------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario:
+        """The resolved scenario (control interval and cutoff rule included)."""
+        return self.config.scenario
+
+    @property
+    def control_interval_s(self) -> float:
+        """How long each action is held, s."""
+        return self.config.scenario.control_interval_s
+
+    @property
+    def reward_weights(self) -> Mapping[str, float]:
+        """The validated weights of the reward terms."""
+        return self.config.reward_weights
+
+    def dispersions_for(self, options: Mapping[str, Any] | None = None) -> bool:
+        """Whether an episode started with reset ``options`` has dispersions (the one switch)."""
+        return dispersions_for_reset(self.config.dispersions, options)
+
+    def action_value(self, action: Any) -> tuple[float, float]:
+        """A single env's action checked (one-line errors) as ``(pitch, yaw)`` floats."""
+        return require_action_pair(action)
+
+    def action_rows(self, actions: Any, n: int) -> np.ndarray:
+        """A batch's actions checked, as float64 ``(n, 2)``."""
+        return require_actions(actions, (n, ACTION_SIZE_3D))
+
+    def start_info(self, start: EpisodeStart3D) -> dict[str, Any]:
+        """The start keys of the reset ``info`` (:func:`start_info_3d`)."""
+        return start_info_3d(start)
+
+    # ---- one episode, floats ---------------------------------------------------------------
+    def start(self, rng: np.random.Generator, dispersions: bool | None = None) -> EpisodeStart3D:
+        """An episode's initial conditions, drawn from ``rng`` with dispersions on.
+
+        ``dispersions=None`` takes the task's ``dispersions`` option.
+        """
+        if dispersions is None:
+            dispersions = self.config.dispersions
+        return draw_episode_start_3d(self.config.scenario, rng if dispersions else None)
+
+    def begin(self, start: EpisodeStart3D) -> Episode3D:
+        """A new episode at ignition (first pitch command the plan's, yaw zero)."""
+        return Episode3D(start, initial_command(self.config, start))  # type: ignore[arg-type]
+
+    def step(self, episode: Episode3D, action: tuple[float, float]) -> str | None:
+        """Hold ``action`` (two finite floats) for one interval; why the episode ended, or None."""
+        return self.advance(episode, action, None, observe=False, info=False)[1]
+
+    def advance(
+        self,
+        episode: Episode3D,
+        action: tuple[float, float],
+        rng: np.random.Generator | None,
+        *,
+        observe: bool = True,
+        info: bool = True,
+    ) -> tuple[np.ndarray | None, str | None, dict[str, Any] | None]:
+        """:meth:`step`, then :meth:`observe` and :meth:`step_info`, in one call."""
+        dt, dry, mu, substeps, cutoff, plimit, ylimit, sigma, encode, normal = self._constants
+        start = episode.start
+        pitch_action, yaw_action = action
+        command = episode.command_rad = pitch_command(pitch_action, plimit)
+        yaw_command = episode.yaw_command_rad = pitch_command(yaw_action, ylimit)
+        pitch = episode.pitch_rad = command + start.pointing_error_rad
+        yaw = episode.yaw_rad = yaw_command + start.yaw_error_rad
+        cp, sp = cos_sin(pitch)
+        cy, sy = cos_sin(yaw)
+        res = propagate_cartesian(
+            episode.state,
+            dt,
+            thrust_n=start.thrust_n,
+            mass_flow_kg_s=start.mass_flow_kg_s,
+            dry_mass_kg=dry,
+            direction=(sp, cp * cy, cp * sy),
+            local_frame=True,
+            mu_m3_s2=mu,
+            substeps=substeps,
+            cutoff=cutoff,
+        )
+        state = episode.state = res.state
+        time_s = episode.time_s = episode.time_s + res.elapsed_s
+        episode.steps += 1
+        kin = kinematics(*state[:6], normal, math.sqrt)
+        config = self.config
+        termination = termination_of(config, res.event, kin[0])
+        if termination is not None:
+            episode.engine_on = False
+        obs = None
+        if observe:
+            r, vr, vh, z, vz = kin
+            m = state[6]
+            accel = start.thrust_n / m if termination is None else 0.0
+            obs = encode(r, vr, vh, m, accel, command, time_s, z, vz, yaw_command)
+            if sigma > 0.0:
+                assert rng is not None
+                obs = (obs + rng.normal(0.0, sigma, OBSERVATION_SIZE_3D)).astype(np.float32)
+        step = step_info_3d(config, time_s, kin, state[6], pitch, yaw) if info else None
+        return obs, termination, step
+
+    def observe(self, episode: Episode3D, rng: np.random.Generator) -> np.ndarray:
+        """The observation of ``episode`` (noise, if any, drawn from ``rng``)."""
+        s = episode.state
+        r, vr, vh, z, vz = kinematics(*s[:6], self.codec.target_normal, math.sqrt)
+        obs = self.codec.encode(
+            r,
+            vr,
+            vh,
+            s[6],
+            thrust_acceleration(episode.start.thrust_n, s[6], episode.engine_on),
+            episode.command_rad,
+            episode.time_s,
+            z,
+            vz,
+            episode.yaw_command_rad,
+        )
+        sigma = self.config.observation_noise
+        if sigma > 0.0:
+            obs = (obs + rng.normal(0.0, sigma, OBSERVATION_SIZE_3D)).astype(np.float32)
+        return obs
+
+    def step_info(self, episode: Episode3D) -> dict[str, Any]:
+        """The per-step ``info`` of ``episode``."""
+        s = episode.state
+        kin = kinematics(*s[:6], self.codec.target_normal, math.sqrt)
+        return step_info_3d(
+            self.config, episode.time_s, kin, s[6], episode.pitch_rad, episode.yaw_rad
+        )
+
+    def reset_info(self, episode: Episode3D) -> dict[str, Any]:
+        """The ``info`` at an episode's start (per-step keys and start keys)."""
+        info = self.step_info(episode)
+        info.update(start_info_3d(episode.start))
+        return info
+
+    def outcome(self, episode: Episode3D, termination: str) -> tuple[float, dict[str, Any]]:
+        """Reward and end-of-episode ``info`` of an episode that ended with ``termination``."""
+        return end_of_episode_3d(self.config, episode.state, episode.time_s, termination)
+
+    # ---- a batch, arrays -------------------------------------------------------------------
+    def batch(self, n: int) -> EpisodeBatch3D:
+        """An empty batch of ``n`` rows (start each with :meth:`begin_row`)."""
+        return EpisodeBatch3D(n)
+
+    def begin_row(self, batch: EpisodeBatch3D, i: int, start: EpisodeStart3D) -> None:
+        """Start a new episode in row ``i``."""
+        batch.states[i] = start.state
+        batch.time_s[i] = 0.0
+        batch.steps[i] = 0
+        batch.command_rad[i] = initial_command(self.config, start)  # type: ignore[arg-type]
+        batch.yaw_command_rad[i] = 0.0
+        batch.thrust_n[i] = start.thrust_n
+        batch.mass_flow_kg_s[i] = start.mass_flow_kg_s
+        batch.pointing_error_rad[i] = start.pointing_error_rad
+        batch.yaw_error_rad[i] = start.yaw_error_rad
+        batch.engine_on[i] = True
+
+    def step_rows(
+        self, batch: EpisodeBatch3D, actions: np.ndarray, rows: np.ndarray
+    ) -> BatchStep3D:
+        """Hold ``actions[rows]`` (finite, shape ``(N, 2)``) for one interval on those rows."""
+        sc = self.config.scenario
+        if rows.size == 0:
+            return BatchStep3D(rows, ())
+        a = actions[rows]
+        batch.command_rad[rows] = pitch_command_batch(a[:, 0], self.config.pitch_limit_rad)
+        batch.yaw_command_rad[rows] = pitch_command_batch(a[:, 1], self.config.yaw_limit_rad)
+        cp, sp = cos_sin_batch(batch.command_rad[rows] + batch.pointing_error_rad[rows])
+        cy, sy = cos_sin_batch(batch.yaw_command_rad[rows] + batch.yaw_error_rad[rows])
+        res = propagate_cartesian_batch(
+            batch.states[rows],
+            sc.control_interval_s,
+            thrust_n=batch.thrust_n[rows],
+            mass_flow_kg_s=batch.mass_flow_kg_s[rows],
+            dry_mass_kg=sc.vehicle.dry_mass_kg,
+            direction=np.stack((sp, cp * cy, cp * sy), axis=1),
+            local_frame=True,
+            mu_m3_s2=sc.body.mu_m3_s2,
+            substeps=self.config.substeps,
+            cutoff=sc.cutoff_rule,
+        )
+        batch.states[rows] = res.states
+        batch.time_s[rows] += res.elapsed_s
+        batch.steps[rows] += 1
+        s = res.states
+        radius = np.sqrt(s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1] + s[:, 2] * s[:, 2])
+        where = np.flatnonzero(ends(self.config, res.events, radius))
+        terminations = tuple(
+            termination_of(self.config, int(res.events[j]), float(radius[j])) for j in where
+        )
+        ended_rows = rows[where]
+        batch.engine_on[ended_rows] = False
+        return BatchStep3D(ended_rows, terminations)  # type: ignore[arg-type]
+
+    def _row_kinematics(self, batch: EpisodeBatch3D) -> tuple[np.ndarray, ...]:
+        s = batch.states
+        return kinematics(*(s[:, k] for k in range(6)), self.codec.target_normal, np.sqrt)
+
+    def observe_rows(
+        self, batch: EpisodeBatch3D, rngs: Sequence[np.random.Generator]
+    ) -> np.ndarray:
+        """Observations ``(N, 11)`` of every row (noise from each row's generator)."""
+        r, vr, vh, z, vz = self._row_kinematics(batch)
+        m = batch.states[:, 6]
+        accel = np.where(batch.engine_on, batch.thrust_n / m, 0.0)
+        obs = self.codec.encode_batch(
+            r, vr, vh, m, accel, batch.command_rad, batch.time_s, z, vz, batch.yaw_command_rad
+        )
+        sigma = self.config.observation_noise
+        if sigma > 0.0:
+            noise = np.stack([rng.normal(0.0, sigma, OBSERVATION_SIZE_3D) for rng in rngs])
+            obs = (obs + noise).astype(np.float32)
+        return obs
+
+    def step_columns(self, batch: EpisodeBatch3D) -> tuple[np.ndarray, ...]:
+        """The per-step ``info`` values of every row, in :data:`STEP_KEYS_3D` order."""
+        r, vr, vh, z, vz = self._row_kinematics(batch)
+        return (
+            batch.time_s,
+            r - self.config.scenario.body.radius_m,
+            vr,
+            vh,
+            z,
+            vz,
+            batch.states[:, 6],
+            batch.pitch_rad,
+            batch.yaw_rad,
+        )
+
+    def row_info(self, batch: EpisodeBatch3D, i: int) -> dict[str, Any]:
+        """The per-step ``info`` of row ``i`` (as :meth:`step_info` of that episode alone)."""
+        s = batch.row(i)
+        kin = kinematics(*s[:6], self.codec.target_normal, math.sqrt)
+        return step_info_3d(
+            self.config,
+            float(batch.time_s[i]),
+            kin,
+            s[6],
+            float(batch.pitch_rad[i]),
+            float(batch.yaw_rad[i]),
+        )
+
+    def row_outcome(
+        self, batch: EpisodeBatch3D, i: int, termination: str
+    ) -> tuple[float, dict[str, Any]]:
+        """Reward and end-of-episode ``info`` of row ``i`` (as :meth:`outcome`)."""
+        return end_of_episode_3d(self.config, batch.row(i), float(batch.time_s[i]), termination)
+
+
+@lru_cache(maxsize=64)
+def _task_3d_of(config: Ascent3DConfig) -> Ascent3DTask:
+    sc = config.scenario
+    plan = plan_ignition(sc)
+    codec = ObservationCodec3D.for_scenario(
+        sc, config.pitch_limit_rad, config.yaw_limit_rad, plan.burn_time_s
+    )
+    return Ascent3DTask(config=config, plan=plan, codec=codec)
