@@ -98,7 +98,7 @@ class Ascent3DEnv(TaskViews, gym.Env):
 
     ## Arguments
 
-    ``gym.make("Ascent3DEnv-v0", scenario="falcon9-iss", yaw_limit_rad=radians(10), ...)``
+    ``gym.make("Ascent3DEnv-v0", scenario="falcon9-iss", yaw_limit_rad=radians(20), ...)``
     and every option of ``AscentEnv``; ``yaw_limit_rad`` must lie in (0, pi/2].
     ``render_mode="rgb_array"`` returns frames (altitude, out-of-plane distance, attitude
     over time).

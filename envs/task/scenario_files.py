@@ -3,8 +3,12 @@
 A file holds exactly the fields of the dataclasses, nested as tables (``[body]``,
 ``[vehicle]``, ``[vehicle.engine]``, ``[initial_state]``, ``[target]``), in SI units with the unit
 in each key. Every field is required and no other is allowed, so a typo is an error that names
-the key rather than a silently ignored setting. ``ascent scenarios --export NAME`` prints a preset
-in this form; the printed file loads back to an equal Scenario.
+the key rather than a silently ignored setting. The one optional key is the target's
+``raan_rad``: with it the target is a
+:class:`~ascent_gym.envs.task.scenarios.TargetOrbit3D` (the 3-D task's plane), without it the
+planar :class:`~ascent_gym.envs.task.scenarios.TargetOrbit` of every earlier file.
+``ascent scenarios --export NAME`` prints a preset in this form; the printed file loads back to
+an equal Scenario.
 
 What a file may be, and how a bad one is refused (always one ``ValueError`` line naming the file,
 and the field or line where there is one):
@@ -37,7 +41,7 @@ from ascent_gym.envs.task.files import (
     encode_non_finite,
     read_bounded,
 )
-from ascent_gym.envs.task.scenarios import Scenario
+from ascent_gym.envs.task.scenarios import Scenario, TargetOrbit, TargetOrbit3D
 
 FORMATS = ("toml", "json")
 #: Largest scenario file read, bytes (a preset exports to about 2 kB; a fully correlated
@@ -55,6 +59,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
 def _build(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
         raise ValueError(f"scenario field {path or '<root>'!r} must be a table, got {data!r}")
+    if cls is TargetOrbit and "raan_rad" in data:
+        cls = TargetOrbit3D  # a target with its node: the 3-D task's (planar files have none)
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(data) - set(names))

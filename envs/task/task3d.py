@@ -80,9 +80,10 @@ from ascent_gym.envs.task.scenarios import (
 
 #: Keyword options of the 3-D envs: the planar task's and the yaw limit.
 OPTION_NAMES_3D = (*OPTION_NAMES, "yaw_limit_rad")
-#: Default yaw limit, rad: 10 deg covers the presets' plane changes (a 1.5 deg dog-leg needs a
-#: few degrees of yaw over the burn) with room for a policy to correct its own errors.
-DEFAULT_YAW_LIMIT_RAD = math.radians(10.0)
+#: Default yaw limit, rad. 20 deg: the feedback steering of tests/envs/task/test_task3d.py
+#: (zero-effort-miss yaw on the mass-law pitch) removes the 1.5 deg of the dog-leg preset to
+#: 1e-4 deg with it, and saturates early in the burn and leaves 0.13 deg with 10 deg.
+DEFAULT_YAW_LIMIT_RAD = math.radians(20.0)
 #: Action components: pitch and yaw, each in [-1, 1].
 ACTION_SIZE_3D = 2
 
