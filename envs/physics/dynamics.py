@@ -264,23 +264,22 @@ def _cartesian_acceleration(
     r = sqrt(r2)
     g = -mu / (r2 * r)
     if local:
-        # e1, e2, e3 are components along (radial, along-track, cross-track): build that frame.
+        # e1, e2, e3 are components along (radial r/|r|, along-track (h x r)/(|h||r|),
+        # cross-track h/|h|); the unit vectors are not formed, their scales are folded into
+        # the coefficients (fewer operations: this runs four times per RK4 step).
         hx = y * vz - z * vy
         hy = z * vx - x * vz
         hz = x * vy - y * vx
-        ih = 1.0 / sqrt(hx * hx + hy * hy + hz * hz)
-        ir = 1.0 / r
-        urx, ury, urz = x * ir, y * ir, z * ir
-        unx, uny, unz = hx * ih, hy * ih, hz * ih
-        utx = uny * urz - unz * ury
-        uty = unz * urx - unx * urz
-        utz = unx * ury - uny * urx
-        tx = e1 * urx + e2 * utx + e3 * unx
-        ty = e1 * ury + e2 * uty + e3 * uny
-        tz = e1 * urz + e2 * utz + e3 * unz
-    else:
-        tx, ty, tz = e1, e2, e3
-    return g * x + a * tx, g * y + a * ty, g * z + a * tz
+        h = sqrt(hx * hx + hy * hy + hz * hz)
+        radial = g + a * e1 / r
+        along = a * e2 / (h * r)
+        cross = a * e3 / h
+        return (
+            radial * x + along * (hy * z - hz * y) + cross * hx,
+            radial * y + along * (hz * x - hx * z) + cross * hy,
+            radial * z + along * (hx * y - hy * x) + cross * hz,
+        )
+    return g * x + a * e1, g * y + a * e2, g * z + a * e3
 
 
 def rk4_cartesian(

@@ -1,11 +1,12 @@
-"""Benchmark: AscentEnv-v0 step rates against Gymnasium CartPole-v1, in the same run.
+"""Benchmark: AscentEnv-v0 and Ascent3DEnv-v0 step rates against CartPole-v1, in the same run.
 
-Prints ``gym.make("AscentEnv-v0")``'s ``env.step`` rate (with its default wrappers) and the
-native vector env's env-steps per second at 4096 sub-environments, each as a ratio to
-``gym.make("CartPole-v1")``'s single-env ``env.step`` rate, plus the peak memory of the
-4096-env vector env (Python allocations traced by ``tracemalloc`` while it is built, reset and
-stepped, and the process's peak resident set). Targets: single env >= 0.4x CartPole,
-vector env with 4096 envs >= 8x. Each rate is the best of ``--repeats`` timed runs.
+Prints ``gym.make("AscentEnv-v0")``'s and ``gym.make("Ascent3DEnv-v0")``'s ``env.step`` rates
+(with their default wrappers) and their native vector envs' env-steps per second at 4096
+sub-environments, each as a ratio to ``gym.make("CartPole-v1")``'s single-env ``env.step``
+rate, plus the peak memory of each 4096-env vector env (Python allocations traced by
+``tracemalloc`` while it is built, reset and stepped, and the process's peak resident set).
+Targets, for both tasks: single env >= 0.4x CartPole, vector env with 4096 envs >= 8x. Each
+rate is the best of ``--repeats`` timed runs.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.env_rate [--repeats R] [--docs]``. With
 ``--docs`` the run's figures are also written between this benchmark's markers of
@@ -23,7 +24,7 @@ import tracemalloc
 import gymnasium as gym
 import numpy as np
 
-import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
+import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0 and Ascent3DEnv-v0)
 from ascent_gym.envs.task.files import replace_section
 from ascent_gym.experiments.benchmarks.machine import DOCS_PAGE, machine_summary, require_counts
 
@@ -46,12 +47,18 @@ def single_rate(env_id: str, action: object, steps: int, repeats: int) -> float:
     return steps / best
 
 
-def vector_rate(num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
-    """Env-steps per second of the native vector env, and traced peak memory (MiB)."""
+def vector_rate(
+    num_envs: int, steps: int, repeats: int, env_id: str = "AscentEnv-v0", width: int = 1
+) -> tuple[float, float]:
+    """Env-steps per second of ``env_id``'s native vector env, and traced peak memory (MiB).
+
+    ``width`` is the action's size (1 planar, 2 in 3-D: pitch and a smaller yaw).
+    """
     tracemalloc.start()
-    env = gym.make_vec("AscentEnv-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-0.1, 0.8, (num_envs, 1)).astype(np.float32)
+    actions = np.random.default_rng(0).uniform(-0.1, 0.8, (num_envs, width)).astype(np.float32)
+    actions[:, 1:] -= 0.35
     env.step(actions)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
@@ -64,22 +71,38 @@ def vector_rate(num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
     return num_envs * steps / best, peak / 2**20
 
 
-def docs_text(cart: float, ascent: float, vec: float, traced: float, rss: float) -> str:
+def docs_text(
+    cart: float,
+    ascent: float,
+    vec: float,
+    traced: float,
+    rss: float,
+    ascent3d: float | None = None,
+    vec3d: float | None = None,
+    traced3d: float | None = None,
+) -> str:
     """The generated section of ``docs/benchmarks.md``: the run's rates, ratios and machine."""
-    return "\n".join(
-        [
-            "| what | steps/s | x CartPole | target |",
-            "|---|---:|---:|---:|",
-            f"| CartPole-v1 `env.step` (`gym.make`) | {cart:,.0f} | 1.00 | |",
-            f"| AscentEnv-v0 `env.step` (`gym.make`) | {ascent:,.0f} | {ascent / cart:.2f} "
-            "| >= 0.4 |",
-            f"| AscentVectorEnv, 4096 envs (env-steps/s) | {vec:,.0f} | {vec / cart:.2f} | >= 8 |",
-            "",
-            f"Peak memory of the 4096-env vector env: {traced:.1f} MiB of traced allocations; "
-            f"process peak RSS {rss:.0f} MiB.",
-            "",
-            machine_summary(),
+    rows = [
+        "| what | steps/s | x CartPole | target |",
+        "|---|---:|---:|---:|",
+        f"| CartPole-v1 `env.step` (`gym.make`) | {cart:,.0f} | 1.00 | |",
+        f"| AscentEnv-v0 `env.step` (`gym.make`) | {ascent:,.0f} | {ascent / cart:.2f} | >= 0.4 |",
+        f"| AscentVectorEnv, 4096 envs (env-steps/s) | {vec:,.0f} | {vec / cart:.2f} | >= 8 |",
+    ]
+    memory = f"Peak memory of the 4096-env vector env: {traced:.1f} MiB of traced allocations"
+    if ascent3d is not None and vec3d is not None:
+        rows += [
+            f"| Ascent3DEnv-v0 `env.step` (`gym.make`) | {ascent3d:,.0f} | "
+            f"{ascent3d / cart:.2f} | >= 0.4 |",
+            f"| Ascent3DVectorEnv, 4096 envs (env-steps/s) | {vec3d:,.0f} | "
+            f"{vec3d / cart:.2f} | >= 8 |",
         ]
+        memory = (
+            f"Peak memory of the 4096-env vector envs: {traced:.1f} MiB (planar) and "
+            f"{traced3d or 0.0:.1f} MiB (3-D) of traced allocations"
+        )
+    return "\n".join(
+        [*rows, "", f"{memory}; process peak RSS {rss:.0f} MiB.", "", machine_summary()]
     )
 
 
@@ -95,6 +118,9 @@ def main() -> None:
     cart = single_rate("CartPole-v1", 0, 20_000, args.repeats)
     ascent = single_rate("AscentEnv-v0", np.array([0.3], dtype=np.float32), 20_000, args.repeats)
     vec, traced = vector_rate(4096, 30, args.repeats)
+    action3d = np.array([0.3, -0.1], dtype=np.float32)
+    ascent3d = single_rate("Ascent3DEnv-v0", action3d, 20_000, args.repeats)
+    vec3d, traced3d = vector_rate(4096, 30, args.repeats, "Ascent3DEnv-v0", 2)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{'what':<40} {'steps/s':>12} {'x CartPole':>11} {'target':>8}")
     print(f"{'CartPole-v1 env.step (gym.make)':<40} {cart:>12,.0f} {1.0:>11.2f} {'':>8}")
@@ -107,11 +133,18 @@ def main() -> None:
         f"{'>= 8':>8}"
     )
     print(
-        f"peak memory of the 4096-env vector env: {traced:.1f} MiB traced allocations; "
-        f"process peak RSS {rss:.0f} MiB (Python, numpy, gymnasium and torch-free imports)"
+        f"{'Ascent3DEnv-v0 env.step (gym.make)':<40} {ascent3d:>12,.0f} "
+        f"{ascent3d / cart:>11.2f} {'>= 0.4':>8}"
+    )
+    print(f"{'Ascent3DVectorEnv, 4096 envs':<40} {vec3d:>12,.0f} {vec3d / cart:>11.2f} {'>= 8':>8}")
+    print(
+        f"peak memory of the 4096-env vector envs: {traced:.1f} MiB (planar), {traced3d:.1f} MiB "
+        f"(3-D) traced allocations; process peak RSS {rss:.0f} MiB (Python, numpy, gymnasium "
+        "and torch-free imports)"
     )
     if args.docs:
-        replace_section(DOCS_PAGE, BEGIN, END, docs_text(cart, ascent, vec, traced, rss))
+        text = docs_text(cart, ascent, vec, traced, rss, ascent3d, vec3d, traced3d)
+        replace_section(DOCS_PAGE, BEGIN, END, text)
         print(f"written into {DOCS_PAGE}")
 
 
