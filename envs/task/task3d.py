@@ -25,7 +25,10 @@ task's (:mod:`ascent_gym.envs.task.episode`), applied to the 3-D state; the end-
 (:func:`~ascent_gym.envs.task.ignition.plan_ignition`, the same targeter run, cache and
 fallback) with zero yaw: it sets the ignition time, the first pitch command and the codec's
 time scale. A stated limitation: the plan does not target the plane; closed-loop policies
-steer it out (an open-loop playback of the plan would keep the staging plane's error).
+steer it out (an open-loop playback of the plan would keep the staging plane's error). Why not
+a 3-D plan: reaching a plane fixes two quantities at burnout (the out-of-plane position and
+velocity relative to it, or inclination and node), while the targeter's attitude has one
+out-of-plane control, a constant yaw (no yaw rate), so it can in general null only one.
 """
 
 from __future__ import annotations

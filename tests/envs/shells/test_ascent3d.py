@@ -171,6 +171,18 @@ def test_vector_rows_reproduce_single_envs_bit_for_bit_through_autoresets(seedin
     assert kinds == set(TERMINATIONS), ends
 
 
+def test_vector_env_truncates_at_its_limit_and_warns_when_the_limit_cuts_a_burn():
+    with pytest.warns(UserWarning, match="max_episode_steps = 3"):
+        venv = _make_vec(2, max_episode_steps=3)
+    venv.reset(seed=0)
+    for k in range(1, 5):
+        _, rew, term, trunc, info = venv.step(np.zeros((2, 2), np.float32))
+        assert rew.tolist() == [0.0, 0.0]
+        assert not term.any() and trunc.tolist() == [k == 3] * 2
+        if k == 4:  # autoreset step: back at ignition
+            assert info["time_s"].tolist() == [0.0, 0.0] and info["_yaw_error_rad"].all()
+
+
 # --------------------------------------------------------------------------------------------
 # Robustness and bad input
 # --------------------------------------------------------------------------------------------
