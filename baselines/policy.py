@@ -16,6 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.envs.task.task3d import Ascent3DTask
 
 
 @runtime_checkable
@@ -31,20 +32,28 @@ class Policy(Protocol):
         """The action for ``observation``."""
 
 
-def task_of(source: Any) -> AscentTask:
+#: The task cores a policy can be built from (the planar and the 3-D ascent).
+TASK_TYPES = (AscentTask, Ascent3DTask)
+
+
+def task_of(source: Any) -> AscentTask | Ascent3DTask:
     """The task a policy is built from: a task, or the task of an ascent env (wrapped or not).
 
     Raises
     ------
     TypeError
-        If ``source`` is neither a task nor an env over one.
+        If ``source`` is neither a task nor an env over one (named by its type: a task's repr
+        is pages long).
     """
-    if isinstance(source, AscentTask):
+    if isinstance(source, TASK_TYPES):
         return source
     task = getattr(getattr(source, "unwrapped", source), "task", None)
-    if isinstance(task, AscentTask):
+    if isinstance(task, TASK_TYPES):
         return task
-    raise TypeError(f"policies are built from an AscentTask or an ascent env, got {source!r}")
+    raise TypeError(
+        "policies are built from an AscentTask, an Ascent3DTask or an env over one, "
+        f"got a {type(source).__name__}"
+    )
 
 
 def check_mask(mask: np.ndarray | None) -> np.ndarray | None:

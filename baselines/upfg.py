@@ -100,6 +100,7 @@ class _Memory:
     time_of_update: np.ndarray
     terminal: np.ndarray
     pitch: np.ndarray
+    yaw: np.ndarray
     updates: np.ndarray
     cold_passes: np.ndarray
     passes_total: np.ndarray
@@ -127,6 +128,7 @@ class _Memory:
             time_of_update=zeros(),
             terminal=np.zeros(n, dtype=bool),
             pitch=zeros(),
+            yaw=zeros(),
             updates=counts(),
             cold_passes=counts(),
             passes_total=counts(),
@@ -204,6 +206,10 @@ class UpfgGuidance:
         sc = task.scenario
         self.control_interval_s = float(task.control_interval_s)
         self.pitch_limit_rad = float(task.config.pitch_limit_rad)
+        #: The 3-D task (``Ascent3DEnv``): its codec reads the target plane; the action is
+        #: (pitch, yaw) and the frame has the target plane's normal along +z.
+        self.spatial = hasattr(task.codec, "target_normal")
+        self.yaw_limit_rad = float(getattr(task.config, "yaw_limit_rad", math.nan))
         self.exhaust_velocity = float(sc.vehicle.engine.exhaust_velocity_m_s)
         self.mu = float(sc.body.mu_m3_s2)
         self.target = UpfgTarget(
@@ -406,7 +412,12 @@ class UpfgGuidance:
         mem.terminal[good] |= flat[ok, 12] < self.terminal_s
 
     def pitch(self, observation: np.ndarray) -> np.ndarray:
-        """Pitch commands (rad) above the local horizontal for observations ``(N, 8)``."""
+        """Pitch commands (rad) above the local horizontal for observations ``(N, 8)``.
+
+        On the 3-D task, :meth:`attitude` gives the yaw as well.
+        """
+        if self.spatial:
+            return self.attitude(observation)[0]
         obs = np.atleast_2d(observation)
         phys = self.codec.decode(obs)
         n = obs.shape[0]
@@ -503,7 +514,146 @@ class UpfgGuidance:
         return np.where(live, pitch, np.nan)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """Action(s) in [-1, 1] for the observation(s)."""
+        """Action(s) in [-1, 1] for the observation(s): pitch, and on the 3-D task yaw."""
+        if self.spatial:
+            pitch, yaw = self.attitude(observation)
+            action = np.stack(
+                [
+                    np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
+                    np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
+                ],
+                axis=-1,
+            ).astype(np.float32)
+            return action if self.batched else action.reshape(2)
         pitch = self.pitch(observation)
         action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
         return action.reshape(-1, 1) if self.batched else action.reshape(1)
+
+    # ---- the 3-D task ------------------------------------------------------------------------
+    def attitude(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pitch and yaw commands (rad) for 3-D observations ``(N, 11)``.
+
+        Navigation in the frame of the target plane (its normal along +z): the policy
+        integrates the in-plane angle ``phi`` of the position; with ``z = r . n_T`` and ``v_z =
+        v . n_T`` from the observation, ``r = (rho cos phi, rho sin phi, z)``, ``rho =
+        sqrt(r^2 - z^2)``, and the velocity is ``v_r r_hat + a t_hat + b c_hat`` with ``t_hat =
+        unit(n_T x r_hat)`` (horizontal, in the target plane), ``c_hat = r_hat x t_hat``, ``b``
+        from ``v . n_T = v_z`` and ``a = sqrt(v_h^2 - b^2)``; ``phi_dot = a / rho``. The thrust
+        direction ``i_F`` of the linear tangent law is then pitch above the local horizontal and
+        yaw out of the current orbit plane (towards ``h = r x v``), the env's attitude.
+        """
+        obs = np.atleast_2d(observation)
+        phys = self.codec.decode(obs)
+        n = obs.shape[0]
+        mem = self._memory
+        if mem is None or mem.calls.shape[0] != n:
+            mem = self._memory = _Memory.fresh(n, self.relaxation)
+        dt = self.control_interval_s
+        radius = np.asarray(phys["radius_m"], dtype=float)
+        v_r = np.asarray(phys["radial_speed_m_s"], dtype=float)
+        v_h = np.asarray(phys["horizontal_speed_m_s"], dtype=float)
+        accel = np.asarray(phys["thrust_acceleration_m_s2"], dtype=float)
+        z = np.asarray(phys["out_of_plane_m"], dtype=float)
+        v_z = np.asarray(phys["out_of_plane_speed_m_s"], dtype=float)
+        owned = mem.calls * dt
+        with np.errstate(all="ignore"):
+            rho = np.sqrt(np.maximum(radius * radius - z * z, 0.0))
+            b = (v_z - v_r * z / radius) * radius / rho
+            a = np.sqrt(np.maximum(v_h * v_h - b * b, 0.0))
+            rate = np.where(rho > 0.0, a / rho, np.nan)
+        rate = np.where(np.isfinite(rate), rate, mem.rate)
+        mem.downrange = np.where(mem.calls == 0, 0.0, mem.downrange + 0.5 * (rate + mem.rate) * dt)
+        mem.rate = rate
+        phi = mem.downrange
+        finite = (radius > 0.0) & (rho > 0.0)
+        for x in (radius, v_r, v_h, z, v_z, phi, b):
+            finite &= np.isfinite(x)
+        r, v = self._spatial_state(radius, v_r, z, phi, rho, a, b)
+        due = finite & ~mem.terminal & (owned >= mem.next_update - _CLOCK_SLACK_S)
+        if np.any(due):
+            rows = np.flatnonzero(due)
+            self._update(mem, rows, r[rows], v[rows], owned[rows], accel[rows])
+            ticks = np.floor((owned[rows] + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
+            mem.next_update[rows] = ticks * self.update_interval_s
+        mem.calls += 1
+        steer = finite & mem.solved
+        with np.errstate(all="ignore"):
+            # The frame at the interval's mid-point: the position advanced by half a step.
+            r_mid = r + 0.5 * dt * v
+            r_hat = r_mid / np.linalg.norm(r_mid, axis=1, keepdims=True)
+            h = np.cross(r, v)
+            h_hat = h / np.linalg.norm(h, axis=1, keepdims=True)
+            along = np.cross(h_hat, r_hat)
+            if self.terminal_mode == "velocity" and np.any(mem.terminal):
+                wanted = self._terminal_gain_3d(radius, v_r, v_h, accel, r, v, phi, z, a, b)
+            else:
+                wanted = np.full((n, 3), np.nan)
+            sol = _solution_of(mem.solution)
+            law = np.stack(thrust_direction(sol, owned + 0.5 * dt, ARRAY), axis=1)
+            use_terminal = mem.terminal & (self.terminal_mode == "velocity")
+            direction = np.where(use_terminal[:, None], wanted, law)
+            up = np.sum(direction * r_hat, axis=1)
+            fore = np.sum(direction * along, axis=1)
+            side = np.sum(direction * h_hat, axis=1)
+            pitch = np.arctan2(up, np.hypot(fore, side))
+            yaw = np.arctan2(side, fore)
+        use = steer & np.isfinite(pitch) & np.isfinite(yaw)
+        mem.pitch = np.where(use, pitch, mem.pitch)
+        mem.yaw = np.where(use, yaw, mem.yaw)
+        return mem.pitch.copy(), mem.yaw.copy()
+
+    @staticmethod
+    def _spatial_state(
+        radius: np.ndarray,
+        v_r: np.ndarray,
+        z: np.ndarray,
+        phi: np.ndarray,
+        rho: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity rows ``(N, 3)`` in the target plane's frame (see attitude)."""
+        c, s = np.cos(phi), np.sin(phi)
+        with np.errstate(all="ignore"):
+            r = np.stack([rho * c, rho * s, z], axis=1)
+            r_hat = r / radius[:, None]
+            t_hat = np.stack([-s, c, np.zeros_like(c)], axis=1)
+            c_hat = np.stack([-z * c / radius, -z * s / radius, rho / radius], axis=1)
+            v = v_r[:, None] * r_hat + a[:, None] * t_hat + b[:, None] * c_hat
+        return r, v
+
+    def _terminal_gain_3d(
+        self,
+        radius: np.ndarray,
+        v_r: np.ndarray,
+        v_h: np.ndarray,
+        accel: np.ndarray,
+        r: np.ndarray,
+        v: np.ndarray,
+        phi: np.ndarray,
+        z: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+    ) -> np.ndarray:
+        """The velocity still to be gained, as a direction (the 3-D terminal law).
+
+        As the planar terminal law: radially, cancel ``v_r`` and the net downward acceleration
+        over the remaining ``t_go``; horizontally, reach ``v_T`` along the target plane's
+        horizontal ``t_hat`` and cancel the crosswise speed ``b`` (which carries ``v_z``).
+        NaN rows (held) where no speed is left to gain or no thrust is sensed.
+        """
+        c, s = np.cos(phi), np.sin(phi)
+        r_hat = r / radius[:, None]
+        t_hat = np.stack([-s, c, np.zeros_like(c)], axis=1)
+        rho = np.sqrt(np.maximum(radius * radius - z * z, 0.0))
+        c_hat = np.stack([-z * c / radius, -z * s / radius, rho / radius], axis=1)
+        gain_t = self.target.speed_m_s - a
+        gain_h = np.hypot(gain_t, b)
+        net = self.mu / radius**2 - v_h * v_h / radius
+        live = (accel > 0.0) & np.isfinite(accel) & (gain_t > 0.0)
+        tau = self.exhaust_velocity / np.where(live, accel, 1.0)
+        t_go = tau * (1.0 - np.exp(-gain_h / self.exhaust_velocity))
+        mid = 0.5 * self.control_interval_s
+        up = -v_r + net * np.maximum(t_go - mid, 0.0)
+        wanted = up[:, None] * r_hat + gain_t[:, None] * t_hat - b[:, None] * c_hat
+        return np.where(live[:, None], wanted, np.nan)
