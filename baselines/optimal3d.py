@@ -31,7 +31,9 @@ finite-difference Jacobian in one array pass), started from the yaw law's first 
 
 Measured (``tests/baselines/test_optimal3d.py``, falcon9-leo200 from staging, 51.6 deg plane):
 in the plane the 3-D burn time equals the planar optimum's to 2e-11 s; the direct burn times
-lie 2.5e-5 to 2.8e-5 s above the indirect (the cost of linear segments); a start 0.3 deg out
+lie 2.5e-5 to 2.8e-5 s above the indirect, the cost of holding the angles over each of the 256
+steps (6.3e-6 s with 512, 1.6e-6 s with 1024; 10 to 40 segments change it by 1e-6 s); a start
+0.3 deg out
 of the plane costs 0.240 s (69.1 kg) over the in-plane optimum, a 1.5 deg dog-leg 0.056 s
 (16.0 kg).
 """

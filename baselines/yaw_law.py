@@ -29,10 +29,14 @@ int a s``). Gravity across the plane is held at the mean of its value now and at
 
 are linear in ``(psi0, psi1)``: with ``A = -(v_z + g_z T)``, ``B = -(z + v_z T + g_z T^2/2)``
 and ``D = L Q - J S``, ``psi0 = (A Q - J B) / D`` and ``psi1 = (L B - S A) / D``
-(:func:`yaw_program`). Both approximations (``sin psi ~ psi``, mean gravity) are first-order
-small in what is left to remove, so the 1 Hz re-solve converges on them; a straight line in
-time is the flat-Earth optimum's shape of the primer vector's out-of-plane part for small
-angles, which is why a linear program is the simplest that costs little propellant.
+(:func:`yaw_program`). Both approximations (``sin psi ~ psi``, mean gravity) shrink with
+what is left to remove, so the 1 Hz re-solve converges through them. Over a flat Earth the
+primer vector's out-of-plane part is linear in time (``lambda_v' = -lambda_r``, ``lambda_r``
+constant), so where the primer's length changes little a linear yaw has the optimum's shape:
+measured on the Falcon-9-like stage (``tests/baselines/test_yaw_law.py``), the law's plane
+change costs within 0.7 % of the optimal plane change (0.2418 s of burn against 0.2403 s
+from 0.3 deg out of the plane, 0.0559 s against 0.0558 s for a 1.5 deg dog-leg;
+:mod:`ascent_gym.baselines.optimal3d`).
 
 **Coupling with the pitch.** The mass law is given the 3-D state reduced to its planar
 quantities (altitude ``|r| - R``, radial speed ``v . r/|r|``, horizontal speed ``|r x v| /

@@ -101,9 +101,9 @@ def test_the_costate_angular_momentum_is_conserved_along_the_extremal():
 def test_direct_method_agrees_with_the_indirect(out_of_plane_deg, yaw_deg, burn_s, extra_kg):
     """Pitch and yaw piecewise linear on 20 segments, SLSQP on the RK4 core (256 steps), from
     the yaw law's first update: burn times above the indirect by 2.5e-5 s (in the plane),
-    2.8e-5 s (0.3 deg) and 2.6e-5 s (1.5 deg dog-leg) (1e-2 s asserted), the linear
-    segments' cost; the directions at the nodes within 0.05 deg of the primer's (measured
-    0.012 deg). 11 to 15 s each."""
+    2.8e-5 s (0.3 deg) and 2.6e-5 s (1.5 deg dog-leg) (1e-2 s asserted), the cost of holding
+    the angles over each RK4 step (it falls as the step squared); the directions at the nodes
+    within 0.05 deg of the primer's (measured 0.012 deg). 11 to 15 s each."""
     state = _staging(math.radians(out_of_plane_deg), math.radians(yaw_deg))
     indirect = optimum(state)
     t_direct, times, pitch, yaw = solve_direct3d(
