@@ -103,7 +103,7 @@ def test_direct_method_agrees_with_the_indirect(out_of_plane_deg, yaw_deg, burn_
     the yaw law's first update: burn times above the indirect by 2.5e-5 s (in the plane),
     2.8e-5 s (0.3 deg) and 2.6e-5 s (1.5 deg dog-leg) (1e-2 s asserted), the cost of holding
     the angles over each RK4 step (it falls as the step squared); the directions at the nodes
-    within 0.05 deg of the primer's (measured 0.012 deg). 11 to 15 s each."""
+    within 0.05 deg of the primer's (measured 0.012 deg). 8 to 15 s each."""
     state = _staging(math.radians(out_of_plane_deg), math.radians(yaw_deg))
     indirect = optimum(state)
     t_direct, times, pitch, yaw = solve_direct3d(
