@@ -31,6 +31,7 @@ def test_every_stress_file_is_committed_and_equals_its_builder():
         assert is_ascent(built[stem])
 
 
+@pytest.mark.slow  # plans the ignition of a 640 s burn (1.5 s)
 def test_the_low_thrust_case_has_t_over_w_012_at_ignition():
     scenario = _stress("upfg-tw012")
     tw = scenario.vehicle.thrust_to_weight(STANDARD_GRAVITY_M_S2)
