@@ -23,6 +23,13 @@ from ascent_gym.envs.task.task import AscentTask
 
 PolicySpec = str | Callable[..., Any]
 KINDS = ("baseline", "agent")
+#: The tasks a registered policy can fly: the planar ascent and the 3-D ascent.
+TASKS = ("ascent", "ascent3d")
+
+
+def task_name(task: Any) -> str:
+    """``"ascent3d"`` for the 3-D task (its codec reads a target plane), else ``"ascent"``."""
+    return "ascent3d" if hasattr(getattr(task, "codec", None), "target_normal") else "ascent"
 
 
 @dataclass(frozen=True)
@@ -33,6 +40,15 @@ class PolicyEntry:
     kind: str
     description: str
     factory: Callable[[AscentTask, bool], Any]
+    tasks: tuple[str, ...] = ("ascent",)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS or not self.tasks or set(self.tasks) - set(TASKS):
+            raise ValueError(f"policy entry {self.name!r}: kind in {KINDS}, tasks in {TASKS}")
+
+    def flies(self, task: Any) -> bool:
+        """Whether this policy flies ``task``'s kind (planar or 3-D)."""
+        return task_name(task) in self.tasks
 
 
 def _mass_law(task: AscentTask, batched: bool) -> Any:
@@ -93,8 +109,9 @@ POLICIES: dict[str, PolicyEntry] = {
             "upfg",
             "baseline",
             "Unified Powered Flight Guidance (the Shuttle's PEG): linear tangent steering, "
-            "thrust integrals, conic gravity, predictor-corrector",
+            "thrust integrals, conic gravity, predictor-corrector; plane targeting in 3-D",
             _upfg,
+            ("ascent", "ascent3d"),
         ),
         PolicyEntry(
             "open-loop",
@@ -160,7 +177,12 @@ def build_policy(spec: PolicySpec, task: AscentTask, batched: bool) -> Any:
     if callable(spec):
         return spec(task, batched=batched)
     if spec in POLICIES:
-        return POLICIES[spec].factory(task, batched)
+        entry = POLICIES[spec]
+        if task is not None and not entry.flies(task):
+            raise ValueError(
+                f"policy {spec!r} flies {' and '.join(entry.tasks)} only, not {task_name(task)}"
+            )
+        return entry.factory(task, batched)
     if spec.startswith("ppo:"):
         from ascent_gym.agents.ppo import PPOAgent
 

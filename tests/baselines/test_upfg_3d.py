@@ -80,3 +80,13 @@ def test_dispersed_insertions_within_100_m_and_the_plane():
             assert info["termination"] == "cutoff"
             assert info["insertion_error_km"] < 0.1
             assert math.degrees(info["wedge_rad"]) < 0.005
+
+
+def test_the_registry_builds_upfg_for_either_task_and_refuses_planar_laws_in_3d():
+    from ascent_gym.agents.registry import build_policy
+    from ascent_gym.envs.task.task3d import Ascent3DTask
+
+    task = Ascent3DTask.from_options(scenario="falcon9-iss")
+    assert isinstance(build_policy("upfg", task, False), UpfgGuidance)
+    with pytest.raises(ValueError, match="flies ascent only, not ascent3d"):
+        build_policy("mass-law", task, False)
