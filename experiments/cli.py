@@ -12,8 +12,9 @@ Sub-commands (more arrive with later work):
   (200 dispersed episodes), their results files and the leaderboard.
 * ``ascent policies``: the policy registry (name, kind, description).
 * ``ascent evaluate SPEC [--scenario S] [--episodes N] [--seed K] [--nominal] [--json F]``.
-* ``ascent leaderboard [--results DIR] [--update-readme README]``: one table per fingerprint;
-  the README gets the default track's.
+* ``ascent leaderboard [--results DIR] [--update-readme README] [--run [--scenario S]]``: one
+  table per fingerprint; the README gets the tracks' (the planar default track, then the 3-D
+  ``falcon9-iss``); ``--run`` first flies every track (or the scenarios named).
 * ``ascent compare FILE REFERENCE``: a paired comparison of two results files of one suite.
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
 * ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
@@ -238,7 +239,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     if args.run:
         check_writable(Path(args.results) / "x.json", "results folder")
         written = leaderboard.run(
-            args.scenario or [DEFAULT_SCENARIO],
+            args.scenario or [t.scenario for t in leaderboard.TRACKS],
             args.episodes,
             args.seed,
             args.results,
@@ -248,9 +249,10 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     documents = leaderboard.load(_results_in(args.results))
     print(leaderboard.render(documents))
     if args.update_readme:
-        readme_table = leaderboard.render(documents, only_default_track=True)
+        readme_table = leaderboard.render(documents, only_tracks=True)
         leaderboard.update_readme(args.update_readme, readme_table)
-        print(f"\nthe default track's leaderboard written into {args.update_readme}")
+        names = ", ".join(t.scenario for t in leaderboard.TRACKS)
+        print(f"\nthe tracks' leaderboards ({names}) written into {args.update_readme}")
     return 0
 
 
@@ -406,7 +408,11 @@ def build_parser() -> argparse.ArgumentParser:
             "folder or installed; flown in the vector env if it declares batched = True)"
         ),
     )
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help="preset name or scenario file")
+    p.add_argument(
+        "--scenario",
+        default=DEFAULT_SCENARIO,
+        help="preset name (planar or 3-D: a 3-D one is flown on Ascent3DEnv-v0) or scenario file",
+    )
     p.add_argument("--episodes", type=int, default=200, help="episodes in the suite")
     p.add_argument("--seed", type=int, default=0, help="suite seed")
     p.add_argument("--nominal", action="store_true", help="fly the undispersed case")
@@ -420,8 +426,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--update-readme",
         metavar="README",
-        help="write the default track's table (the default scenario, 200 dispersed episodes, "
-        "suite seed 0) between the leaderboard markers of this file",
+        help="write the tracks' tables (the default scenario, then the 3-D falcon9-iss; 200 "
+        "dispersed episodes, suite seed 0) between the leaderboard markers of this file",
     )
     p.add_argument(
         "--run",
@@ -431,7 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scenario",
         action="append",
-        help="with --run: a scenario to run (repeatable; default: the default scenario)",
+        help="with --run: a scenario (track) to run, planar or 3-D (repeatable; default: "
+        "every track, falcon9-leo200 and falcon9-iss)",
     )
     p.add_argument("--episodes", type=int, default=200, help="with --run: episodes per suite")
     p.add_argument("--seed", type=int, default=0, help="with --run: suite seed")

@@ -18,9 +18,11 @@ from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.targeting.dispersions import seeded_generator
 from ascent_gym.envs.task.flight import fly_batch, fly_episode
 from ascent_gym.envs.task.task import AscentTask
-from ascent_gym.experiments.evaluation.metrics import success
+from ascent_gym.envs.task.task3d import Ascent3DTask
+from ascent_gym.experiments.evaluation.metrics import success, success_3d
 from ascent_gym.experiments.evaluation.suite import (
     MAX_EPISODE_STEPS,
+    TASK_3D,
     Suite,
     env_options,
     scenario_fingerprint,
@@ -35,11 +37,13 @@ def _record(index: int, seed: int, info: dict[str, Any]) -> dict[str, Any]:
 
     Records hold only what the episode determines (no timings), so every executor and worker
     count gives the same records bit for bit; decision timings are in ``Results.timing``.
+    A 3-D episode (its ``info`` has ``wedge_rad``) adds the plane columns of
+    :data:`PLANE_COLUMNS`, and its success also needs the wedge within its bound.
     """
     pe_km = float(info["periapsis_error_m"]) / M_PER_KM
     ap_km = float(info["apoapsis_error_m"]) / M_PER_KM
     termination = str(info["termination"])
-    return {
+    record = {
         "index": index,
         "seed": seed,
         "periapsis_altitude_km": float(info["periapsis_altitude_m"]) / M_PER_KM,
@@ -54,6 +58,22 @@ def _record(index: int, seed: int, info: dict[str, Any]) -> dict[str, Any]:
         "termination": termination,
         "success": bool(success(termination, pe_km, ap_km)),
     }
+    if "wedge_rad" in info:
+        for key, source in PLANE_COLUMNS.items():
+            record[key] = float(info[source])
+        record["success"] = bool(success_3d(termination, pe_km, ap_km, record["wedge_rad"]))
+    return record
+
+
+#: The plane columns of a 3-D episode's record, and the ``info`` key each one is read from
+#: (:mod:`ascent_gym.envs.task.insertion3d`; angles in rad, as there).
+PLANE_COLUMNS = {
+    "height_error_km": "height_error_km",
+    "wedge_rad": "wedge_rad",
+    "plane_error_km": "plane_error_km",
+    "inclination_error_rad": "inclination_error_rad",
+    "node_error_rad": "raan_error_rad",
+}
 
 
 @dataclass
@@ -67,12 +87,16 @@ class _Flown:
     scenario: str = ""
 
 
-def suite_task(suite: Suite) -> AscentTask:
-    """The task the episodes of ``suite`` are flown on."""
+def suite_task(suite: Suite) -> AscentTask | Ascent3DTask:
+    """The task the episodes of ``suite`` are flown on: the 3-D one for a 3-D scenario."""
+    if suite.task == TASK_3D:
+        return Ascent3DTask.from_options(**env_options(suite))
     return AscentTask.from_options(**env_options(suite))
 
 
-def _episode_info(task: AscentTask, episode: Any, termination: str | None) -> dict[str, Any]:
+def _episode_info(
+    task: AscentTask | Ascent3DTask, episode: Any, termination: str | None
+) -> dict[str, Any]:
     info = task.step_info(episode)
     info.update(task.outcome(episode, termination or "truncated")[1])
     return info

@@ -3,7 +3,9 @@
 * The insertion error of an episode is the RMS of its periapsis and apoapsis height errors, in
   km (:mod:`ascent_gym.envs.task.insertion`, the definition the environment reports).
 * Success: the episode ended in cutoff with both height errors within
-  :data:`SUCCESS_TOLERANCE_KM`.
+  :data:`SUCCESS_TOLERANCE_KM`. In 3-D, the insertion error combines the height RMS with the
+  plane error (the wedge angle as a length at the target's periapsis radius,
+  :mod:`ascent_gym.envs.task.insertion3d`), and success also needs the wedge within 0.01 deg.
 * Summaries: median, interquartile mean (IQM, the mean of the middle 50 %), 95th percentile,
   maximum, each with a percentile-bootstrap 95 % confidence interval (resampling episodes, as
   rliable recommends), and the success rate.
@@ -16,6 +18,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+
+from ascent_gym.envs.task.insertion3d import SUCCESS_WEDGE_RAD
 
 SUCCESS_TOLERANCE_KM = 1.0
 BOOTSTRAP_RESAMPLES = 2000
@@ -136,6 +140,15 @@ def success(termination: str, periapsis_error_km: float, apoapsis_error_km: floa
         termination == "cutoff"
         and abs(periapsis_error_km) <= SUCCESS_TOLERANCE_KM
         and abs(apoapsis_error_km) <= SUCCESS_TOLERANCE_KM
+    )
+
+
+def success_3d(
+    termination: str, periapsis_error_km: float, apoapsis_error_km: float, wedge_rad: float
+) -> bool:
+    """:func:`success`, and the wedge angle within the 3-D task's bound (0.01 deg)."""
+    return success(termination, periapsis_error_km, apoapsis_error_km) and (
+        wedge_rad <= SUCCESS_WEDGE_RAD
     )
 
 

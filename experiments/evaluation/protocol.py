@@ -27,7 +27,13 @@ from ascent_gym.experiments.evaluation.executors import (
 from ascent_gym.experiments.evaluation.flights import MAX_BATCH, _Flown, fly_chunk, portable
 from ascent_gym.experiments.evaluation.identity import fingerprint
 from ascent_gym.experiments.evaluation.metrics import summarize
-from ascent_gym.experiments.evaluation.suite import Results, Suite, suite_identity
+from ascent_gym.experiments.evaluation.suite import (
+    TASK_3D,
+    Results,
+    Suite,
+    identity_task,
+    suite_identity,
+)
 
 #: Most episodes in one chunk of single-env episodes (a chunk's index list is built when it is
 #: submitted; this keeps each one small however large the suite).
@@ -204,20 +210,30 @@ def evaluate(
     }
     if all(isinstance(o, ChunkFailure) for o in outcomes):  # nothing flew: a bad spec
         raise ValueError(f"policy {label!r}: {outcomes[0].error}")
-    summary = summarize_records(records) if records else {}
+    plane = identity_task(identity) == TASK_3D
+    summary = summarize_records(records, plane=plane) if records else {}
     results = Results(label, suite, records, summary, timing, errors, identity)
     if errors:
         raise EvaluationError(results)
     return results
 
 
-def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:
-    """The summary block of a results document."""
+#: The summaries a 3-D suite adds (its plane columns, :data:`~ascent_gym.experiments.
+#: evaluation.flights.PLANE_COLUMNS`).
+PLANE_SUMMARIES = ("height_error_km", "wedge_rad", "plane_error_km")
+
+
+def summarize_records(records: list[dict[str, Any]], *, plane: bool = False) -> dict[str, Any]:
+    """The summary block of a results document.
+
+    With ``plane`` (a 3-D suite), also the height error, wedge angle and plane error
+    summaries (:data:`PLANE_SUMMARIES`); the planar summary is the same either way.
+    """
 
     def column(key: str) -> np.ndarray:
         return np.array([r[key] for r in records], dtype=float)
 
-    return {
+    summary = {
         "insertion_error_km": summarize(column("insertion_error_km")),
         "periapsis_error_km": summarize(np.abs(column("periapsis_error_km"))),
         "apoapsis_error_km": summarize(np.abs(column("apoapsis_error_km"))),
@@ -228,3 +244,6 @@ def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:
             for t in sorted({r["termination"] for r in records})
         },
     }
+    if plane:
+        summary.update({name: summarize(column(name)) for name in PLANE_SUMMARIES})
+    return summary

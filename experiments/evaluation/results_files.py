@@ -10,9 +10,10 @@ and ``provenance`` is the same whatever executor or worker count produced it.
 Every reader goes through :func:`read_results`, which checks a file against the schema and for
 consistency before anything uses it: the fingerprint must hash its identity block, every
 episode's seed must be the suite's seed for its index, indices must be 0..N-1 once each, the
-insertion error and success flag of each episode must follow from its height errors, rates lie
-in [0, 1], the median's CI brackets it, and the whole summary is recomputed from the episodes
-and compared. A file that fails is refused with a :class:`ResultsFileError`: one line naming
+insertion error and success flag of each episode must follow from its height errors (a 3-D
+suite's episodes also carry the plane columns, and follow from them too), rates lie in [0, 1],
+the median's CI brackets it, and the whole summary is recomputed from the episodes and
+compared. A file that fails is refused with a :class:`ResultsFileError`: one line naming
 the file and what is wrong (the CLI prints it and exits 1).
 
 A campaign in which some episodes raised is written only as ``NAME.partial.json`` next to
@@ -37,6 +38,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
+from ascent_gym.envs.physics.units import M_PER_KM
 from ascent_gym.envs.task.files import (
     decode_non_finite,
     encode_non_finite,
@@ -44,9 +46,11 @@ from ascent_gym.envs.task.files import (
     write_json_atomic,
 )
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
-from ascent_gym.experiments.evaluation.metrics import success
+from ascent_gym.experiments.evaluation.metrics import success, success_3d
 from ascent_gym.experiments.evaluation.suite import (
+    PLANAR_TASK,
     PROTOCOL_VERSION,
+    TASK_3D,
     Results,
     episode_seed,
     suite_identity,
@@ -62,6 +66,8 @@ PARTIAL_SUFFIX = ".partial.json"
 IGNITION_PLAN_STATES = ("converged", "fallback")
 _STATISTICS = ("median", "iqm", "p95", "max")
 _ERROR_SUMMARIES = ("insertion_error_km", "periapsis_error_km", "apoapsis_error_km")
+#: What a 3-D file's summary adds (the plane columns' summaries, in the same form).
+_PLANE_SUMMARIES = ("height_error_km", "wedge_rad", "plane_error_km")
 #: Relative tolerance of the recomputed summary: the bootstrap is seeded, so a genuine file
 #: agrees to rounding; a forged number does not.
 _REL_TOL = 1e-9
@@ -360,6 +366,14 @@ _EPISODE_OPTIONAL: dict[str, tuple[bool, float | None]] = {
     "eccentricity": (True, 0.0),
     "final_radial_speed_m_s": (False, None),
 }
+#: The plane columns every episode of a 3-D file has: name -> (allow infinite, low, high).
+_PLANE_NUMBERS: dict[str, tuple[bool, float | None, float | None]] = {
+    "height_error_km": (True, 0.0, None),
+    "wedge_rad": (False, 0.0, math.pi),
+    "plane_error_km": (False, 0.0, None),
+    "inclination_error_rad": (False, -math.pi, math.pi),
+    "node_error_rad": (False, -math.pi, math.pi),
+}
 
 
 def _close(a: float, b: float) -> bool:
@@ -448,6 +462,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     for key, value in checks:
         if proto[key] != value or type(proto[key]) is not type(value):
             c.fail(f"identity.protocol.{key} = {_brief(proto[key])} but the suite says {value!r}")
+    plane_radius_m = _plane_radius(c, identity)
     if interval is not None and identity["scenario"].get("control_interval_s") != interval:
         c.fail(
             f"suite.control_interval_s = {interval:g} but the identity's scenario flies "
@@ -473,7 +488,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
     episodes = doc["episodes"]
     if not isinstance(episodes, list):
         c.fail(f"episodes must be a list, got {_brief(episodes)}")
-    records = [_check_episode(c, e, k, seed) for k, e in enumerate(episodes)]
+    records = [_check_episode(c, e, k, seed, plane_radius_m) for k, e in enumerate(episodes)]
     indices = [r["index"] for r in records]
     seen: set[int] = set()
     for i in indices:
@@ -490,7 +505,7 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
         c.fail(f"{len(records)} episodes and {len(errors)} errors, but the suite has {n}")
 
     if records:
-        _check_summary(c, doc["summary"], records)
+        _check_summary(c, doc["summary"], records, plane=plane_radius_m is not None)
         timing = c.obj(doc["timing"], "timing", ("decision_time_us_median",))
         c.number(timing["decision_time_us_median"], "timing.decision_time_us_median", low=0.0)
     provenance_block = c.obj(doc["provenance"], "provenance")
@@ -499,8 +514,40 @@ def validate(doc: Mapping[str, Any], source: str | Path, *, allow_partial: bool 
             c.fail(f"provenance.{key} must be a string, got {_brief(value)}")
 
 
-def _check_episode(c: _Checker, e: Any, k: int, suite_seed: int) -> dict[str, Any]:
-    """One episode record checked; returned with its numbers as floats (inf decoded)."""
+def _plane_radius(c: _Checker, identity: dict[str, Any]) -> float | None:
+    """The target's periapsis radius (m) of a 3-D identity, ``None`` for a planar one.
+
+    The task is the identity's ``protocol.task`` (absent: planar). A planar identity whose
+    target names an ascending node is refused: that scenario is the 3-D task's, and a file
+    that flew it without the plane would rank what was never scored.
+    """
+    task = identity["protocol"].get("task", PLANAR_TASK)
+    if task not in (PLANAR_TASK, TASK_3D):
+        c.fail(f"identity.protocol.task = {_brief(task)} must be {TASK_3D!r} or absent")
+    scenario = identity["scenario"]
+    target = c.obj(scenario.get("target"), "identity.scenario.target", ("periapsis_altitude_m",))
+    if task == PLANAR_TASK:
+        if "raan_rad" in target:
+            c.fail(
+                "identity.scenario.target has an ascending node (a 3-D target) but "
+                "identity.protocol names no task: 3-D scenarios are flown by the 3-D task"
+            )
+        return None
+    body = c.obj(scenario.get("body"), "identity.scenario.body", ("radius_m",))
+    radius = c.number(body["radius_m"], "identity.scenario.body.radius_m", low=0.0)
+    return radius + c.number(
+        target["periapsis_altitude_m"], "identity.scenario.target.periapsis_altitude_m"
+    )
+
+
+def _check_episode(
+    c: _Checker, e: Any, k: int, suite_seed: int, plane_radius_m: float | None = None
+) -> dict[str, Any]:
+    """One episode record checked; returned with its numbers as floats (inf decoded).
+
+    With ``plane_radius_m`` (a 3-D file: the target's periapsis radius), the plane columns
+    are required too and checked against each other and the height errors.
+    """
     where = f"episodes[{k}]"
     e = c.obj(e, where, ("index", "seed", "termination", "success", *_EPISODE_NUMBERS))
     index = c.integer(e["index"], f"{where}.index", 0)
@@ -519,7 +566,10 @@ def _check_episode(c: _Checker, e: Any, k: int, suite_seed: int) -> dict[str, An
     record["success"] = c.boolean(e["success"], f"{where}.success")
     pe, ap = record["periapsis_error_km"], record["apoapsis_error_km"]
     ins = record["insertion_error_km"]
-    if not _close(ins, math.sqrt(0.5 * (pe * pe + ap * ap))):
+    rms = math.sqrt(0.5 * (pe * pe + ap * ap))
+    if plane_radius_m is not None:
+        return _check_plane(c, e, where, record, rms, plane_radius_m)
+    if not _close(ins, rms):
         c.fail(
             f"{where}.insertion_error_km = {ins:g} is not the RMS of its height errors "
             f"({pe:g}, {ap:g})"
@@ -529,16 +579,57 @@ def _check_episode(c: _Checker, e: Any, k: int, suite_seed: int) -> dict[str, An
     return record
 
 
-def _check_summary(c: _Checker, summary: Any, records: list[dict[str, Any]]) -> None:
-    """Ranges first (clear messages), then the whole summary recomputed and compared."""
+def _check_plane(
+    c: _Checker,
+    e: dict[str, Any],
+    where: str,
+    record: dict[str, Any],
+    rms: float,
+    plane_radius_m: float,
+) -> dict[str, Any]:
+    """A 3-D episode's plane columns: present, in range, and consistent with the rest.
+
+    The height error is the RMS of the height errors, the plane error the wedge at the
+    target's periapsis radius, the insertion error their root sum square
+    (:mod:`ascent_gym.envs.task.insertion3d`), and success needs the wedge within its bound.
+    """
+    missing = [key for key in _PLANE_NUMBERS if key not in e]
+    if missing:
+        c.fail(f"{where} of a 3-D suite lacks the plane column(s) {missing}")
+    for key, (infinite, low, high) in _PLANE_NUMBERS.items():
+        record[key] = c.number(e[key], f"{where}.{key}", infinite=infinite, low=low, high=high)
+    height, wedge, plane = record["height_error_km"], record["wedge_rad"], record["plane_error_km"]
+    if not _close(height, rms):
+        c.fail(f"{where}.height_error_km = {height:g} is not the RMS of its height errors")
+    if not _close(plane, plane_radius_m * wedge / M_PER_KM):
+        c.fail(
+            f"{where}.plane_error_km = {plane:g} is not its wedge {wedge:g} rad at the "
+            f"target's periapsis radius"
+        )
+    ins = record["insertion_error_km"]
+    if not _close(ins, math.hypot(height, plane)):
+        c.fail(
+            f"{where}.insertion_error_km = {ins:g} does not combine its height error "
+            f"{height:g} km and plane error {plane:g} km"
+        )
+    pe, ap = record["periapsis_error_km"], record["apoapsis_error_km"]
+    if record["success"] != success_3d(record["termination"], pe, ap, wedge):
+        c.fail(f"{where}.success = {record['success']} does not follow from its errors")
+    return record
+
+
+def _check_summary(
+    c: _Checker, summary: Any, records: list[dict[str, Any]], *, plane: bool = False
+) -> None:
+    """Ranges first (clear messages), then the whole summary recomputed and compared.
+
+    With ``plane`` (a 3-D file), the plane columns' summaries are required and checked too.
+    """
     from ascent_gym.experiments.evaluation.protocol import summarize_records
 
-    s = c.obj(
-        summary,
-        "summary",
-        (*_ERROR_SUMMARIES, "success_rate", "propellant_used_kg", "terminations"),
-    )
-    for name in _ERROR_SUMMARIES:
+    blocks = (*_ERROR_SUMMARIES, *(_PLANE_SUMMARIES if plane else ()))
+    s = c.obj(summary, "summary", (*blocks, "success_rate", "propellant_used_kg", "terminations"))
+    for name in blocks:
         block = c.obj(
             s[name],
             f"summary.{name}",
@@ -558,8 +649,8 @@ def _check_summary(c: _Checker, summary: Any, records: list[dict[str, Any]]) -> 
     for key, count in terms.items():
         c.integer(count, f"summary.terminations.{key}", 0)
 
-    expected = summarize_records(records)
-    for name in _ERROR_SUMMARIES:
+    expected = summarize_records(records, plane=plane)
+    for name in blocks:
         for key, value in expected[name].items():
             got = s[name][key]
             if isinstance(value, list):

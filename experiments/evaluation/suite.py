@@ -13,12 +13,19 @@ seeding, metrics); results of different versions are never compared.
 from __future__ import annotations
 
 from dataclasses import KW_ONLY, asdict, dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from ascent_gym.envs.physics.validation import require_positive_int
 from ascent_gym.envs.targeting.dispersions import episode_seed
 from ascent_gym.envs.task.scenario_files import resolve_scenario
-from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO
+from ascent_gym.envs.task.scenarios import (
+    DEFAULT_SCENARIO,
+    SCENARIOS,
+    SCENARIOS_3D,
+    Scenario,
+    TargetOrbit3D,
+)
 from ascent_gym.experiments.evaluation.identity import fingerprint, to_plain
 from ascent_gym.experiments.evaluation.metrics import (
     BOOTSTRAP_RESAMPLES,
@@ -27,13 +34,64 @@ from ascent_gym.experiments.evaluation.metrics import (
 )
 
 PROTOCOL_VERSION = "4"
-__all__ = ["PROTOCOL_VERSION", "Results", "Suite", "episode_seed", "suite_identity"]
+__all__ = [
+    "PROTOCOL_VERSION",
+    "Results",
+    "Suite",
+    "episode_seed",
+    "identity_task",
+    "scenario_task",
+    "suite_identity",
+]
 
 
 #: The step limit every protocol episode runs under (a wrapper setting, not an env option).
 MAX_EPISODE_STEPS = 100_000
 #: How episode ``i`` of a suite is seeded (part of a results file's identity).
 EPISODE_SEEDING = "SeedSequence(suite seed, spawn_key=(i,)).generate_state(1)[0]"
+
+
+#: The task names (those of :func:`ascent_gym.agents.registry.task_name`): planar and 3-D.
+PLANAR_TASK = "ascent"
+TASK_3D = "ascent3d"
+
+
+def resolve_suite_scenario(scenario: Scenario | str) -> Scenario:
+    """A suite's scenario resolved: a planar or 3-D preset name, a file, or a Scenario.
+
+    Raises
+    ------
+    ValueError
+        On a name that is no preset of either task (the message lists both) nor a file.
+    """
+    if isinstance(scenario, str) and scenario in SCENARIOS_3D:
+        return SCENARIOS_3D[scenario]
+    if (
+        isinstance(scenario, str)
+        and scenario not in SCENARIOS
+        and Path(scenario).suffix.lower() not in (".toml", ".json")
+    ):
+        raise ValueError(
+            f"unknown scenario {scenario!r}; presets: {sorted(SCENARIOS)}, 3-D presets: "
+            f"{sorted(SCENARIOS_3D)}"
+        )
+    return resolve_scenario(scenario)
+
+
+def scenario_task(scenario: Scenario | str) -> str:
+    """Which task a suite's scenario is flown on: :data:`TASK_3D` or :data:`PLANAR_TASK`.
+
+    A target with an ascending node (:class:`~ascent_gym.envs.task.scenarios.TargetOrbit3D`:
+    the 3-D presets, and scenario files whose target names one) is a plane to reach, which
+    only the 3-D task scores; every other scenario is the planar task's, as before.
+    """
+    target = resolve_suite_scenario(scenario).target
+    return TASK_3D if isinstance(target, TargetOrbit3D) else PLANAR_TASK
+
+
+def identity_task(identity: dict[str, Any]) -> str:
+    """The task a suite identity was flown on (planar identities do not name theirs)."""
+    return str(identity["protocol"].get("task", PLANAR_TASK))
 
 
 def env_options(suite: Suite) -> dict[str, Any]:
@@ -58,6 +116,10 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
     (:func:`~ascent_gym.experiments.evaluation.identity.fingerprint`) is what the leaderboard
     groups by.
 
+    A 3-D suite (:func:`scenario_task`) resolves its options as the 3-D task does (the yaw
+    limit joins ``environment``), and its ``protocol`` block adds ``task`` and the success
+    bound on the wedge angle; planar identities are unchanged by the 3-D task's existence.
+
     A fourth block, ``plan``, is the ignition plan the episodes start from (its status, coast
     time, ignition state, initial pitch and rate, planned burn and the targeter's RK4 step): the
     plan follows from the scenario, but a targeter change or a borderline convergence elsewhere
@@ -68,8 +130,11 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
     """
     from ascent_gym.envs.task.config import make_config
     from ascent_gym.envs.task.ignition import PLAN_RK4_STEP_S, plan_ignition
+    from ascent_gym.envs.task.insertion3d import SUCCESS_WEDGE_RAD
+    from ascent_gym.envs.task.task3d import make_config_3d
 
-    config = make_config(env_options(suite))
+    three_d = scenario_task(suite.scenario) == TASK_3D
+    config = (make_config_3d if three_d else make_config)(env_options(suite))
     environment = {
         f.name: to_plain(getattr(config, f.name)) for f in fields(config) if f.name != "scenario"
     }
@@ -79,7 +144,7 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
         "environment": environment,
         "protocol": {
             "version": PROTOCOL_VERSION,
-            "env_id": "AscentEnv-v0",
+            "env_id": "Ascent3DEnv-v0" if three_d else "AscentEnv-v0",
             "episodes": suite.episodes,
             "seed": suite.seed,
             "dispersions": suite.dispersions,
@@ -88,6 +153,7 @@ def suite_identity(suite: Suite) -> tuple[dict[str, Any], str]:
             "success_tolerance_km": SUCCESS_TOLERANCE_KM,
             "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
             "bootstrap_seed": BOOTSTRAP_SEED,
+            **({"task": TASK_3D, "success_wedge_rad": SUCCESS_WEDGE_RAD} if three_d else {}),
         },
         "plan": {
             "status": plan.status,
@@ -130,7 +196,12 @@ class Suite:
             raise ValueError(f"Suite.seed = {self.seed!r} must be a non-negative integer")
         if not isinstance(self.dispersions, bool):
             raise ValueError(f"Suite.dispersions = {self.dispersions!r} must be a bool")
-        resolve_scenario(self.scenario)
+        resolve_suite_scenario(self.scenario)
+
+    @property
+    def task(self) -> str:
+        """The task this suite is flown on (:func:`scenario_task`)."""
+        return scenario_task(self.scenario)
 
     def episode_seed(self, index: int) -> int:
         """The reset seed of episode ``index``."""

@@ -14,11 +14,19 @@ from typing import Any
 from ascent_gym.agents.registry import describe
 from ascent_gym.envs.physics.units import KG_PER_T, M_PER_KM, N_PER_KN
 from ascent_gym.envs.task.scenario_files import resolve_scenario
-from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario
+from ascent_gym.envs.task.scenarios import (
+    DEFAULT_SCENARIO,
+    DEFAULT_SCENARIO_3D,
+    SCENARIOS,
+    SCENARIOS_3D,
+    Scenario,
+)
 from ascent_gym.experiments.reports.tables import format_table
 
 #: The policy the demo's nominal burn is flown by.
 NOMINAL_POLICY = "mass-law"
+#: Episodes of the 3-D track the demo flies after the planar suite (a glimpse, not the track).
+DEMO_EPISODES_3D = 20
 
 
 def _km(value_m: float) -> float:
@@ -28,15 +36,21 @@ def _km(value_m: float) -> float:
 def scenarios_table() -> str:
     """Key figures of every preset, in km, km/s, t and degrees.
 
-    The presets the environment flies come first; presets it cannot fly (not ascents, such as
-    the lunar orbit insertion of NASA TM-X-66180, which only the targeter uses) are listed
-    apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
+    The presets the environment flies come first, then the 3-D presets (``Ascent3DEnv-v0``;
+    marked 3-D: their staging state and target carry a plane); presets it cannot fly (not
+    ascents, such as the lunar orbit insertion of NASA TM-X-66180, which only the targeter
+    uses) are listed apart, so nobody picks one for ``gym.make`` or ``ascent evaluate``.
     """
     from ascent_gym.envs.task.ignition import is_ascent
 
     flown = {n: sc for n, sc in SCENARIOS.items() if is_ascent(sc)}
     targeting = {n: sc for n, sc in SCENARIOS.items() if not is_ascent(sc)}
     text = presets_table(flown)
+    marks = {n: " (3-D)" for n in SCENARIOS_3D} | {DEFAULT_SCENARIO_3D: " (3-D default)"}
+    text += (
+        "\n\n3-D presets (Ascent3DEnv-v0: pitch and yaw; ascent evaluate and the 3-D "
+        "leaderboard track fly them on the 3-D task):\n\n" + presets_table(SCENARIOS_3D, marks)
+    )
     if targeting:
         text += (
             "\n\nTargeting-only presets (not flown by AscentEnv, ascent evaluate or demo; "
@@ -45,14 +59,18 @@ def scenarios_table() -> str:
     return text
 
 
-def presets_table(presets: dict[str, Scenario]) -> str:
-    """One row of key figures per scenario of ``presets`` (name -> scenario)."""
+def presets_table(presets: dict[str, Scenario], marks: dict[str, str] | None = None) -> str:
+    """One row of key figures per scenario of ``presets`` (name -> scenario).
+
+    ``marks`` maps names to what follows them (default: ``" (default)"`` after the default).
+    """
+    marks = {DEFAULT_SCENARIO: " (default)"} if marks is None else marks
     rows = []
     for name, sc in presets.items():
         v, s, t = sc.vehicle, sc.initial_state, sc.target
         rows.append(
             [
-                name + (" (default)" if name == DEFAULT_SCENARIO else ""),
+                name + marks.get(name, ""),
                 sc.body.name,
                 f"{v.gross_mass_kg / KG_PER_T:.3f}",
                 f"{v.propellant_mass_kg / KG_PER_T:.3f}",
@@ -155,13 +173,21 @@ def summary_text(results: Any) -> str:
     ins = s["insertion_error_km"]
     suite = results.suite
     kind = "dispersed" if suite.dispersions else "nominal"
+    plane = ""
+    if "wedge_rad" in s:  # a 3-D suite
+        wedge = s["wedge_rad"]
+        plane = (
+            f"; wedge median {math.degrees(wedge['median']):.2e} deg, p95 "
+            f"{math.degrees(wedge['p95']):.2e} deg; plane error median "
+            f"{s['plane_error_km']['median']:.4f} km"
+        )
     return (
         f"{results.policy} on {suite.scenario} ({suite.episodes} {kind} episodes, seed "
         f"{suite.seed}): insertion error median {ins['median']:.4f} km "
         f"[{ins['ci95'][0]:.4f}, {ins['ci95'][1]:.4f}], IQM {ins['iqm']:.4f}, p95 "
-        f"{ins['p95']:.4f}, max {ins['max']:.4f}; success {100 * s['success_rate']:.1f} %; "
-        f"propellant median {s['propellant_used_kg']['median']:.0f} kg; "
-        f"terminations {s['terminations']}"
+        f"{ins['p95']:.4f}, max {ins['max']:.4f}{plane}; success "
+        f"{100 * s['success_rate']:.1f} %; propellant median "
+        f"{s['propellant_used_kg']['median']:.0f} kg; terminations {s['terminations']}"
     )
 
 
@@ -194,7 +220,9 @@ def demo(
 
     The presets, the nominal burn (:func:`nominal_burn_report`), then every shipped policy on
     the seeded suite (``episodes`` dispersed episodes, suite seed 0), their results files in
-    ``results``, the leaderboard and the plots.
+    ``results``, the leaderboard and the plots. On the default scenario, the policies that fly
+    the 3-D task also fly the first episodes (at most :data:`DEMO_EPISODES_3D`) of the 3-D
+    track, so the leaderboard shows a 3-D table too (a few seconds more).
     """
     from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import (
@@ -211,16 +239,21 @@ def demo(
     echo("")
     echo(nominal_burn_report(scenario))
     echo("")
-    suite = Suite(scenario, episodes, 0)
+    suites = [Suite(scenario, episodes, 0)]
+    if scenario == DEFAULT_SCENARIO:
+        suites.append(Suite(DEFAULT_SCENARIO_3D, min(episodes, DEMO_EPISODES_3D), 0))
     paths = []
-    for spec in leaderboard.shipped_policies(scenario):
-        flown = evaluate(spec, suite)
-        echo(summary_text(flown))
-        paths.append(write_results(flown, results_path(results, spec, suite)))
+    for suite in suites:
+        for spec in leaderboard.shipped_policies(suite.scenario):
+            flown = evaluate(spec, suite)
+            echo(summary_text(flown))
+            paths.append(write_results(flown, results_path(results, spec, suite)))
     documents = [read_results(p) for p in paths]
     echo("")
     echo(leaderboard.render(documents))
-    plots = write_plots(documents, results)
+    plots = [
+        p for docs in leaderboard.tracks(documents).values() for p in write_plots(docs, results)
+    ]
     echo(f"\nresults files and plots in {results}/: " + ", ".join(p.name for p in plots))
     return [Path(p) for p in paths]
 

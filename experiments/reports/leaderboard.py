@@ -9,20 +9,26 @@ Files whose fingerprints differ are never ranked or paired together: they get ta
 own, and :func:`paired` refuses them with one line naming both files. Every file is validated
 (:func:`~ascent_gym.experiments.evaluation.results_files.read_results`) before it is used.
 
-The README holds the default track's table only: the suite ``Suite()`` (the default scenario,
-200 dispersed episodes, suite seed 0, its own control interval) as this package resolves it
-now (:func:`default_track_fingerprint`). Never hand-edited: ``ascent leaderboard
-[--update-readme]`` regenerates it.
+The README holds the tracks' tables (:data:`TRACKS`): the planar default track, the suite
+``Suite()`` (the default scenario, 200 dispersed episodes, suite seed 0, its own control
+interval) as this package resolves it now (:func:`default_track_fingerprint`), then the 3-D
+track (``falcon9-iss``, 200 dispersed episodes, suite seed 0), whose table adds the plane
+columns. Each track pairs its rows with its own reference policy. Never hand-edited:
+``ascent leaderboard [--run] [--update-readme]`` regenerates it.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.task.files import replace_section
+from ascent_gym.envs.task.insertion3d import SUCCESS_WEDGE_RAD
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, DEFAULT_SCENARIO_3D
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
 from ascent_gym.experiments.evaluation.metrics import (
     BOOTSTRAP_RESAMPLES,
@@ -30,14 +36,68 @@ from ascent_gym.experiments.evaluation.metrics import (
     paired_comparison,
 )
 from ascent_gym.experiments.evaluation.results_files import ResultsFileError, read_results
-from ascent_gym.experiments.evaluation.suite import PROTOCOL_VERSION
+from ascent_gym.experiments.evaluation.suite import (
+    PLANAR_TASK,
+    PROTOCOL_VERSION,
+    TASK_3D,
+    Suite,
+    identity_task,
+    scenario_task,
+    suite_identity,
+)
 from ascent_gym.experiments.reports.tables import format_table
 
 BEGIN = "<!-- leaderboard:begin -->"
 END = "<!-- leaderboard:end -->"
 BASELINES = tuple(name for name, entry in POLICIES.items() if entry.kind == "baseline")
-#: Every row is compared with this policy on identical episodes (paired differences).
-PAIRED_REFERENCE = "mass-law"
+
+
+@dataclass(frozen=True)
+class Track:
+    """A leaderboard track: a scenario and a suite size, and the policy its rows are paired with.
+
+    ``references`` lists the reference policy by preference: the first one registered is used
+    (a track can name a policy that is still to come, and the one to use meanwhile).
+    """
+
+    scenario: str
+    references: tuple[str, ...]
+    episodes: int = 200
+    seed: int = 0
+
+    @property
+    def reference(self) -> str:
+        """The registered policy every row of this track is paired with."""
+        return next((n for n in self.references if n in POLICIES), self.references[-1])
+
+    @property
+    def task(self) -> str:
+        """The task the track is flown on (planar or 3-D)."""
+        return scenario_task(self.scenario)
+
+    def suite(self) -> Suite:
+        """The suite the track's policies fly."""
+        return Suite(self.scenario, self.episodes, self.seed)
+
+    def fingerprint(self) -> str:
+        """The track's fingerprint as this package resolves it now."""
+        return fingerprint(suite_identity(self.suite())[0])
+
+
+#: The README's tracks, in order: the planar default track, then the 3-D track. The 3-D
+#: reference is mass-law-yaw (the mass-law pitch with a linear yaw program), UPFG until that
+#: policy is registered.
+TRACKS = (
+    Track(DEFAULT_SCENARIO, ("mass-law",)),
+    Track(DEFAULT_SCENARIO_3D, ("mass-law-yaw", "upfg")),
+)
+#: The planar track's reference (every planar row is compared with it on identical episodes).
+PAIRED_REFERENCE = TRACKS[0].reference
+
+
+def reference_for(task: str) -> str:
+    """The paired reference of a table of ``task``: that of the first track of that task."""
+    return next(t.reference for t in TRACKS if t.task == task)
 
 
 def _kind(policy: str) -> str:
@@ -122,19 +182,27 @@ def _training_notes(documents: list[dict[str, Any]]) -> list[str]:
 
 
 def shipped_policies(scenario: str) -> list[str]:
-    """The baselines, and the shipped agents trained on ``scenario`` (agents fly only there)."""
+    """The baselines that fly ``scenario``'s task, and the shipped agents trained on it.
+
+    A baseline is flown where its registry entry says it flies (planar, 3-D or both); an
+    agent only on the scenario it was trained on.
+    """
     import json
 
     from ascent_gym.agents.registry import SHIPPED_AGENTS, shipped_agent
+    from ascent_gym.experiments.evaluation.flights import suite_task
 
-    policies = list(BASELINES)
+    task = suite_task(Suite(scenario, episodes=1))
+    policies = [name for name in BASELINES if POLICIES[name].flies(task)]
     for name in SHIPPED_AGENTS:
         try:
             folder = shipped_agent(name)
         except ValueError:
             continue
         meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
-        if meta.get("record", {}).get("config", {}).get("scenario") == scenario:
+        if meta.get("record", {}).get("config", {}).get("scenario") == scenario and POLICIES[
+            name
+        ].flies(task):
             policies.append(name)
     return policies
 
@@ -153,7 +221,6 @@ def run(
     """
     from ascent_gym.experiments.evaluation.protocol import evaluate
     from ascent_gym.experiments.evaluation.results_files import results_path, write_results
-    from ascent_gym.experiments.evaluation.suite import Suite
 
     paths = []
     for scenario in scenarios:
@@ -196,8 +263,6 @@ def load(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
 
 def default_track_fingerprint() -> str:
     """The fingerprint of the default track (``Suite()``) as this package resolves it now."""
-    from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
-
     return fingerprint(suite_identity(Suite())[0])
 
 
@@ -222,94 +287,133 @@ def tracks(documents: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
     return {k: sorted(v, key=lambda d: d["policy"]) for k, v in groups.items()}
 
 
-def render(documents: list[dict[str, Any]], *, only_default_track: bool = False) -> str:
-    """One ranked table per fingerprint (the default track first), with the method stated.
+def _planar_row(d: dict[str, Any]) -> list[Any]:
+    ins = d["summary"]["insertion_error_km"]
+    lo, hi = ins["ci95"]
+    return [
+        d["policy"],
+        _kind(d["policy"]),
+        f"{ins['median']:.3f} [{lo:.3f}, {hi:.3f}]",
+        f"{ins['iqm']:.3f}",
+        f"{ins['p95']:.3f}",
+    ]
 
-    With ``only_default_track`` (what goes into the README), only the default track's table.
+
+def _plane_cells(d: dict[str, Any]) -> list[str]:
+    """Wedge median and p95 (deg) and plane-error median (km) of a 3-D document."""
+    wedge, plane = d["summary"]["wedge_rad"], d["summary"]["plane_error_km"]
+    return [
+        f"{math.degrees(wedge['median']):.2e}",
+        f"{math.degrees(wedge['p95']):.2e}",
+        f"{plane['median']:.3f}",
+    ]
+
+
+_PLANE_HEADERS = ["wedge median (deg)", "wedge p95 (deg)", "plane error median (km)"]
+
+
+def _table(fp: str, docs: list[dict[str, Any]]) -> str:
+    """One track's heading and ranked table; a 3-D track's adds the plane columns."""
+    s = docs[0]["suite"]
+    scenario, episodes, seed = s["scenario"], s["episodes"], s["seed"]
+    interval = s.get("control_interval_s")
+    plane = identity_task(docs[0]["identity"]) == TASK_3D
+    reference_name = reference_for(TASK_3D if plane else PLANAR_TASK)
+    docs = sorted(docs, key=lambda d: float(d["summary"]["insertion_error_km"]["median"]))
+    reference = next((d for d in docs if d["policy"] == reference_name), None)
+    rows = []
+    for rank, d in enumerate(docs, 1):
+        rows.append(
+            [
+                rank,
+                *_planar_row(d),
+                *(_plane_cells(d) if plane else ()),
+                f"{100 * d['summary']['success_rate']:.1f} %",
+                f"{d['summary']['propellant_used_kg']['median']:.0f}",
+                f"{d['timing']['decision_time_us_median']:.1f}",
+                _paired_cell(d, reference),
+                len(d["episodes"]),
+            ]
+        )
+    headers = [
+        "rank",
+        "policy",
+        "kind",
+        "insertion error median [95% CI] (km)",
+        "IQM (km)",
+        "p95 (km)",
+        *(_PLANE_HEADERS if plane else ()),
+        "success",
+        "propellant (kg)",
+        "decision (us/step)",
+        f"vs {reference_name}: median diff [95% CI] (km), wins/losses",
+        "episodes",
+    ]
+    kind = "dispersed" if s["dispersions"] else "nominal"
+    heading = (
+        f"**{scenario}**"
+        + (" (3-D)" if plane else "")
+        + f", {episodes} {kind} episodes"
+        + ("" if interval is None else f", {interval:g} s control interval")
+        + f", suite seed {seed}, protocol v{PROTOCOL_VERSION}, fingerprint {short(fp)}"
+        + ("" if s["ignition_plan"] == "converged" else ", no open-loop plan")
+    )
+    return "\n".join([heading, "", format_table(headers, rows)])
+
+
+def render(
+    documents: list[dict[str, Any]],
+    *,
+    only_default_track: bool = False,
+    only_tracks: bool = False,
+) -> str:
+    """One ranked table per fingerprint (the tracks first, in order), with the method stated.
+
+    With ``only_default_track``, only the default track's table; with ``only_tracks`` (what
+    goes into the README), the tables of every track of :data:`TRACKS`, in order.
 
     Raises
     ------
     ResultsMismatchError
-        Two files of one policy on one suite; with ``only_default_track``, no file of it.
+        Two files of one policy on one suite; with ``only_default_track`` or
+        ``only_tracks``, no file of a track asked for.
     """
     groups = tracks(documents)
     default = default_track_fingerprint()
-    if only_default_track:
-        if default not in groups:
-            raise ResultsMismatchError(
-                f"no results of the default track (fingerprint {short(default)}: the default "
-                "scenario, 200 dispersed episodes, suite seed 0) among "
-                f"{len(documents)} file(s); run 'ascent leaderboard --run' first"
-            )
-        groups = {default: groups[default]}
+    track_prints = [default, *(t.fingerprint() for t in TRACKS[1:])]
+    if only_default_track or only_tracks:
+        wanted = [default] if only_default_track else track_prints
+        for track, fp in zip(TRACKS, track_prints, strict=True):
+            if fp in wanted and fp not in groups:
+                name = "default" if fp == default else track.scenario
+                raise ResultsMismatchError(
+                    f"no results of the {name} track (fingerprint {short(fp)}: "
+                    f"{track.scenario}, {track.episodes} dispersed episodes, suite seed "
+                    f"{track.seed}) among {len(documents)} file(s); run 'ascent leaderboard "
+                    "--run' first"
+                )
+        groups = {fp: groups[fp] for fp in wanted}
     documents = [d for docs in groups.values() for d in docs]
 
-    def order(item: tuple[str, list[dict[str, Any]]]) -> tuple[bool, str]:
+    def order(item: tuple[str, list[dict[str, Any]]]) -> tuple[int, bool, str]:
         s = item[1][0]["suite"]
-        return item[0] != default, str(
-            (
-                s["scenario"],
-                not s["dispersions"],
-                s["episodes"],
-                s["seed"],
-                s.get("control_interval_s"),
+        rank = track_prints.index(item[0]) if item[0] in track_prints else len(track_prints)
+        return (
+            rank,
+            identity_task(item[1][0]["identity"]) == TASK_3D,
+            str(
+                (
+                    s["scenario"],
+                    not s["dispersions"],
+                    s["episodes"],
+                    s["seed"],
+                    s.get("control_interval_s"),
+                )
             )
-        ) + item[0]
-
-    blocks = []
-    for fp, docs in sorted(groups.items(), key=order):
-        s = docs[0]["suite"]
-        scenario, episodes, seed = s["scenario"], s["episodes"], s["seed"]
-        interval = s.get("control_interval_s")
-        docs = sorted(docs, key=lambda d: float(d["summary"]["insertion_error_km"]["median"]))
-        reference = next((d for d in docs if d["policy"] == PAIRED_REFERENCE), None)
-        rows = []
-        for rank, d in enumerate(docs, 1):
-            ins = d["summary"]["insertion_error_km"]
-            lo, hi = ins["ci95"]
-            rows.append(
-                [
-                    rank,
-                    d["policy"],
-                    _kind(d["policy"]),
-                    f"{ins['median']:.3f} [{lo:.3f}, {hi:.3f}]",
-                    f"{ins['iqm']:.3f}",
-                    f"{ins['p95']:.3f}",
-                    f"{100 * d['summary']['success_rate']:.1f} %",
-                    f"{d['summary']['propellant_used_kg']['median']:.0f}",
-                    f"{d['timing']['decision_time_us_median']:.1f}",
-                    _paired_cell(d, reference),
-                    len(d["episodes"]),
-                ]
-            )
-        kind = "dispersed" if s["dispersions"] else "nominal"
-        blocks.append(
-            "\n".join(
-                [
-                    f"**{scenario}**, {episodes} {kind} episodes"
-                    + ("" if interval is None else f", {interval:g} s control interval")
-                    + f", suite seed {seed}, protocol v{PROTOCOL_VERSION}, fingerprint {short(fp)}"
-                    + ("" if s["ignition_plan"] == "converged" else ", no open-loop plan"),
-                    "",
-                    format_table(
-                        [
-                            "rank",
-                            "policy",
-                            "kind",
-                            "insertion error median [95% CI] (km)",
-                            "IQM (km)",
-                            "p95 (km)",
-                            "success",
-                            "propellant (kg)",
-                            "decision (us/step)",
-                            f"vs {PAIRED_REFERENCE}: median diff [95% CI] (km), wins/losses",
-                            "episodes",
-                        ],
-                        rows,
-                    ),
-                ]
-            )
+            + item[0],
         )
+
+    blocks = [_table(fp, docs) for fp, docs in sorted(groups.items(), key=order)]
     method = (
         "Method: every policy flies the same seeded episodes (episode i reset with "
         "SeedSequence(seed, spawn_key=(i,))). Insertion error = RMS of the periapsis and "
@@ -325,7 +429,16 @@ def render(documents: list[dict[str, Any]], *, only_default_track: bool = False)
         "protocol settings): files with different fingerprints are never ranked or paired "
         "together."
     )
-    return "\n\n".join([*blocks, *_training_notes(documents), method])
+    notes = [method]
+    if any(identity_task(d["identity"]) == TASK_3D for d in documents):
+        notes.append(
+            "3-D tables (Ascent3DEnv-v0): the insertion error is the root sum square of the "
+            "height RMS and the plane error, the wedge angle between the achieved and the "
+            "target orbit plane as a length at the target's periapsis radius; success also "
+            f"needs the wedge within {math.degrees(SUCCESS_WEDGE_RAD):g} deg. Their paired "
+            f"column is against {reference_for(TASK_3D)}."
+        )
+    return "\n\n".join([*blocks, *_training_notes(documents), *notes])
 
 
 def update_readme(readme: str | Path, table: str) -> None:

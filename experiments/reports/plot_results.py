@@ -8,10 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.envs.task.scenario_files import resolve_scenario
 from ascent_gym.experiments.evaluation.flights import trace_episode
 from ascent_gym.experiments.evaluation.identity import fingerprint, short
-from ascent_gym.experiments.evaluation.suite import Suite, suite_identity
+from ascent_gym.experiments.evaluation.suite import (
+    TASK_3D,
+    Suite,
+    resolve_suite_scenario,
+    suite_identity,
+)
 from ascent_gym.experiments.reports.plots import (
     plot_error_cdf,
     plot_error_scatter,
@@ -36,7 +40,8 @@ def write_plots(
     the default stem is ``SCENARIO__{dispersed|nominal}N__FINGERPRINT`` (sanitised, so no
     file lands outside ``folder`` and suites that differ never overwrite each other's plots).
     The median episodes are flown again, so the suite must still resolve to the documents'
-    fingerprint (an edited scenario file would fly other episodes than the ones plotted).
+    fingerprint (an edited scenario file would fly other episodes than the ones plotted). A
+    3-D suite gets the first two only: its steps report no downrange angle to plot against.
 
     Raises
     ------
@@ -66,11 +71,16 @@ def write_plots(
         )
     kind = "dispersed" if s["dispersions"] else "nominal"
     stem = stem or f"{scenario_label(s['scenario'])}__{kind}{s['episodes']}__{short(fp)}"
-    traces = {d["policy"]: trace_episode(d["policy"], suite, median_index(d)) for d in documents}
-    radius = resolve_scenario(s["scenario"]).body.radius_m
-    return [
+    errors = [
         plot_error_scatter(documents, folder / f"{stem}__errors.png"),
         plot_error_cdf(documents, folder / f"{stem}__cdf.png"),
+    ]
+    if suite.task == TASK_3D:
+        return errors
+    traces = {d["policy"]: trace_episode(d["policy"], suite, median_index(d)) for d in documents}
+    radius = resolve_suite_scenario(s["scenario"]).body.radius_m
+    return [
+        *errors,
         plot_median_episodes(
             traces,
             radius,
