@@ -8,6 +8,7 @@ from ascent_gym.agents.registry import POLICIES
 from ascent_gym.envs.task.scenario_files import loads_scenario
 from ascent_gym.envs.task.scenarios import SCENARIOS
 from ascent_gym.experiments.cli import main
+from ascent_gym.experiments.reports import leaderboard
 
 
 def test_scenarios_lists_every_preset(capsys):
@@ -34,7 +35,7 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
     assert _achieved_orbit_km(out) == pytest.approx((200.0, 200.0), abs=0.05)
     assert "10 dispersed episodes" in out and "| rank |" in out
     # the baselines and the two shipped agents (trained on this, the default, scenario)
-    names = sorted(p.name.split("__")[0] for p in tmp_path.glob("*.json"))
+    names = sorted(p.name.split("__")[0] for p in tmp_path.glob("*__falcon9-leo200__*.json"))
     assert names == [
         "mass-law",
         "mass-law-tuned",
@@ -45,6 +46,10 @@ def test_demo_reports_a_targeted_insertion_and_the_leaderboard(capsys, tmp_path)
         "upfg",
     ]
     assert "Training budget: `ppo`" in out
+    # and a glimpse of the 3-D track: the policies that fly the 3-D task, on 10 episodes
+    three_d = sorted(p.name.split("__")[0] for p in tmp_path.glob("*__falcon9-iss__*.json"))
+    assert three_d == sorted(leaderboard.shipped_policies("falcon9-iss"))
+    assert "**falcon9-iss** (3-D), 10 dispersed episodes" in out
 
 
 @pytest.mark.slow
@@ -172,7 +177,13 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
     args = ["leaderboard", "--run", "--episodes", "4", "--results", str(tmp_path)]
     assert main([*args, "--executor", "serial"]) == 0
     out = capsys.readouterr().out
-    assert "7 results files written" in out
+    # the planar track's seven policies, and those that fly the 3-D task on falcon9-iss
+    three_d = leaderboard.shipped_policies("falcon9-iss")
+    assert f"{7 + len(three_d)} results files written" in out
+    assert sorted(p.name.split("__")[0] for p in tmp_path.glob("*__falcon9-iss__*")) == sorted(
+        three_d
+    )
+    assert "**falcon9-iss** (3-D), 4 dispersed episodes" in out
     rows = {line.split("|")[2].strip() for line in out.splitlines() if line.startswith("|    ")}
     assert rows == {
         "mass-law",
