@@ -69,15 +69,30 @@ def _upfg(task: AscentTask, batched: bool) -> Any:
     return UpfgGuidance(task, batched=batched)
 
 
-def _open_loop(task: AscentTask, batched: bool) -> Any:
-    from ascent_gym.baselines.open_loop import OpenLoopPolicy
+def _mass_law_yaw(task: AscentTask, batched: bool) -> Any:
+    from ascent_gym.baselines.mass_law_yaw import MassLawYawGuidance
 
+    return MassLawYawGuidance(task, batched=batched)
+
+
+def _open_loop(task: AscentTask, batched: bool) -> Any:
+    from ascent_gym.baselines.open_loop import OpenLoop3DPolicy, OpenLoopPolicy
+    from ascent_gym.baselines.policy import task_of
+
+    task = task_of(task)
+    if task_name(task) == "ascent3d":
+        return OpenLoop3DPolicy(task, batched=batched)
     return OpenLoopPolicy(task, batched=batched)
 
 
 def _optimal_open_loop(task: AscentTask, batched: bool) -> Any:
     from ascent_gym.baselines.optimal import OptimalPlayback
+    from ascent_gym.baselines.optimal3d import Optimal3DPlayback
+    from ascent_gym.baselines.policy import task_of
 
+    task = task_of(task)
+    if task_name(task) == "ascent3d":
+        return Optimal3DPlayback(task, batched=batched)
     return OptimalPlayback(task, batched=batched)
 
 
@@ -114,17 +129,28 @@ POLICIES: dict[str, PolicyEntry] = {
             ("ascent", "ascent3d"),
         ),
         PolicyEntry(
+            "mass-law-yaw",
+            "baseline",
+            "the mass-law pitch with a linear yaw program into the target plane (our 3-D "
+            "extension of the document's law)",
+            _mass_law_yaw,
+            ("ascent3d",),
+        ),
+        PolicyEntry(
             "open-loop",
             "baseline",
-            "NASA TM-X-66180's targeted burn: the planned attitude, never re-targeted",
+            "NASA TM-X-66180's targeted burn: the planned attitude, never re-targeted "
+            "(in 3-D with zero yaw: the plan does not target the plane)",
             _open_loop,
+            ("ascent", "ascent3d"),
         ),
         PolicyEntry(
             "optimal-open-loop",
             "baseline",
-            "the nominal optimal pitch program played back by time: optimal only undispersed, "
-            "it misses under dispersions because nothing closes the loop",
+            "the nominal optimal pitch program (in 3-D pitch and yaw) played back by time: "
+            "optimal only undispersed, it misses under dispersions because nothing closes the loop",
             _optimal_open_loop,
+            ("ascent", "ascent3d"),
         ),
         PolicyEntry(
             "ppo",

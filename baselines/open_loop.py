@@ -112,3 +112,49 @@ class OpenLoopPolicy:
         pitch = self.steering.plan.open_loop_pitch_rad(t + mid, self._downrange + rate * mid)
         action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
         return action.reshape(-1, 1) if self.batched else action.reshape(1)
+
+
+class OpenLoop3DPolicy(OpenLoopPolicy):
+    """The open-loop targeted burn on the 3-D task: the plan's pitch program, zero yaw.
+
+    The ignition plan is the planar plan of the in-plane problem
+    (:class:`~ascent_gym.envs.task.task3d.Ascent3DTask`): it does not target the plane, so
+    played back with zero yaw (which keeps the orbit plane exactly) the vehicle stays in its
+    staging plane and keeps that plane's error from the target's at cutoff. It reads the
+    observation's planar eight components only; actions are ``(pitch, 0)``. A row whose
+    observation is not finite (or has no radius) is navigated on its last good one (none yet
+    since its reset: the ignition point, all zeros), so no NaN enters the downrange integral
+    or the action.
+    """
+
+    def __init__(self, task: Any, *, batched: bool = False) -> None:
+        task = task_of(task)
+        super().__init__(task, batched=batched)
+        self.codec = task.codec.planar
+        self._last: np.ndarray | None = None
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start the rows in ``mask`` (every row for None) at zero downrange."""
+        super().reset(mask)
+        if self._last is not None:
+            if mask is None:
+                self._last = None
+            else:
+                self._last[np.asarray(mask)] = 0.0
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The planned pitch for the coming interval and zero yaw, as an action."""
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))[:, :8]
+        if self._last is None or self._last.shape != obs.shape:
+            self._last = np.zeros(obs.shape)
+        with np.errstate(all="ignore"):
+            phys = self.codec.decode(obs)
+            good = np.all(np.isfinite(obs), axis=1) & (phys.radius_m > 0.0)
+            good &= np.isfinite(phys.horizontal_speed_m_s / phys.radius_m)
+        obs = np.where(good[:, None], obs, self._last)
+        self._last = obs.copy()
+        with np.errstate(all="ignore"):
+            pitch = super().__call__(obs).reshape(-1)
+        pitch = np.where(np.isfinite(pitch), pitch, 0.0).astype(np.float32)
+        action = np.stack([pitch, np.zeros_like(pitch)], axis=-1)
+        return action if self.batched else action.reshape(2)

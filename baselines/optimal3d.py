@@ -42,14 +42,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, minimize
 
 from ascent_gym.baselines.optimal import guess_from_pitch_rate
+from ascent_gym.baselines.policy import check_mask, task_of
 from ascent_gym.baselines.yaw_law import yaw_law_update
 from ascent_gym.envs.physics.dynamics import PlanarState, rk4_cartesian
+from ascent_gym.envs.task.scenarios import Scenario, target_plane_normal
+from ascent_gym.envs.task.task3d import draw_episode_start_3d
 
 #: Acceptance of the shooting: terminal errors below these (m, m/s).
 POSITION_TOLERANCE_M = 1e-3
@@ -420,3 +425,118 @@ def _apoapsis_radius(target: Target3D, mu_m3_s2: float) -> float:
     """The apoapsis radius of the orbit with this periapsis radius and speed (vis-viva)."""
     rp, vp = target.periapsis_radius_m, target.periapsis_speed_m_s
     return rp / (2.0 * mu_m3_s2 / (rp * vp * vp) - 1.0)
+
+
+def target_of(scenario: Scenario) -> Target3D:
+    """The 3-D task's target of ``scenario``: its periapsis and its plane."""
+    body, target = scenario.body, scenario.target
+    return Target3D(
+        target.periapsis_radius_m(body),
+        target.periapsis_speed_m_s(body),
+        target_plane_normal(target),
+    )
+
+
+@lru_cache(maxsize=16)
+def optimal3d_for_scenario(scenario: Scenario) -> Optimal3DSolution:
+    """The 3-D optimum from the nominal ignition state of ``scenario`` (cached per scenario).
+
+    The nominal ignition state is the 3-D task's undispersed start
+    (:func:`~ascent_gym.envs.task.task3d.draw_episode_start_3d`); the nominal engine steers.
+    The shooting starts from the yaw law's guess (:func:`guess_from_yaw_law`), then from a few
+    scaled variants of its pitch and costates if that fails.
+
+    Raises
+    ------
+    RuntimeError
+        If no starting guess converges to a minimum.
+    """
+    state = tuple(float(c) for c in draw_episode_start_3d(scenario, None).state)
+    engine, body = scenario.vehicle.engine, scenario.body
+    target = target_of(scenario)
+    base = guess_from_yaw_law(
+        state,
+        engine.mass_flow_kg_s,
+        engine.exhaust_velocity_m_s,
+        body.mu_m3_s2,
+        body.radius_m,
+        target,
+    )
+    errors = []
+    for f_pitch, f_costate in ((1.0, 1.0), (1.0, 0.5), (0.8, 1.0), (1.2, 1.0), (1.0, 2.0)):
+        pitch, yaw, radial, cross, t_b = base
+        guess = (pitch * f_pitch, yaw, radial * f_costate, cross * f_costate, t_b)
+        try:
+            return solve_optimal3d(
+                state, engine.thrust_n, engine.mass_flow_kg_s, body.mu_m3_s2, target, guess
+            )
+        except RuntimeError as err:
+            errors.append(str(err))
+    raise RuntimeError(f"no 3-D optimal solution for {scenario.name!r}: {errors[-1]}")
+
+
+def local_attitude(solution: Optimal3DSolution) -> tuple[np.ndarray, np.ndarray]:
+    """The optimum's thrust as the 3-D env's ``(pitch, yaw)`` at ``solution.times_s`` (rad).
+
+    Pitch above the local horizontal and yaw out of the current orbit plane (towards ``h = r
+    x v``), in the local frame of the optimal trajectory itself, which is the attitude the env
+    holds (:mod:`ascent_gym.envs.task.task3d`).
+    """
+    r, v = solution.extremal[:, 0:3], solution.extremal[:, 3:6]
+    d = solution.directions
+    r_hat = r / np.linalg.norm(r, axis=1, keepdims=True)
+    h = np.cross(r, v)
+    h_hat = h / np.linalg.norm(h, axis=1, keepdims=True)
+    along = np.cross(h_hat, r_hat)
+    up = np.sum(d * r_hat, axis=1)
+    fore = np.sum(d * along, axis=1)
+    side = np.sum(d * h_hat, axis=1)
+    return np.arctan2(up, np.hypot(fore, side)), np.arctan2(side, fore)
+
+
+class Optimal3DPlayback:
+    """The nominal 3-D optimum played back open loop, by time since ignition, pitch and yaw.
+
+    The optimum (:func:`optimal3d_for_scenario`) is converted once to the env's attitude along
+    its own trajectory (:func:`local_attitude`); each call plays the pitch and yaw of the
+    interval's mid-point (past the optimum's cutoff, its last attitude). Optimal undispersed;
+    under dispersions nothing closes the loop.
+
+    Raises
+    ------
+    ValueError
+        On the planar task (:class:`~ascent_gym.baselines.optimal.OptimalPlayback` flies it).
+    """
+
+    def __init__(self, task: Any, *, batched: bool = False) -> None:
+        task = task_of(task)
+        if not hasattr(task.codec, "target_normal"):
+            raise ValueError("Optimal3DPlayback flies the 3-D task; OptimalPlayback the planar one")
+        self.batched = batched
+        self.codec = task.codec
+        self.solution = optimal3d_for_scenario(task.scenario)
+        self.pitch_rad, self.yaw_rad = local_attitude(self.solution)
+        self.pitch_limit_rad = float(task.config.pitch_limit_rad)
+        self.yaw_limit_rad = float(task.config.yaw_limit_rad)
+        self.control_interval_s = float(task.control_interval_s)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Nothing to forget: the program depends on time only (the mask is still checked)."""
+        check_mask(mask)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The optimal pitch and yaw at the interval's mid-point, as an action."""
+        t = self.codec.decode(np.atleast_2d(observation))["time_since_ignition_s"]
+        # A time that is not finite has no place in the program: its start is played.
+        mid = np.where(np.isfinite(t), t, 0.0) + 0.5 * self.control_interval_s
+        times = self.solution.times_s
+        pitch = np.interp(mid, times, self.pitch_rad)
+        yaw = np.interp(mid, times, self.yaw_rad)
+        action = np.stack(
+            [
+                np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
+                np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
+            ],
+            axis=-1,
+        ).astype(np.float32)
+        return action if self.batched else action.reshape(2)

@@ -35,7 +35,9 @@ from ascent_gym.experiments.reports.tables import format_table
 
 BEGIN = "<!-- leaderboard:begin -->"
 END = "<!-- leaderboard:end -->"
-BASELINES = tuple(name for name, entry in POLICIES.items() if entry.kind == "baseline")
+BASELINES = tuple(
+    name for name, entry in POLICIES.items() if entry.kind == "baseline" and "ascent" in entry.tasks
+)
 #: Every row is compared with this policy on identical episodes (paired differences).
 PAIRED_REFERENCE = "mass-law"
 
