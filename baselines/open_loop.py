@@ -7,8 +7,9 @@ once from the nominal state. Played back, it ignores everything the vehicle sens
 it is: measured from the local horizontal, the planned inertial direction gains the downrange
 angle travelled. Under dispersions it shows what closed-loop guidance buys. The environment's
 steering law in physical units (:class:`OpenLoopBurn`) and the policy on the environment's
-observations (:class:`OpenLoopPolicy`). A scenario without a plan (the targeter fell back to
-igniting at the staging state) has nothing to play back: both refuse it with
+observations (:class:`OpenLoopPolicy`; :class:`OpenLoop3DPolicy` on the 3-D task, zero
+yaw). A scenario without a plan (the targeter fell back to igniting at the staging state) has
+nothing to play back: all three refuse it with
 :class:`~ascent_gym.envs.task.ignition.NoIgnitionPlanError`, one line naming the scenario.
 """
 

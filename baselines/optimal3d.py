@@ -29,6 +29,10 @@ the node angles and the burn time, integrated with the shared RK4 kernel (all th
 finite-difference Jacobian in one array pass), started from the yaw law's first update
 (:mod:`ascent_gym.baselines.yaw_law`), not from the indirect solution.
 
+As a policy (:class:`Optimal3DPlayback`, ``optimal-open-loop`` on the 3-D task): the optimum
+from the task's nominal ignition state (:func:`optimal3d_for_scenario`), converted to the env's
+pitch and yaw along its own trajectory (:func:`local_attitude`) and played back by time.
+
 Measured (``tests/baselines/test_optimal3d.py``, falcon9-leo200 from staging, 51.6 deg plane):
 in the plane the 3-D burn time equals the planar optimum's to 2e-11 s; the direct burn times
 lie 2.5e-5 to 2.8e-5 s above the indirect, the cost of holding the angles over each of the 256
