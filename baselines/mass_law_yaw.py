@@ -31,13 +31,22 @@ with ``cos beta = sqrt(n_a^2 + n_c^2) = sqrt(1 - n_r^2)`` and ``eps = atan2(n_a,
 
 the branch with ``cos(y + eps) > 0`` (thrust forward). In the target plane (``n = h``: ``n_r =
 n_a = 0``) this is ``sin y = sin psi / cos p``: the env's yaw is an azimuth in the horizontal
-plane, the program's an angle out of the plane, and they differ by the pitch alone. When the
-current plane is tilted from the target's, ``eps`` (the angle between ``h`` and ``n``'s
-horizontal part, ``~ -v_z / v_h`` in the plane's offset velocity) is of the size of the plane
-error itself (0.3 deg on falcon9-iss, 1.5 deg on falcon9-dogleg at ignition), comparable with
-the yaw the program asks for, and ``n_r sin p`` (the target plane's normal leaning off the
-horizontal by ``z / r``) takes a share of the out-of-plane thrust from the pitch; measuring
-the yaw from the wrong plane would steer the vehicle away from the plane it is asked to reach.
+plane, the program's an angle out of the plane, and they differ by the pitch alone.
+
+**Why the tilt matters.** The current plane is tilted from the target's by the plane error
+still to be removed and, while the vehicle is out of the target plane, by much more: on
+falcon9-dogleg ``n_a`` reaches 0.065
+(``eps`` 3.7 deg) mid-burn, more than the yaw then commanded, and ``n_r sin p`` (the target
+normal leaning off the horizontal by ``z / r``) takes a share of the out-of-plane thrust from
+the pitch. With the conversion the flown ``n . i_F`` is the program's ``sin psi`` (checked in
+flight: ``n_r`` and ``n_a`` from the float32 observation agree with the state's to 7e-9).
+Measured against the same law with the tilt ignored (``n_r = n_a = 0``, only ``sin y = sin psi /
+cos p``; ``experiments/benchmarks/guidance3d.py`` flies the converted law): the 1 Hz re-solve
+closes the plane either way, but ignoring the tilt spends 51.7 kg over the 3-D optimum on the
+dog-leg against 6.1 kg (5.1 against 3.3 kg on falcon9-iss), the price of steering against the
+program's model; it ends closer on the dog-leg all the same (nominal heights -16 / -5 m
+against -45 / +24 m, dispersed insertion-error p95 0.48 km against 0.84 km).
+
 This is the geometry of :func:`~ascent_gym.baselines.yaw_law.thrust_direction`, whose azimuth
 ``phi`` from the target plane's downrange is ``y + eps``. The conversion is made at the
 interval's mid-point: the local frame is turned by the downrange angle ``v_h dt / (2 r)`` the
