@@ -41,8 +41,8 @@ def _nominal(spec: str, name: str) -> dict:
 @pytest.mark.parametrize("name", PRESETS)
 def test_mass_law_yaw_reaches_the_heights_and_the_plane_nominally(name):
     """Measured (periapsis / apoapsis error m, wedge deg): falcon9-iss -4.9 / -15.2, 2.4e-4;
-    falcon9-dogleg -44.7 / +24.4, 3.2e-3 (the 1.5 deg dog-leg saturates the 20 deg yaw limit
-    for the first seconds); falcon9-sso -5.3 / -16.6, 3.0e-4. Asserted: 0.1 km, 0.01 deg."""
+    falcon9-dogleg -44.7 / +24.4, 3.2e-3 (the 1.5 deg dog-leg holds the 20 deg yaw limit
+    for the first 4 s); falcon9-sso -5.3 / -16.6, 3.0e-4. Asserted: 0.1 km, 0.01 deg."""
     info = _nominal("mass-law-yaw", name)
     assert abs(info["periapsis_error_m"]) < 100.0
     assert abs(info["apoapsis_error_m"]) < 100.0
