@@ -185,9 +185,10 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
     )
     assert "**falcon9-iss** (3-D), 4 dispersed episodes" in out
     rows = {line.split("|")[2].strip() for line in out.splitlines() if line.startswith("|    ")}
-    assert rows == {
+    assert rows == {  # both tracks' rows: mass-law-yaw flies only the 3-D one
         "mass-law",
         "mass-law-tuned",
+        "mass-law-yaw",
         "open-loop",
         "optimal-open-loop",
         "ppo",
