@@ -7,19 +7,26 @@ once from the nominal state. Played back, it ignores everything the vehicle sens
 it is: measured from the local horizontal, the planned inertial direction gains the downrange
 angle travelled. Under dispersions it shows what closed-loop guidance buys. The environment's
 steering law in physical units (:class:`OpenLoopBurn`) and the policy on the environment's
-observations (:class:`OpenLoopPolicy`; :class:`OpenLoop3DPolicy` on the 3-D task, zero
-yaw). A scenario without a plan (the targeter fell back to igniting at the staging state) has
-nothing to play back: all three refuse it with
+observations (:class:`OpenLoopPolicy`; :class:`OpenLoop3DPolicy` on the 3-D task, with the
+targeter's yaw toward the target inclination). A scenario without a plan (the targeter fell
+back to igniting at the staging state) has nothing to play back: all three refuse it with
 :class:`~ascent_gym.envs.task.ignition.NoIgnitionPlanError`, one line naming the scenario.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
+from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, propagate_cartesian
+from ascent_gym.envs.targeting.attitude import attitude_frame, direction_in_frame
+from ascent_gym.envs.targeting.constraints import Constraint
+from ascent_gym.envs.targeting.solver import TargetingResult, solve
 from ascent_gym.envs.task.ignition import IgnitionPlan, require_ignition_plan
 from ascent_gym.envs.task.scenarios import Scenario
 
@@ -115,47 +122,128 @@ class OpenLoopPolicy:
         return action.reshape(-1, 1) if self.batched else action.reshape(1)
 
 
-class OpenLoop3DPolicy(OpenLoopPolicy):
-    """The open-loop targeted burn on the 3-D task: the plan's pitch program, zero yaw.
+@lru_cache(maxsize=16)
+def targeted_plan_3d(scenario: Scenario) -> tuple[TargetingResult, IgnitionPlan]:
+    """NASA TM-X-66180's targeted burn for the 3-D task: pitch, pitch rate and yaw.
 
-    The ignition plan is the planar plan of the in-plane problem
-    (:class:`~ascent_gym.envs.task.task3d.Ascent3DTask`): it does not target the plane, so
-    played back with zero yaw (which keeps the orbit plane exactly) the vehicle stays in its
-    staging plane and keeps that plane's error from the target's at cutoff. It reads the
-    observation's planar eight components only; actions are ``(pitch, 0)``. A row whose
-    observation is not finite (or has no radius) is navigated on its last good one (none yet
-    since its reset: the ignition point, all zeros), so no NaN enters the downrange integral
-    or the action.
+    The 3-D task ignites on the planar plan (its ignition time, so episodes do not depend on
+    this); here the targeter solves again from that plan with the constant yaw free and the
+    target inclination added to its constraints (radius and radial speed at cutoff). One
+    out-of-plane control can meet one plane condition: the node is left as it falls, so the
+    wedge angle to the target plane shrinks but does not vanish (falcon9-iss 0.30 -> 0.13 deg,
+    falcon9-dogleg 1.50 -> 0.66 deg; falcon9-sso, whose plane error is all in the node, keeps
+    its 0.15 deg). Where the solve does not converge the zero-yaw plan is kept.
+    """
+    plan = require_ignition_plan(scenario, "the open-loop policy")
+    problem, first = plan.problem, plan.result
+    assert problem is not None and first is not None
+    constraints = (
+        *problem.constraints,
+        Constraint("inclination_rad", scenario.target.inclination_rad),
+    )
+    free = (*(c for c in problem.free if c != "ignition_time"), "yaw")
+    targeted = replace(
+        problem,
+        constraints=constraints,
+        free=free,
+        ignition_guess_s=first.ignition_time_s,
+        pitch_guess_rad=first.pitch_rad,
+        pitch_rate_guess_rad_s=first.pitch_rate_rad_s,
+        yaw_guess_rad=0.0,
+    )
+    result = solve(targeted)
+    return (result if result.converged else first), plan
+
+
+@lru_cache(maxsize=16)
+def targeted_attitude_3d(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The targeted burn as the 3-D env's attitude: ``(times, pitch, yaw)`` since ignition.
+
+    The burn is flown as the targeter flies it (the inertial direction of its attitude frame at
+    ignition, turning at the pitch rate, held at each 1 s step's mid-point value, to the cutoff
+    rule), and at each step's mid-point the direction is expressed as pitch above the local
+    horizontal and yaw out of the current orbit plane, the attitude the env holds.
+    """
+    result, plan = targeted_plan_3d(scenario)
+    assert plan.problem is not None
+    problem = plan.problem
+    burn = problem.burn
+    state = result.integrated.ignition_state
+    r0, v0 = np.array(state[:3]), np.array(state[3:6])
+    frame = attitude_frame(r0, v0)
+    dt = 1.0
+    times, pitches, yaws = [], [], []
+    elapsed = 0.0
+    limit = min(burn.max_duration_s, 0.999 * state[6] / burn.mass_flow_kg_s)
+    while elapsed < limit:
+        mid = elapsed + 0.5 * dt
+        d = direction_in_frame(
+            frame, result.pitch_rad + result.pitch_rate_rad_s * mid, result.yaw_rad
+        )
+        r, v = np.array(state[:3]), np.array(state[3:6])
+        r_mid = r + 0.5 * dt * v
+        r_hat = r_mid / np.linalg.norm(r_mid)
+        h = np.cross(r, v)
+        h_hat = h / np.linalg.norm(h)
+        along = np.cross(h_hat, r_hat)
+        up, fore, side = float(d @ r_hat), float(d @ along), float(d @ h_hat)
+        times.append(mid)
+        pitches.append(math.atan2(up, math.hypot(fore, side)))
+        yaws.append(math.atan2(side, fore))
+        step = propagate_cartesian(
+            state,
+            dt,
+            thrust_n=burn.thrust_n,
+            mass_flow_kg_s=burn.mass_flow_kg_s,
+            dry_mass_kg=0.0,
+            direction=(float(d[0]), float(d[1]), float(d[2])),
+            local_frame=False,
+            mu_m3_s2=problem.mu_m3_s2,
+            substeps=1,
+            cutoff=burn.cutoff,
+        )
+        state, elapsed = step.state, elapsed + step.elapsed_s
+        if step.event == EVENT_CUTOFF:
+            break
+    return np.array(times), np.array(pitches), np.array(yaws)
+
+
+class OpenLoop3DPolicy:
+    """The open-loop targeted burn on the 3-D task: the targeted pitch program and yaw.
+
+    The plan of :func:`targeted_plan_3d` (pitch, pitch rate and a constant yaw that meets the
+    target inclination) is converted once to the env's attitude along its own nominal flight
+    (:func:`targeted_attitude_3d`) and played back by time since ignition (the interval's
+    mid-point; past the planned cutoff, its last attitude). It ignores everything the vehicle
+    senses but the clock; a time that is not finite plays the program's start.
     """
 
     def __init__(self, task: Any, *, batched: bool = False) -> None:
         task = task_of(task)
-        super().__init__(task, batched=batched)
-        self.codec = task.codec.planar
-        self._last: np.ndarray | None = None
+        if not hasattr(task.codec, "target_normal"):
+            raise ValueError("OpenLoop3DPolicy flies the 3-D task; OpenLoopPolicy the planar one")
+        self.batched = batched
+        self.codec = task.codec
+        self.times_s, self.pitch_rad, self.yaw_rad = targeted_attitude_3d(task.scenario)
+        self.pitch_limit_rad = float(task.config.pitch_limit_rad)
+        self.yaw_limit_rad = float(task.config.yaw_limit_rad)
+        self.control_interval_s = float(task.control_interval_s)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Start the rows in ``mask`` (every row for None) at zero downrange."""
-        super().reset(mask)
-        if self._last is not None:
-            if mask is None:
-                self._last = None
-            else:
-                self._last[np.asarray(mask)] = 0.0
+        """Nothing to forget: the program depends on time only (the mask is still checked)."""
+        check_mask(mask)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """The planned pitch for the coming interval and zero yaw, as an action."""
-        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))[:, :8]
-        if self._last is None or self._last.shape != obs.shape:
-            self._last = np.zeros(obs.shape)
-        with np.errstate(all="ignore"):
-            phys = self.codec.decode(obs)
-            good = np.all(np.isfinite(obs), axis=1) & (phys.radius_m > 0.0)
-            good &= np.isfinite(phys.horizontal_speed_m_s / phys.radius_m)
-        obs = np.where(good[:, None], obs, self._last)
-        self._last = obs.copy()
-        with np.errstate(all="ignore"):
-            pitch = super().__call__(obs).reshape(-1)
-        pitch = np.where(np.isfinite(pitch), pitch, 0.0).astype(np.float32)
-        action = np.stack([pitch, np.zeros_like(pitch)], axis=-1)
+        """The planned pitch and yaw at the interval's mid-point, as an action."""
+        t = self.codec.decode(np.atleast_2d(observation))["time_since_ignition_s"]
+        mid = np.where(np.isfinite(t), t, 0.0) + 0.5 * self.control_interval_s
+        pitch = np.interp(mid, self.times_s, self.pitch_rad)
+        yaw = np.interp(mid, self.times_s, self.yaw_rad)
+        action = np.stack(
+            [
+                np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
+                np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
+            ],
+            axis=-1,
+        ).astype(np.float32)
         return action if self.batched else action.reshape(2)

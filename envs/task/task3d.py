@@ -24,11 +24,13 @@ task's (:mod:`ascent_gym.envs.task.episode`), applied to the 3-D state; the end-
 **Ignition plan.** The planar plan of the in-plane problem
 (:func:`~ascent_gym.envs.task.ignition.plan_ignition`, the same targeter run, cache and
 fallback) with zero yaw: it sets the ignition time, the first pitch command and the codec's
-time scale. A stated limitation: the plan does not target the plane; closed-loop policies
-steer it out (an open-loop playback of the plan would keep the staging plane's error). Why not
-a 3-D plan: reaching a plane fixes two quantities at burnout (the out-of-plane position and
-velocity relative to it, or inclination and node), while the targeter's attitude has one
-out-of-plane control, a constant yaw (no yaw rate), so it can in general null only one.
+time scale. The episodes do not depend on the plane, so the plan does not target it; closed-loop
+policies steer it out. Reaching a plane fixes two quantities at burnout (the out-of-plane
+position and velocity relative to it, or inclination and node), while the targeter's attitude
+has one out-of-plane control, a constant yaw (no yaw rate), so it can in general null only
+one: the open-loop baseline's targeted burn
+(:func:`~ascent_gym.baselines.open_loop.targeted_plan_3d`) adds the yaw and the target
+inclination to this plan and leaves the node as it falls.
 """
 
 from __future__ import annotations

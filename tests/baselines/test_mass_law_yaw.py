@@ -64,13 +64,19 @@ def test_the_optimal_playback_reaches_the_heights_and_the_plane_nominally(name):
     assert info["propellant_used_kg"] == pytest.approx(optimum, abs=1.0)
 
 
-def test_the_open_loop_plan_keeps_the_staging_plane():
-    """Zero yaw keeps the orbit plane: on falcon9-iss (staged 0.3 deg low) the plan's pitch
-    program reaches the heights (measured 0.0 m) and keeps the 0.3 deg wedge."""
-    info = _nominal("open-loop", "falcon9-iss")
-    assert abs(info["periapsis_error_m"]) < 100.0
-    assert abs(info["apoapsis_error_m"]) < 100.0
-    assert math.degrees(info["wedge_rad"]) == pytest.approx(0.3, abs=1e-3)
+@pytest.mark.parametrize(
+    ("name", "wedge_deg"),
+    [("falcon9-iss", 0.1332), ("falcon9-dogleg", 0.6625), ("falcon9-sso", 0.1487)],
+)
+def test_the_targeted_open_loop_meets_the_inclination_not_the_node(name, wedge_deg):
+    """The targeter's constant yaw meets the target inclination, so the wedge shrinks (from the
+    staging plane's 0.30, 1.50 and 0.149 deg) to what the node error leaves; the heights are
+    met (measured within 4.5 m)."""
+    info = _nominal("open-loop", name)
+    assert abs(info["periapsis_error_m"]) < 20.0
+    assert abs(info["apoapsis_error_m"]) < 20.0
+    assert math.degrees(info["wedge_rad"]) == pytest.approx(wedge_deg, abs=1e-3)
+    assert abs(info["inclination_error_rad"]) < math.radians(0.01)
 
 
 @pytest.mark.parametrize("spec", ["mass-law-yaw", "open-loop", "optimal-open-loop"])
@@ -159,7 +165,7 @@ def _batch_with_a_restart(task, spec, reset):
     return np.stack(actions, axis=1)
 
 
-@pytest.mark.parametrize("spec", ["mass-law-yaw", "open-loop"])
+@pytest.mark.parametrize("spec", ["mass-law-yaw"])
 def test_batch_rows_equal_episodes_alone_and_a_reset_mask_restarts_only_its_rows(spec):
     """0.5 s steps, dispersed falcon9-dogleg: rows 0 and 2 equal their episodes flown alone
     bit for bit; row 1, reset mid-flight and fed a fresh episode, flies it as if alone, and
@@ -221,6 +227,6 @@ def test_a_bad_mask_is_refused_before_and_after_the_first_call():
         with pytest.raises(ValueError, match="reset mask must be a 1-D bool array"):
             policy.reset(np.array([1, 0]))
         policy(np.stack([obs, obs, obs]))
-        if spec != "optimal-open-loop":  # the playback has no rows to forget
+        if spec == "mass-law-yaw":  # the playbacks run on the clock: no rows to forget
             with pytest.raises(ValueError, match=r"must be a bool array of shape \(3,\)"):
                 policy.reset(np.ones(2, dtype=bool))
