@@ -69,9 +69,10 @@ from typing import Any
 
 import numpy as np
 
+from ascent_gym.baselines.arithmetic import ARRAY, FLOAT
 from ascent_gym.baselines.mass_law import TERMINAL_SWITCH_S, UPDATE_INTERVAL_S, mass_law_update
-from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
-from ascent_gym.baselines.yaw_law import ARRAY, FLOAT, yaw_program
+from ascent_gym.baselines.policy import attitude_action, check_mask, rows_to_reset, task_of
+from ascent_gym.baselines.yaw_law import yaw_program
 
 _CLOCK_SLACK_S = 1e-9
 _COS_FLOOR = 1e-6
@@ -323,11 +324,4 @@ class MassLawYawGuidance:
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1]: ``(pitch, yaw)`` over their limits."""
         pitch, yaw = self.attitude(observation)
-        action = np.stack(
-            [
-                np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
-                np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
-            ],
-            axis=-1,
-        ).astype(np.float32)
-        return action if self.batched else action.reshape(2)
+        return attitude_action(pitch, yaw, self.pitch_limit_rad, self.yaw_limit_rad, self.batched)

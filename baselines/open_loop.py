@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
+from ascent_gym.baselines.policy import AttitudePlayback, check_mask, rows_to_reset, task_of
 from ascent_gym.envs.physics.dynamics import EVENT_CUTOFF, propagate_cartesian
 from ascent_gym.envs.targeting.attitude import attitude_frame, direction_in_frame
 from ascent_gym.envs.targeting.constraints import Constraint
@@ -208,42 +208,18 @@ def targeted_attitude_3d(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np
     return np.array(times), np.array(pitches), np.array(yaws)
 
 
-class OpenLoop3DPolicy:
+class OpenLoop3DPolicy(AttitudePlayback):
     """The open-loop targeted burn on the 3-D task: the targeted pitch program and yaw.
 
     The plan of :func:`targeted_plan_3d` (pitch, pitch rate and a constant yaw that meets the
     target inclination) is converted once to the env's attitude along its own nominal flight
-    (:func:`targeted_attitude_3d`) and played back by time since ignition (the interval's
-    mid-point; past the planned cutoff, its last attitude). It ignores everything the vehicle
-    senses but the clock; a time that is not finite plays the program's start.
+    (:func:`targeted_attitude_3d`) and played back by time since ignition
+    (:class:`~ascent_gym.baselines.policy.AttitudePlayback`). It ignores everything the vehicle
+    senses but the clock.
     """
 
     def __init__(self, task: Any, *, batched: bool = False) -> None:
         task = task_of(task)
         if not hasattr(task.codec, "target_normal"):
             raise ValueError("OpenLoop3DPolicy flies the 3-D task; OpenLoopPolicy the planar one")
-        self.batched = batched
-        self.codec = task.codec
-        self.times_s, self.pitch_rad, self.yaw_rad = targeted_attitude_3d(task.scenario)
-        self.pitch_limit_rad = float(task.config.pitch_limit_rad)
-        self.yaw_limit_rad = float(task.config.yaw_limit_rad)
-        self.control_interval_s = float(task.control_interval_s)
-
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        """Nothing to forget: the program depends on time only (the mask is still checked)."""
-        check_mask(mask)
-
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """The planned pitch and yaw at the interval's mid-point, as an action."""
-        t = self.codec.decode(np.atleast_2d(observation))["time_since_ignition_s"]
-        mid = np.where(np.isfinite(t), t, 0.0) + 0.5 * self.control_interval_s
-        pitch = np.interp(mid, self.times_s, self.pitch_rad)
-        yaw = np.interp(mid, self.times_s, self.yaw_rad)
-        action = np.stack(
-            [
-                np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
-                np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
-            ],
-            axis=-1,
-        ).astype(np.float32)
-        return action if self.batched else action.reshape(2)
+        super().__init__(task, *targeted_attitude_3d(task.scenario), batched=batched)

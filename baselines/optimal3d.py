@@ -54,7 +54,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, minimize
 
 from ascent_gym.baselines.optimal import guess_from_pitch_rate
-from ascent_gym.baselines.policy import check_mask, task_of
+from ascent_gym.baselines.policy import AttitudePlayback, task_of
 from ascent_gym.baselines.yaw_law import yaw_law_update
 from ascent_gym.envs.physics.dynamics import PlanarState, rk4_cartesian
 from ascent_gym.envs.task.scenarios import Scenario, target_plane_normal
@@ -498,13 +498,13 @@ def local_attitude(solution: Optimal3DSolution) -> tuple[np.ndarray, np.ndarray]
     return np.arctan2(up, np.hypot(fore, side)), np.arctan2(side, fore)
 
 
-class Optimal3DPlayback:
+class Optimal3DPlayback(AttitudePlayback):
     """The nominal 3-D optimum played back open loop, by time since ignition, pitch and yaw.
 
     The optimum (:func:`optimal3d_for_scenario`) is converted once to the env's attitude along
-    its own trajectory (:func:`local_attitude`); each call plays the pitch and yaw of the
-    interval's mid-point (past the optimum's cutoff, its last attitude). Optimal undispersed;
-    under dispersions nothing closes the loop.
+    its own trajectory (:func:`local_attitude`) and played back by time
+    (:class:`~ascent_gym.baselines.policy.AttitudePlayback`). Optimal undispersed; under
+    dispersions nothing closes the loop.
 
     Raises
     ------
@@ -516,31 +516,6 @@ class Optimal3DPlayback:
         task = task_of(task)
         if not hasattr(task.codec, "target_normal"):
             raise ValueError("Optimal3DPlayback flies the 3-D task; OptimalPlayback the planar one")
-        self.batched = batched
-        self.codec = task.codec
         self.solution = optimal3d_for_scenario(task.scenario)
-        self.pitch_rad, self.yaw_rad = local_attitude(self.solution)
-        self.pitch_limit_rad = float(task.config.pitch_limit_rad)
-        self.yaw_limit_rad = float(task.config.yaw_limit_rad)
-        self.control_interval_s = float(task.control_interval_s)
-
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        """Nothing to forget: the program depends on time only (the mask is still checked)."""
-        check_mask(mask)
-
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """The optimal pitch and yaw at the interval's mid-point, as an action."""
-        t = self.codec.decode(np.atleast_2d(observation))["time_since_ignition_s"]
-        # A time that is not finite has no place in the program: its start is played.
-        mid = np.where(np.isfinite(t), t, 0.0) + 0.5 * self.control_interval_s
-        times = self.solution.times_s
-        pitch = np.interp(mid, times, self.pitch_rad)
-        yaw = np.interp(mid, times, self.yaw_rad)
-        action = np.stack(
-            [
-                np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
-                np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
-            ],
-            axis=-1,
-        ).astype(np.float32)
-        return action if self.batched else action.reshape(2)
+        pitch, yaw = local_attitude(self.solution)
+        super().__init__(task, self.solution.times_s, pitch, yaw, batched=batched)

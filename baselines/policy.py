@@ -86,3 +86,65 @@ def rows_to_reset(mask: np.ndarray | None, n: int) -> np.ndarray | None:
     if m.dtype != bool or m.shape != (n,):
         raise ValueError(f"reset mask must be a bool array of shape ({n},), got {m.dtype}{m.shape}")
     return np.flatnonzero(m)
+
+
+def attitude_action(
+    pitch_rad: np.ndarray,
+    yaw_rad: np.ndarray,
+    pitch_limit_rad: float,
+    yaw_limit_rad: float,
+    batched: bool,
+) -> np.ndarray:
+    """Pitch and yaw (rad) as the 3-D env's action: each over its limit, clipped to [-1, 1].
+
+    ``(N, 2)`` float32 rows for a batched policy, one ``(2,)`` action otherwise.
+    """
+    action = np.stack(
+        [
+            np.clip(pitch_rad / pitch_limit_rad, -1.0, 1.0),
+            np.clip(yaw_rad / yaw_limit_rad, -1.0, 1.0),
+        ],
+        axis=-1,
+    ).astype(np.float32)
+    return action if batched else action.reshape(2)
+
+
+class AttitudePlayback:
+    """A pitch and yaw program of the 3-D task played back by time since ignition.
+
+    Each call plays the program at the interval's mid-point (the env holds the action over the
+    interval; past the program's end, its last attitude); a time that is not finite plays the
+    program's start. Nothing else of the observation is read, so there are no rows to forget.
+    The open-loop targeted burn and the 3-D optimum are such programs.
+    """
+
+    def __init__(
+        self,
+        task: Any,
+        times_s: np.ndarray,
+        pitch_rad: np.ndarray,
+        yaw_rad: np.ndarray,
+        *,
+        batched: bool = False,
+    ) -> None:
+        task = task_of(task)
+        if not hasattr(task.codec, "target_normal"):
+            raise ValueError(f"{type(self).__name__} flies the 3-D task, not the planar one")
+        self.batched = batched
+        self.codec = task.codec
+        self.times_s, self.pitch_rad, self.yaw_rad = times_s, pitch_rad, yaw_rad
+        self.pitch_limit_rad = float(task.config.pitch_limit_rad)
+        self.yaw_limit_rad = float(task.config.yaw_limit_rad)
+        self.control_interval_s = float(task.control_interval_s)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Nothing to forget: the program depends on time only (the mask is still checked)."""
+        check_mask(mask)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The program's pitch and yaw at the interval's mid-point, as an action."""
+        t = self.codec.decode(np.atleast_2d(observation))["time_since_ignition_s"]
+        mid = np.where(np.isfinite(t), t, 0.0) + 0.5 * self.control_interval_s
+        pitch = np.interp(mid, self.times_s, self.pitch_rad)
+        yaw = np.interp(mid, self.times_s, self.yaw_rad)
+        return attitude_action(pitch, yaw, self.pitch_limit_rad, self.yaw_limit_rad, self.batched)

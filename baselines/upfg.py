@@ -56,10 +56,9 @@ from typing import Any
 
 import numpy as np
 
-from ascent_gym.baselines.policy import check_mask, rows_to_reset, task_of
+from ascent_gym.baselines.arithmetic import ARRAY, FLOAT
+from ascent_gym.baselines.policy import attitude_action, check_mask, rows_to_reset, task_of
 from ascent_gym.baselines.upfg_solver import (
-    ARRAY,
-    FLOAT,
     RELAXATION,
     SOLUTION_FIELDS,
     UpfgSolution,
@@ -517,14 +516,9 @@ class UpfgGuidance:
         """Action(s) in [-1, 1] for the observation(s): pitch, and on the 3-D task yaw."""
         if self.spatial:
             pitch, yaw = self.attitude(observation)
-            action = np.stack(
-                [
-                    np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0),
-                    np.clip(yaw / self.yaw_limit_rad, -1.0, 1.0),
-                ],
-                axis=-1,
-            ).astype(np.float32)
-            return action if self.batched else action.reshape(2)
+            return attitude_action(
+                pitch, yaw, self.pitch_limit_rad, self.yaw_limit_rad, self.batched
+            )
         pitch = self.pitch(observation)
         action = np.clip(pitch / self.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
         return action.reshape(-1, 1) if self.batched else action.reshape(1)

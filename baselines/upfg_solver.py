@@ -72,11 +72,12 @@ the second-order thrust gains (step 3); the substitute conic for gravity (step 4
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from ascent_gym.baselines.arithmetic import FLOAT
 
 #: Convergence: t_go change and v_go direction change between passes.
 TGO_TOLERANCE_S = 1e-2
@@ -96,55 +97,6 @@ _CONIC_TOLERANCE = 1e-8
 _STUMPFF_SERIES = 1e-2
 _FREE_DIRECTION_FLOOR = 1e-9
 
-
-def _where_float(condition: Any, a: Any, b: Any) -> Any:
-    return a if condition else b
-
-
-def _on_float(ufunc: np.ufunc) -> Callable[[float], float]:
-    """``ufunc`` applied to one float: numpy's kernel, the one its arrays use.
-
-    The math module's ``exp``, ``acos``, ``cosh`` and ``sinh`` differ from numpy's SIMD kernels in
-    the last bit for some inputs on AVX-512 CPUs, which would break the float path's bit-for-bit
-    equality with a row of an array (``sqrt`` is correctly rounded in both).
-    """
-
-    def on_float(x: float) -> float:
-        return float(ufunc(x))
-
-    return on_float
-
-
-FLOAT = SimpleNamespace(
-    sqrt=math.sqrt,
-    exp=_on_float(np.exp),
-    cos=_on_float(np.cos),
-    sin=_on_float(np.sin),
-    cosh=_on_float(np.cosh),
-    sinh=_on_float(np.sinh),
-    acos=_on_float(np.arccos),
-    abs=abs,
-    isfinite=math.isfinite,
-    minimum=min,
-    maximum=max,
-    where=_where_float,
-    array=False,
-)
-ARRAY = SimpleNamespace(
-    sqrt=np.sqrt,
-    exp=np.exp,
-    cos=np.cos,
-    sin=np.sin,
-    cosh=np.cosh,
-    sinh=np.sinh,
-    acos=np.arccos,
-    abs=np.abs,
-    isfinite=np.isfinite,
-    minimum=np.minimum,
-    maximum=np.maximum,
-    where=np.where,
-    array=True,
-)
 
 Vector = tuple[Any, Any, Any]
 

@@ -55,57 +55,15 @@ engine and the target orbit and plane; nothing of an episode's dispersions.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
-import numpy as np
-
+from ascent_gym.baselines.arithmetic import FLOAT
 from ascent_gym.baselines.mass_law import mass_law_update
 from ascent_gym.baselines.upfg_solver import Vector, cross, dot, norm, thrust_integrals
 
 #: Below this ``|D| / (L Q)`` the program is degenerate (``T -> 0``): zero yaw.
 _DETERMINANT_FLOOR = 1e-12
-
-
-def _on_float(ufunc: np.ufunc) -> Callable[[float], float]:
-    """``ufunc`` on one float: numpy's kernel, so the float path equals an array row."""
-
-    def on_float(x: float) -> float:
-        return float(ufunc(x))
-
-    return on_float
-
-
-FLOAT = SimpleNamespace(
-    sqrt=math.sqrt,
-    exp=_on_float(np.exp),
-    log=_on_float(np.log),
-    atan=_on_float(np.arctan),
-    cos=_on_float(np.cos),
-    sin=_on_float(np.sin),
-    tan=_on_float(np.tan),
-    abs=abs,
-    minimum=min,
-    maximum=max,
-    where=lambda c, a, b: a if c else b,
-    array=False,
-)
-ARRAY = SimpleNamespace(
-    sqrt=np.sqrt,
-    exp=np.exp,
-    log=np.log,
-    atan=np.arctan,
-    cos=np.cos,
-    sin=np.sin,
-    tan=np.tan,
-    abs=np.abs,
-    minimum=np.minimum,
-    maximum=np.maximum,
-    where=np.where,
-    array=True,
-)
 
 
 class PlaneCoordinates(NamedTuple):

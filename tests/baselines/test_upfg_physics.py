@@ -15,10 +15,9 @@ from scipy.integrate import dblquad, quad
 from scipy.optimize import least_squares
 from test_upfg import trace_obs  # tests/baselines, on sys.path
 
+from ascent_gym.baselines.arithmetic import ARRAY, FLOAT
 from ascent_gym.baselines.upfg import TERMINAL_S
 from ascent_gym.baselines.upfg_solver import (
-    ARRAY,
-    FLOAT,
     RELAXATION,
     TGO_TOLERANCE_S,
     UpfgTarget,

@@ -12,12 +12,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from test_upfg_physics import INCLINATION, NODE, _staging, _wedge_rad  # tests/baselines
 
+from ascent_gym.baselines.arithmetic import ARRAY, FLOAT
 from ascent_gym.baselines.mass_law import TERMINAL_SWITCH_S
 from ascent_gym.baselines.optimal3d import Target3D, guess_from_yaw_law, solve_optimal3d
 from ascent_gym.baselines.upfg_solver import plane_normal
 from ascent_gym.baselines.yaw_law import (
-    ARRAY,
-    FLOAT,
     plane_coordinates,
     thrust_direction,
     yaw_law_update,
