@@ -141,6 +141,11 @@ class _Memory:
             getattr(self, name)[rows] = value
 
 
+def _atan2(y: float, x: float) -> float:
+    """``atan2`` with numpy's kernel (the array path's), on floats."""
+    return float(np.arctan2(y, x))
+
+
 def _solution_of(flat: np.ndarray | list[float]) -> UpfgSolution:
     """A stored ``(m, SOLUTION_FIELDS)`` block as a solution of arrays (a list: of floats)."""
     if isinstance(flat, list):
@@ -423,6 +428,8 @@ class UpfgGuidance:
         mem = self._memory
         if mem is None or mem.calls.shape[0] != n:
             mem = self._memory = _Memory.fresh(n, self.relaxation)
+        if n == 1:
+            return np.array([self._pitch_one(mem, phys)])
         dt = self.control_interval_s
         radius = np.asarray(phys.radius_m, dtype=float)
         v_r = np.asarray(phys.radial_speed_m_s, dtype=float)
@@ -473,6 +480,63 @@ class UpfgGuidance:
         use = steer & np.isfinite(law)
         mem.pitch = np.where(use, law, mem.pitch)
         return mem.pitch.copy()
+
+    def _pitch_one(self, mem: _Memory, phys: Any) -> float:
+        """:meth:`pitch` for one row, on floats: the same operations, numpy's kernels.
+
+        A one-row call spends most of its time in numpy's per-call overhead on 1-element
+        arrays; this is the array path's arithmetic step for step on Python floats (the
+        transcendental functions are numpy's, :mod:`~ascent_gym.baselines.arithmetic`), so a
+        single env and a row of a batch command the same pitch to the last bit (tested).
+        """
+        xp = FLOAT
+        dt = self.control_interval_s
+        radius = float(phys.radius_m[0])
+        v_r = float(phys.radial_speed_m_s[0])
+        v_h = float(phys.horizontal_speed_m_s[0])
+        accel = float(phys.thrust_acceleration_m_s2[0])
+        calls = int(mem.calls[0])
+        owned = calls * dt
+        previous = float(mem.rate[0])
+        rate = v_h / radius if radius > 0.0 else math.nan
+        if not math.isfinite(rate):
+            rate = previous
+        phi = 0.0 if calls == 0 else float(mem.downrange[0]) + 0.5 * (rate + previous) * dt
+        mem.downrange[0] = phi
+        mem.rate[0] = rate
+        finite = all(math.isfinite(x) for x in (radius, v_r, v_h, phi)) and radius > 0.0
+        if finite and not mem.terminal[0] and owned >= float(mem.next_update[0]) - _CLOCK_SLACK_S:
+            c, s = xp.cos(phi), xp.sin(phi)
+            r = np.array([[radius * c, radius * s, 0.0]])
+            v = np.array([[v_r * c - v_h * s, v_r * s + v_h * c, 0.0]])
+            self._update(
+                mem, np.zeros(1, dtype=np.int64), r, v, np.array([owned]), np.array([accel])
+            )
+            ticks = math.floor((owned + _CLOCK_SLACK_S) / self.update_interval_s) + 1.0
+            mem.next_update[0] = ticks * self.update_interval_s
+        mem.calls[0] = calls + 1
+        if not (finite and mem.solved[0]):
+            return float(mem.pitch[0])
+        with np.errstate(all="ignore"):
+            if mem.terminal[0] and self.terminal_mode == "velocity":
+                dvh = self.target.speed_m_s - v_h
+                net = self.mu / radius**2 - v_h * v_h / radius
+                live = accel > 0.0 and math.isfinite(accel) and dvh > 0.0
+                if not live:
+                    return float(mem.pitch[0])
+                tau = self.exhaust_velocity / accel
+                t_go = tau * (1.0 - xp.exp(-dvh / self.exhaust_velocity))
+                mid = 0.5 * self.control_interval_s
+                law = _atan2(-v_r + net * max(t_go - mid, 0.0), dvh)
+            else:
+                sol = _solution_of(mem.solution[0].tolist())
+                i_f = thrust_direction(sol, owned + 0.5 * dt, xp)
+                phi_mid = phi + rate * 0.5 * dt
+                c, s = xp.cos(phi_mid), xp.sin(phi_mid)
+                law = _atan2(i_f[0] * c + i_f[1] * s, -i_f[0] * s + i_f[1] * c)
+        if math.isfinite(law):
+            mem.pitch[0] = law
+        return float(mem.pitch[0])
 
     def _law_pitch(
         self, mem: _Memory, owned: np.ndarray, phi: np.ndarray, rate: np.ndarray

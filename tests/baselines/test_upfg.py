@@ -215,3 +215,28 @@ def test_the_first_relaxation_is_the_one_asked_for():
         policy(obs)
         passes.add(int(policy.cold_start_passes[0]))
     assert len(passes) == 2
+
+
+@pytest.mark.parametrize(
+    "name", ["falcon9-leo200", pytest.param("centaur-leo185", marks=pytest.mark.slow)]
+)
+def test_one_row_on_floats_commands_the_pitch_of_a_batch_row_to_the_last_bit(name):
+    """The single env's float path and the batch's array path: the same float64 pitch."""
+    env = AscentEnv(scenario=name)
+    single = UpfgGuidance(env.task)
+    batched = UpfgGuidance(env.task, batched=True)
+    obs, _ = env.reset(seed=3)
+    steps = 0
+    while True:
+        alone = single.pitch(obs)
+        rows = batched.pitch(np.stack([obs, obs]))
+        assert alone[0] == rows[0] == rows[1], steps
+        obs, _, terminated, truncated, _ = env.step(_action(single, alone))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps > 300 and single.update_count[0] == batched.update_count[0] > 300
+
+
+def _action(policy, pitch):
+    return np.clip(pitch / policy.pitch_limit_rad, -1.0, 1.0).astype(np.float32)
