@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 from ascent_gym.baselines.policy import check_mask, rows_to_reset
+from ascent_gym.envs.task.codec import OBSERVATION_SIZE
 
 #: Slack on the decision instants (the observation carries time in float32).
 _TIME_SLACK_S = 1e-3
@@ -47,13 +48,23 @@ class HoldSchedule:
             raise ValueError("fine_interval_s and fine_time_to_go_s go together")
 
 
+def planar_decode(codec: Any, observation: np.ndarray) -> Any:
+    """The planar quantities of observation rows, on the planar task or the 3-D one.
+
+    The 3-D codec's first eight components are its ``planar`` codec's, so the decision
+    schedule reads time and speeds the same way on both tasks.
+    """
+    planar = getattr(codec, "planar", codec)
+    return planar.decode(np.asarray(observation)[..., :OBSERVATION_SIZE])
+
+
 def hold_seconds(schedule: HoldSchedule, codec: Any, observation: np.ndarray) -> np.ndarray:
     """Hold length of a decision made on ``observation`` (rows), per the schedule."""
     obs = np.atleast_2d(observation)
     coarse = np.full(obs.shape[0], float(schedule.decision_interval_s))
     if schedule.fine_interval_s is None:
         return coarse
-    phys = codec.decode(obs)
+    phys = planar_decode(codec, obs)
     deficit = codec.periapsis_speed_m_s - phys.horizontal_speed_m_s
     with np.errstate(divide="ignore", invalid="ignore"):
         time_to_go = np.where(
@@ -125,7 +136,7 @@ class DecisionClock:
     def due(self, observation: np.ndarray) -> np.ndarray:
         """Which rows decide on ``observation`` now (and when each decides next)."""
         obs = np.atleast_2d(observation)
-        t = self.codec.decode(obs).time_since_ignition_s
+        t = planar_decode(self.codec, obs).time_since_ignition_s
         if self._next is None or self._next.shape != t.shape:
             self._next = np.zeros_like(t)
         due = t >= self._next - _TIME_SLACK_S

@@ -30,8 +30,10 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
-from ascent_gym.agents.residual import residual_action
+from ascent_gym.agents.registry import task_name
+from ascent_gym.agents.residual import RESIDUAL_BASES, residual_action, residual_base
 from ascent_gym.baselines.policy import check_mask, task_of
+from ascent_gym.envs.shells.ascent3d import action_space_3d, observation_space_3d
 from ascent_gym.envs.shells.spaces import action_space, observation_space
 from ascent_gym.envs.task.files import read_bounded, write_bytes_atomic, write_json_atomic
 from ascent_gym.envs.task.task import AscentTask
@@ -197,6 +199,17 @@ def _check_normalization(norm: Any, size: int, folder: str) -> None:
         raise ValueError(f"{folder}: normalization.clip = {clip!r} must be a positive number")
 
 
+def task_spaces(task: Any) -> tuple[Any, Any]:
+    """The observation and action spaces of one env of ``task``'s kind (planar or 3-D).
+
+    An agent is checked against them, so a planar agent refuses the 3-D task and the other
+    way round (their observation sizes differ: 8 and 11).
+    """
+    if task_name(task) == "ascent3d":
+        return observation_space_3d(), action_space_3d()
+    return observation_space(), action_space()
+
+
 def export_agent(
     model: Any,
     folder: str | Path,
@@ -209,8 +222,13 @@ def export_agent(
     decision_interval_s: float | None = None,
     record: dict[str, Any] | None = None,
     fine_decisions: dict[str, float] | None = None,
+    residual_base: str | None = None,
 ) -> Path:
-    """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically)."""
+    """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically).
+
+    ``residual_base`` names the guidance a residual corrects; None (the key left out) means
+    the mass-law, as for the agents written before there was a choice.
+    """
     policy = model.policy
     activation = next(k for k, v in ACTIVATIONS.items() if policy.activation_fn is v)
     metadata = {
@@ -233,6 +251,8 @@ def export_agent(
         "fine_decisions": fine_decisions,
         "record": record or {},
     }
+    if residual_base is not None:
+        metadata["residual_base"] = residual_base
     folder = Path(folder)
     buffer = io.BytesIO()
     torch.save(policy.state_dict(), buffer)
@@ -284,7 +304,7 @@ class PPOAgent:
         check_architecture(arch, folder)
         if arch.get("activation") not in ACTIVATIONS:
             raise ValueError(f"{folder}: unknown activation {arch.get('activation')!r}")
-        obs_space, act_space = observation_space(), action_space()
+        obs_space, act_space = task_spaces(task)
         if arch.get("observation_size") != obs_space.shape[0]:
             raise ValueError(
                 f"{folder}: agent expects {arch.get('observation_size')} "
@@ -327,8 +347,6 @@ class PPOAgent:
         self.batched = batched
         self.base = None
         if self.residual_scale is not None:
-            from ascent_gym.baselines.mass_law import MassLawGuidance
-
             window = metadata.get("residual_window_s")
             for name, value in (("residual_scale", self.residual_scale), ("window", window)):
                 if value is not None and not (
@@ -336,7 +354,10 @@ class PPOAgent:
                 ):
                     raise ValueError(f"{folder}: {name} must be a positive number")
             self.window_s = math.inf if window is None else float(window)
-            self.base = MassLawGuidance(task, batched=True)
+            base = metadata.get("residual_base", "mass-law")
+            if base not in RESIDUAL_BASES:
+                raise ValueError(f"{folder}: residual_base {base!r} is not one of {RESIDUAL_BASES}")
+            self.base = residual_base(base, task, batched=True)
         interval = metadata.get("decision_interval_s")
         try:
             self.clock = (
@@ -349,6 +370,7 @@ class PPOAgent:
         except (TypeError, ValueError) as err:
             raise ValueError(f"{folder}: bad decision schedule ({err})") from None
         self._held: np.ndarray | None = None
+        self.action_size = int(act_space.shape[0])
         self.codec = task.codec
         self.metadata = metadata
 
@@ -396,4 +418,5 @@ class PPOAgent:
             active = (self.base.time_to_go_s < self.window_s)[:, None]
             action = residual_action(base, np.where(active, action, 0.0), self.residual_scale)
         action = action.astype(np.float32)
-        return action.reshape(-1, 1) if self.batched else action.reshape(1)
+        size = self.action_size
+        return action.reshape(-1, size) if self.batched else action.reshape(size)

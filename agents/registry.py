@@ -138,6 +138,20 @@ POLICIES: dict[str, PolicyEntry] = {
             "shipped PPO agent correcting mass-law in its terminal window",
             _shipped("ppo-residual"),
         ),
+        PolicyEntry(
+            "ppo-3d",
+            "agent",
+            "shipped PPO agent flying pitch and yaw alone on the 3-D task (5 s decisions)",
+            _shipped("ppo-3d"),
+            ("ascent3d",),
+        ),
+        PolicyEntry(
+            "ppo-residual-3d",
+            "agent",
+            "shipped PPO agent correcting UPFG's pitch and yaw in its terminal window (3-D)",
+            _shipped("ppo-residual-3d"),
+            ("ascent3d",),
+        ),
     )
 }
 #: Registered names that are agents shipped in ``agents/pretrained/`` (``ascent train`` output).

@@ -1,4 +1,9 @@
-"""The residual agent's environment: PPO corrects the mass-law guidance in its terminal window.
+"""The residual agents' environment: PPO corrects a guidance law in its terminal window.
+
+The planar agent corrects the mass-law guidance; the 3-D agent corrects UPFG, in pitch and
+yaw (:data:`RESIDUAL_BASES`). What follows is said of the mass-law; UPFG's terminal phase
+(velocity feedback under 6 s to go, :mod:`ascent_gym.baselines.upfg`) is where its error
+comes from in the same way.
 
 ``action = mass-law pitch + residual_scale * a`` (action units, 1 = the pitch limit), with the
 agent acting only while the guidance's time to go (its last inner-loop ``t_b``) is below
@@ -31,12 +36,32 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ascent_gym.baselines.mass_law import MassLawGuidance
 from ascent_gym.envs.task.flight import fly_episode
 from ascent_gym.envs.task.inputs import require_actions
 
 #: Default window: the mass-law document's 10 s hold and 10 s of closed-loop flight before it.
 DEFAULT_WINDOW_S = 20.0
+#: The guidance laws a residual agent may correct (the metadata's ``residual_base``).
+RESIDUAL_BASES = ("mass-law", "upfg")
+
+
+def residual_base(name: str, task: Any, batched: bool) -> Any:
+    """The guidance ``name`` (one of :data:`RESIDUAL_BASES`) a residual corrects, on ``task``.
+
+    Raises
+    ------
+    ValueError
+        For any other name.
+    """
+    if name == "mass-law":
+        from ascent_gym.baselines.mass_law import MassLawGuidance
+
+        return MassLawGuidance(task, batched=batched)
+    if name == "upfg":
+        from ascent_gym.baselines.upfg import UpfgGuidance
+
+        return UpfgGuidance(task, batched=batched)
+    raise ValueError(f"residual base {name!r} is not one of {RESIDUAL_BASES}")
 
 
 def residual_action(base_action: np.ndarray, a: np.ndarray, scale: float) -> np.ndarray:
@@ -45,15 +70,26 @@ def residual_action(base_action: np.ndarray, a: np.ndarray, scale: float) -> np.
 
 
 class ResidualWindowEnv(gym.Wrapper):
-    """One ``AscentEnv`` seen by the residual agent (see the module docstring)."""
+    """One ``AscentEnv`` (or ``Ascent3DEnv``) seen by the residual agent (module docstring).
 
-    def __init__(self, env: gym.Env, residual_scale: float, window_s: float = DEFAULT_WINDOW_S):
+    ``base`` names the guidance corrected (:data:`RESIDUAL_BASES`); the residual has the
+    env's action shape (pitch, and on the 3-D task yaw), each component scaled alike.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        residual_scale: float,
+        window_s: float = DEFAULT_WINDOW_S,
+        base: str = "mass-law",
+    ):
         super().__init__(env)
         if not (0.0 < residual_scale <= 1.0) or not window_s > 0.0:
             raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
         self.residual_scale = float(residual_scale)
         self.window_s = float(window_s)
-        self.base = MassLawGuidance(env.unwrapped.task, batched=False)
+        self.base = residual_base(base, env.unwrapped.task, batched=False)
+        self._action_shape = tuple(env.action_space.shape)
         self._base_action: np.ndarray | None = None
 
     def _in_window(self) -> bool:
@@ -93,10 +129,10 @@ class ResidualWindowEnv(gym.Wrapper):
         TypeError
             If ``action`` does not hold real numbers (complex, string, bool, object).
         ValueError
-            If its shape is not ``(1,)`` or it is NaN or infinite.
+            If its shape is not the env's action shape or it is NaN or infinite.
         """
         assert self._base_action is not None
-        a = require_actions(action, (1,)).astype(np.float32)
+        a = require_actions(action, self._action_shape).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(
             residual_action(self._base_action, a, self.residual_scale)
         )

@@ -1,4 +1,4 @@
-"""stable-baselines3 ``VecEnv`` over the native ``AscentVectorEnv``.
+"""stable-baselines3 ``VecEnv`` over the native ``AscentVectorEnv`` (or ``Ascent3DVectorEnv``).
 
 SB3 expects same-step autoreset (the observation returned for a finished sub-environment is the
 first of its next episode, the last one is in ``info["terminal_observation"]``); the native env
@@ -42,7 +42,9 @@ class AscentSB3VecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the agent's actions."""
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, 1)
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(
+            self.num_envs, *self.action_space.shape
+        )
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Step the batch; reset finished sub-environments in the same call."""

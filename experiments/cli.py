@@ -290,11 +290,17 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from ascent_gym.agents.registry import shipped_agent_folder
     from ascent_gym.experiments.training.sweep import parse_seeds
-    from ascent_gym.experiments.training.train import TrainConfig, ship, train, train_seeds
+    from ascent_gym.experiments.training.train import (
+        DEFAULT_SCENARIOS,
+        TrainConfig,
+        ship,
+        train,
+        train_seeds,
+    )
 
     config = TrainConfig(
         agent=args.agent,
-        scenario=args.scenario,
+        scenario=args.scenario or DEFAULT_SCENARIOS[args.agent],
         timesteps=args.timesteps,
         seed=args.seed,
         n_envs=args.n_envs,
@@ -315,9 +321,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         dest = shipped_agent_folder(config.agent)
         meta = ship(records, dest, command="ascent " + " ".join(sys.argv[1:]))
         sel = meta["record"]["selection"]
+        ref = next(k for k in sel if k.endswith("_median_km") and k != "insertion_error_median_km")
         print(
             f"shipped seed {meta['record']['selected_seed']} to {dest}: selection median "
-            f"{sel['insertion_error_median_km']:.4f} km (mass-law {sel['mass_law_median_km']:.4f})"
+            f"{sel['insertion_error_median_km']:.4f} km ({ref[: -len('_median_km')]} "
+            f"{sel[ref]:.4f})"
         )
     return 0
 
@@ -448,10 +456,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a PPO agent (stable-baselines3)")
     p.add_argument(
         "agent",
-        choices=("ppo", "ppo-residual"),
-        help="plain PPO, or PPO acting as a residual on the mass-law guidance",
+        choices=("ppo", "ppo-residual", "ppo-3d", "ppo-residual-3d"),
+        help="plain PPO, or PPO acting as a residual on the mass-law guidance; the -3d agents "
+        "fly Ascent3DEnv-v0 (pitch and yaw; the residual one over UPFG)",
     )
     _add_training_arguments(p, "")
+    p.set_defaults(scenario=None)  # each agent's own default (train.DEFAULT_SCENARIOS)
     p.add_argument("--seed", type=int, default=0, help="training seed")
     p.add_argument("--out", help="run directory (default: runs/AGENT)")
     p.add_argument(

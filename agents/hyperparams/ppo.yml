@@ -62,3 +62,60 @@ ascent-gym-residual:
     - ascent_gym.agents.callbacks.ZeroInitialAction
     - ascent_gym.agents.callbacks.ExplorationSchedule:
         final_log_std: -3.0
+
+# The 3-D task (Ascent3DEnv-v0: pitch and yaw, 11 observations). Started from the planar
+# AscentEnv-v0 block (5 s decisions, gSDE annealed, small steps); n_timesteps is the budget
+# the shipped ppo-3d trained with (agents/pretrained/README.md).
+Ascent3DEnv-v0:
+  n_envs: 32
+  n_timesteps: !!float 1.6e6
+  policy: MlpPolicy
+  env_wrapper:
+    - ascent_gym.agents.action_hold.HoldActionEnv:
+        decision_interval_s: 5.0
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_1e-4
+  clip_range: 0.2
+  target_kl: 0.02
+  ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: -1
+  normalize: true
+  policy_kwargs:
+    log_std_init: -3.5
+    net_arch: [64, 64]
+  callback:
+    - ascent_gym.agents.callbacks.ExplorationSchedule:
+        final_log_std: -5.0
+        end_fraction: 0.5
+
+# ascent-gym's 3-D residual agent: PPO corrects UPFG's pitch and yaw by residual_scale * a
+# (action units: 0.01 = 0.9 deg of pitch, 0.2 deg of yaw at the default 20 deg yaw limit)
+# while UPFG's time to go is under residual_window_s. Otherwise the planar residual block.
+ascent-gym-residual-3d:
+  n_envs: 16
+  n_timesteps: !!float 1.5e5
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  normalize: true
+  residual_scale: 0.01
+  residual_window_s: 20.0
+  residual_base: upfg
+  policy_kwargs:
+    log_std_init: -1.0
+    net_arch: [64, 64]
+  callback:
+    - ascent_gym.agents.callbacks.ZeroInitialAction
+    - ascent_gym.agents.callbacks.ExplorationSchedule:
+        final_log_std: -3.0

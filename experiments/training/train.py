@@ -28,6 +28,12 @@
 Several seeds train in parallel with :func:`train_seeds`; :func:`ship` picks the best of them
 on the selection suite and writes it as a shipped agent.
 
+The 3-D agents (``ppo-3d``, ``ppo-residual-3d``: pitch and yaw on ``Ascent3DEnv-v0``, the
+residual one over UPFG) go through the same steps. The evaluation protocol flies the planar
+task only, so their selection episodes are flown by :func:`fly_3d` (the one episode loop,
+:func:`~ascent_gym.envs.task.flight.fly_batch`, with the protocol's seeding: episode ``i`` of
+seed :data:`SELECTION_SEED` reset with ``episode_seed(seed, i)``).
+
 A resumed run continues the model, optimizer, normalisation statistics and schedules from the
 checkpoint, but not the environments' random streams nor the episodes in flight, so its curve
 is not bit-identical to an uninterrupted run's. Checkpoints are the user's own files and are
@@ -57,14 +63,19 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 import ascent_gym.agents
-import ascent_gym.envs  # registers AscentEnv-v0
+import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
 from ascent_gym.agents.action_hold import HoldActionEnv
 from ascent_gym.agents.ppo import export_agent
+from ascent_gym.agents.registry import PolicySpec, build_policy
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.agents.threads import set_torch_threads
+from ascent_gym.envs.targeting.dispersions import episode_seed, seeded_generator
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
 from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
+from ascent_gym.envs.task.flight import fly_batch
+from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, DEFAULT_SCENARIO_3D
+from ascent_gym.envs.task.task3d import Ascent3DTask
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import provenance
 from ascent_gym.experiments.evaluation.suite import Suite
@@ -73,7 +84,28 @@ HYPERPARAMS = Path(ascent_gym.agents.__file__).resolve().parent / "hyperparams" 
 #: Evaluation suite seed for checkpoint selection, apart from the leaderboard's seed 0.
 SELECTION_SEED = 1_000_003
 CALLBACK_MODULE = "ascent_gym.agents.callbacks"
-AGENT_KEYS = {"ppo": "AscentEnv-v0", "ppo-residual": "ascent-gym-residual"}
+AGENT_KEYS = {
+    "ppo": "AscentEnv-v0",
+    "ppo-residual": "ascent-gym-residual",
+    "ppo-3d": "Ascent3DEnv-v0",
+    "ppo-residual-3d": "ascent-gym-residual-3d",
+}
+#: The env each agent trains on.
+ENV_IDS = {
+    "ppo": "AscentEnv-v0",
+    "ppo-residual": "AscentEnv-v0",
+    "ppo-3d": "Ascent3DEnv-v0",
+    "ppo-residual-3d": "Ascent3DEnv-v0",
+}
+#: Each agent's default scenario (``ascent train`` without ``--scenario``).
+DEFAULT_SCENARIOS = {
+    "ppo": DEFAULT_SCENARIO,
+    "ppo-residual": DEFAULT_SCENARIO,
+    "ppo-3d": DEFAULT_SCENARIO_3D,
+    "ppo-residual-3d": DEFAULT_SCENARIO_3D,
+}
+#: The policy a shipped agent's selection is set beside (its metadata's reference median).
+REFERENCE_POLICIES = {"AscentEnv-v0": "mass-law", "Ascent3DEnv-v0": "upfg"}
 CHECKPOINT = "checkpoint"
 HOLD_WRAPPER = "ascent_gym.agents.action_hold.HoldActionEnv"
 #: VecNormalize's observation clip (when observations are normalised).
@@ -213,8 +245,8 @@ class AgentSettings:
 
     ``hold`` is the plain agent's decision schedule (:class:`HoldActionEnv` keyword
     arguments; None: one decision per env step, on the native vector env);
-    ``residual_scale`` and ``window_s`` are the residual agent's; ``ppo`` holds the arguments
-    left for SB3's ``PPO``.
+    ``residual_scale``, ``window_s`` and ``residual_base`` (the guidance corrected; None: the
+    mass-law) are the residual agent's; ``ppo`` holds the arguments left for SB3's ``PPO``.
     """
 
     n_envs: int
@@ -224,6 +256,7 @@ class AgentSettings:
     hold: dict[str, float] | None
     callbacks: Any
     ppo: dict[str, Any]
+    residual_base: str | None = None
 
     @property
     def decision_interval_s(self) -> float | None:
@@ -253,19 +286,22 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
     normalize = bool(hp.pop("normalize", True))
     callbacks = hp.pop("callback", None)
     window = hp.pop("residual_window_s", None)
+    base = hp.pop("residual_base", None)
     hold = hold_schedule(hp.pop("env_wrapper", None))
     if hold is not None and residual is not None:
         raise ValueError("decision_interval_s is for the plain agent, not the residual one")
     if residual is not None and window is None:
         window = DEFAULT_WINDOW_S
-    return AgentSettings(n_envs, normalize, residual, window, hold, callbacks, hp)
+    return AgentSettings(n_envs, normalize, residual, window, hold, callbacks, hp, base)
 
 
 def _single_env(config: TrainConfig, settings: AgentSettings) -> gym.Env:
-    env = gym.make("AscentEnv-v0", scenario=config.scenario)
+    env = gym.make(ENV_IDS[config.agent], scenario=config.scenario)
     if settings.residual_scale is not None:
         assert settings.window_s is not None
-        return ResidualWindowEnv(env, settings.residual_scale, settings.window_s)
+        return ResidualWindowEnv(
+            env, settings.residual_scale, settings.window_s, settings.residual_base or "mass-law"
+        )
     assert settings.hold is not None
     return HoldActionEnv(env, **settings.hold)
 
@@ -284,7 +320,7 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     env: VecEnv
     if settings.residual_scale is None and settings.hold is None:
         venv = gym.make_vec(
-            "AscentEnv-v0",
+            ENV_IDS[config.agent],
             num_envs=settings.n_envs,
             vectorization_mode="vector_entry_point",
             scenario=config.scenario,
@@ -395,6 +431,7 @@ def export(
         decision_interval_s=settings.decision_interval_s,
         fine_decisions=settings.fine_decisions,
         record=record,
+        residual_base=settings.residual_base,
     )
 
 
@@ -448,8 +485,9 @@ def evaluate_and_checkpoint(
     """
     out = Path(config.out)
     export(model, norm, settings, out / "last")
-    suite = Suite(config.scenario, config.eval_episodes, SELECTION_SEED)
-    summary = evaluate(f"ppo:{out / 'last'}", suite, executor="serial").summary
+    summary = selection_summary(
+        f"ppo:{out / 'last'}", config.agent, config.scenario, config.eval_episodes
+    )
     median = summary["insertion_error_km"]["median"]
     errors = run.rollout_errors
     point = {
@@ -509,6 +547,56 @@ class EvaluationCallback(BaseCallback):
         if self.progress is not None:
             total = self.config.timesteps
             self.progress(min(self.num_timesteps, total), total)
+
+
+def fly_3d(
+    spec: PolicySpec, scenario: str, episodes: int, seed: int, *, dispersions: bool = True
+) -> list[dict[str, Any]]:
+    """End-of-episode ``info`` of ``episodes`` episodes of the 3-D task flown by ``spec``.
+
+    Episode ``i`` starts from ``seeded_generator(episode_seed(seed, i))``, as the evaluation
+    protocol seeds the planar task's, flown as one batch through
+    :func:`~ascent_gym.envs.task.flight.fly_batch` to cutoff, exhaustion or re-entry.
+    """
+    task = Ascent3DTask.from_options(scenario=scenario, dispersions=dispersions)
+    policy = build_policy(spec, task, batched=True)
+    rngs = [seeded_generator(episode_seed(seed, i)) for i in range(episodes)]
+    batch = task.batch(episodes)
+    for k, rng in enumerate(rngs):
+        task.begin_row(batch, k, task.start(rng))
+    policy.reset()
+    flight = fly_batch(task, batch, policy, rngs)
+    infos = []
+    for k, termination in enumerate(flight.terminations):
+        info = task.row_info(batch, k)
+        info.update(task.row_outcome(batch, k, termination or "truncated")[1])
+        infos.append(info)
+    return infos
+
+
+def summary_3d(infos: list[dict[str, Any]]) -> dict[str, Any]:
+    """The protocol summary's selection keys (and the wedge) of :func:`fly_3d`'s episodes."""
+    errors = np.array([float(i["insertion_error_km"]) for i in infos])
+    wedge_deg = np.degrees([float(i["wedge_rad"]) for i in infos])
+    return {
+        "insertion_error_km": {
+            "median": float(np.median(errors)),
+            "p95": float(np.percentile(errors, 95)),
+        },
+        "wedge_deg": {"median": float(np.median(wedge_deg)), "max": float(np.max(wedge_deg))},
+        "success_rate": float(np.mean([bool(i["success"]) for i in infos])),
+    }
+
+
+def selection_summary(spec: PolicySpec, agent: str, scenario: str, episodes: int) -> dict[str, Any]:
+    """``spec`` on ``episodes`` selection episodes (seed :data:`SELECTION_SEED`) of its task.
+
+    The planar agents' through the evaluation protocol; the 3-D agents' by :func:`fly_3d`.
+    """
+    if ENV_IDS[agent] == "Ascent3DEnv-v0":
+        return summary_3d(fly_3d(spec, scenario, episodes, SELECTION_SEED))
+    suite = Suite(scenario, episodes, SELECTION_SEED)
+    return evaluate(spec, suite, executor="serial").summary
 
 
 def _require_tensorboard(config: TrainConfig) -> None:
@@ -643,14 +731,17 @@ def ship(
     if not records:
         raise ValueError("ship needs at least one trained run")
     scenario = records[0]["config"]["scenario"]
-    suite = Suite(scenario, selection_episodes, SELECTION_SEED)
+    agent = records[0]["config"]["agent"]
+    reference_policy = REFERENCE_POLICIES[ENV_IDS[agent]]
+    spatial = ENV_IDS[agent] == "Ascent3DEnv-v0"
+    suite = Suite(scenario, selection_episodes, SELECTION_SEED) if not spatial else None
     scored = []
     for rec in records:
         folder = Path(rec["config"]["out"]) / "best"
-        summary = evaluate(f"ppo:{folder}", suite, executor="serial").summary
+        summary = selection_summary(f"ppo:{folder}", agent, scenario, selection_episodes)
         scored.append((summary["insertion_error_km"]["median"], rec, folder, summary))
     median, chosen, folder, summary = min(scored, key=lambda s: s[0])
-    reference = evaluate("mass-law", suite, executor="serial").summary
+    reference = selection_summary(reference_policy, agent, scenario, selection_episodes)
     metadata = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
     metadata["record"] = {
         "agent": chosen["config"]["agent"],
@@ -669,11 +760,22 @@ def ship(
         "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch "
         f"{chosen.get('torch_threads', 1)} thread(s)",
         "selection": {
-            "suite": suite.to_json(),
+            "suite": suite.to_json()
+            if suite is not None
+            else {
+                "task": "ascent3d",
+                "scenario": scenario,
+                "episodes": selection_episodes,
+                "seed": SELECTION_SEED,
+                "nominal": False,
+                "flown_by": "experiments.training.train.fly_3d",
+            },
             "insertion_error_median_km": median,
             "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
             "success_rate": summary["success_rate"],
-            "mass_law_median_km": reference["insertion_error_km"]["median"],
+            f"{reference_policy.replace('-', '_')}_median_km": reference["insertion_error_km"][
+                "median"
+            ],
             "per_seed_median_km": {str(r["config"]["seed"]): m for m, r, _, _ in scored},
         },
         "training_provenance": chosen.get("provenance"),
@@ -684,15 +786,15 @@ def ship(
     curves = {r["config"]["seed"]: r["curve"] for r in records}
     write_json_atomic(dest / "curves.json", {str(k): v for k, v in curves.items()})
     per_point = int(chosen["config"]["eval_episodes"])
-    curve_suite = Suite(scenario, per_point, SELECTION_SEED)
     plot_training_curves(
         curves,
         dest / "training_curves.png",
         f"{chosen['config']['agent']} on {scenario}: {len(records)} seeds, "
         f"{per_point} selection episodes per point",
-        reference_km=evaluate("mass-law", curve_suite, executor="serial").summary[
+        reference_km=selection_summary(reference_policy, agent, scenario, per_point)[
             "insertion_error_km"
         ]["median"],
+        reference_label=reference_policy,
     )
     write_json_atomic(dest / "metadata.json", metadata)
     return metadata

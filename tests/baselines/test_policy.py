@@ -69,6 +69,8 @@ def test_every_registered_policy_builds_from_a_task_and_says_what_it_is(task):
     for name, entry in POLICIES.items():
         assert entry.name == name and entry.kind in ("baseline", "agent")
         assert entry.description.strip() and "\n" not in entry.description, name
+        if not entry.flies(task):  # the 3-D task's own (tests/agents/test_agents3d.py)
+            continue
         for batched in (False, True):
             policy = build_policy(name, task, batched=batched)
             assert isinstance(policy, Policy) and policy.batched is batched, name

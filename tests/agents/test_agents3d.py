@@ -1,0 +1,167 @@
+"""The PPO pipeline on the 3-D task: training, export, loading, the residual over UPFG."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+
+import ascent_gym.envs  # noqa: F401
+from ascent_gym.agents.ppo import PPOAgent, export_agent
+from ascent_gym.agents.registry import POLICIES, build_policy, shipped_agent
+from ascent_gym.agents.residual import ResidualWindowEnv
+from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
+from ascent_gym.baselines.upfg import UpfgGuidance
+from ascent_gym.envs.targeting.dispersions import seeded_generator
+from ascent_gym.envs.task.flight import fly_episode
+from ascent_gym.envs.task.task import AscentTask
+from ascent_gym.envs.task.task3d import Ascent3DTask
+from ascent_gym.experiments.training.train import (
+    SELECTION_SEED,
+    TrainConfig,
+    fly_3d,
+    summary_3d,
+    train,
+)
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def task3d():
+    return Ascent3DTask.from_options(scenario="falcon9-iss")
+
+
+@pytest.fixture(scope="module")
+def untrained(tmp_path_factory):
+    """An untrained 3-D PPO model exported as an agent folder (architecture and spaces only)."""
+    env = gym.make("Ascent3DEnv-v0")
+    model = PPO("MlpPolicy", env, seed=0, n_steps=8, batch_size=8, device="cpu")
+    folder = tmp_path_factory.mktemp("agent3d")
+    size = env.observation_space.shape[0]
+    export_agent(
+        model,
+        folder,
+        obs_mean=np.zeros(size),
+        obs_var=np.ones(size),
+        clip_obs=10.0,
+        residual_scale=None,
+    )
+    return folder
+
+
+def _fly(task, policy, seed=0):
+    rng = seeded_generator(seed)
+    episode = task.begin(task.start(rng))
+    policy.reset()
+    flight = fly_episode(task, episode, policy, rng)
+    return flight, task.outcome(episode, flight.termination or "truncated")[1]
+
+
+def test_a_3d_agent_flies_the_3d_task_and_refuses_the_planar_one(untrained, task3d):
+    meta = json.loads((untrained / "metadata.json").read_text())
+    assert meta["architecture"]["observation_size"] == 11
+    assert meta["architecture"]["action_size"] == 2
+    for batched in (False, True):
+        agent = PPOAgent(untrained, task3d, batched=batched)
+        obs = task3d.observe(task3d.begin(task3d.start(np.random.default_rng(0))), None)
+        action = agent(np.stack([obs, obs]) if batched else obs)
+        assert action.shape == ((2, 2) if batched else (2,))
+    flight, info = _fly(task3d, PPOAgent(untrained, task3d))
+    assert flight.termination is not None and np.isfinite(info["wedge_rad"])
+    with pytest.raises(ValueError, match="agent expects 11 observations, the environment gives 8"):
+        PPOAgent(untrained, AscentTask.from_options())
+
+
+def test_a_planar_agent_refuses_the_3d_task(task3d):
+    with pytest.raises(ValueError, match="'ppo' flies ascent only, not ascent3d"):
+        build_policy("ppo", task3d, batched=True)
+    # by its folder, the registry does not know its task: the observation size refuses it
+    with pytest.raises(ValueError, match="agent expects 8 observations, the environment gives 11"):
+        build_policy(f"ppo:{shipped_agent('ppo-residual')}", task3d, batched=True)
+
+
+def test_the_3d_agents_are_registered_for_the_3d_task_only(task3d):
+    for name in ("ppo-3d", "ppo-residual-3d"):
+        entry = POLICIES[name]
+        assert entry.kind == "agent" and entry.tasks == ("ascent3d",)
+        assert entry.flies(task3d) and not entry.flies(AscentTask.from_options())
+        with pytest.raises(ValueError, match="flies ascent3d only, not ascent"):
+            build_policy(name, AscentTask.from_options(), batched=True)
+
+
+def test_the_sb3_adapter_takes_pitch_and_yaw_on_the_3d_vector_env():
+    venv = gym.make_vec("Ascent3DEnv-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    env = AscentSB3VecEnv(venv)
+    assert env.observation_space.shape == (11,) and env.action_space.shape == (2,)
+    env.seed(0)
+    obs = env.reset()
+    for _ in range(3):
+        obs, rewards, _, _ = env.step(np.zeros((3, 2), np.float32))
+    assert obs.shape == (3, 11) and rewards.shape == (3,)
+
+
+def test_the_3d_residual_env_shows_the_agent_only_upfgs_window():
+    env = ResidualWindowEnv(gym.make("Ascent3DEnv-v0"), 0.01, 20.0, base="upfg")
+    assert isinstance(env.base, UpfgGuidance)
+    env.reset(seed=4)
+    assert env.base.time_to_go_s[0] < 20.0
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        steps, done = steps + 1, terminated or truncated
+    # a zero residual is UPFG itself, and UPFG's window is about 20 one-second decisions
+    assert 15 <= steps <= 25 and info["insertion_error_km"] < 0.1
+    with pytest.raises(ValueError, match="shape"):
+        env.reset(seed=4)
+        env.step(np.zeros(1, np.float32))
+
+
+@pytest.mark.slow
+def test_ppo_3d_trains_exports_and_the_agent_flies(tmp_path, task3d):
+    record = train(
+        TrainConfig(
+            agent="ppo-3d",
+            scenario="falcon9-iss",
+            timesteps=2048,
+            seed=1,
+            n_envs=4,
+            eval_every=1024,
+            eval_episodes=3,
+            out=str(tmp_path / "p"),
+            overrides={"n_steps": 128, "batch_size": 256},
+        )
+    )
+    assert [p["timesteps"] for p in record["curve"]] == [1024, 2048]
+    best = tmp_path / "p" / "best"
+    meta = json.loads((best / "metadata.json").read_text())
+    assert meta["decision_interval_s"] == 5.0 and meta["architecture"]["action_size"] == 2
+    flight, _ = _fly(task3d, PPOAgent(best, task3d))
+    assert flight.termination is not None
+    # the curve point is the agent flown on the selection episodes, as fly_3d flies them
+    again = summary_3d(fly_3d(f"ppo:{best}", "falcon9-iss", 3, SELECTION_SEED))
+    medians = [p["insertion_error_median_km"] for p in record["curve"]]
+    assert again["insertion_error_km"]["median"] == min(medians)
+
+
+@pytest.mark.slow
+def test_the_3d_residual_agent_starts_from_upfg(tmp_path):
+    record = train(
+        TrainConfig(
+            agent="ppo-residual-3d",
+            scenario="falcon9-iss",
+            timesteps=256,
+            seed=3,
+            n_envs=4,
+            eval_every=256,
+            eval_episodes=3,
+            out=str(tmp_path / "r"),
+            overrides={"n_steps": 64, "batch_size": 256},
+        )
+    )
+    meta = json.loads((tmp_path / "r" / "best" / "metadata.json").read_text())
+    assert meta["residual_base"] == "upfg" and meta["architecture"]["action_size"] == 2
+    upfg = summary_3d(fly_3d("upfg", "falcon9-iss", 3, SELECTION_SEED))["insertion_error_km"]
+    assert record["curve"][0]["insertion_error_median_km"] <= 2.0 * upfg["median"]
