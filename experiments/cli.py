@@ -16,9 +16,9 @@ Sub-commands (more arrive with later work):
   the README gets the default track's.
 * ``ascent compare FILE REFERENCE``: a paired comparison of two results files of one suite.
 * ``ascent plot [--results DIR] [--out DIR]``: error scatter, error CDF, median episodes.
-* ``ascent train ppo|ppo-residual [--scenario S] [--timesteps N] [--seed K] [--n-envs E]
-  [--out DIR] [--resume] [--tensorboard DIR]``: PPO training
-  (see :mod:`ascent_gym.experiments.training.train`).
+* ``ascent train ppo|ppo-residual|ppo-3d|ppo-residual-3d [--scenario S] [--timesteps N]
+  [--seed K] [--n-envs E] [--out DIR] [--resume] [--tensorboard DIR]``: PPO training
+  (see :mod:`ascent_gym.experiments.training.train`; the ``-3d`` agents on ``Ascent3DEnv-v0``).
 * ``ascent sweep ppo|ppo-residual --seeds 0-7 [--space FILE] [--storage DIR] [--address A]``:
   a Ray Tune sweep (:mod:`ascent_gym.experiments.training.sweep`; the ``ray`` extra).
 * ``ascent import-sb3 MODEL.zip OUT_DIR [--scenario S] [--vecnormalize FILE|auto|none]

@@ -94,8 +94,10 @@ Ascent3DEnv-v0:
         end_fraction: 0.5
 
 # ascent-gym's 3-D residual agent: PPO corrects UPFG's pitch and yaw by residual_scale * a
-# (action units: 0.01 = 0.9 deg of pitch, 0.2 deg of yaw at the default 20 deg yaw limit)
-# while UPFG's time to go is under residual_window_s. Otherwise the planar residual block.
+# (action units: 0.002 = 0.18 deg of pitch, 0.04 deg of yaw at the default 20 deg yaw limit)
+# while UPFG's time to go is under residual_window_s. Otherwise the planar residual block; the
+# scale is a fifth of the planar agent's because UPFG misses by metres on falcon9-iss (median
+# 9 m dispersed), where the mass-law missed by 130 m.
 ascent-gym-residual-3d:
   n_envs: 16
   n_timesteps: !!float 1.5e5
@@ -109,7 +111,7 @@ ascent-gym-residual-3d:
   clip_range: 0.2
   ent_coef: 0.0
   normalize: true
-  residual_scale: 0.01
+  residual_scale: 0.002
   residual_window_s: 20.0
   residual_base: upfg
   policy_kwargs:
