@@ -63,12 +63,12 @@ ascent-gym-residual:
     - ascent_gym.agents.callbacks.ExplorationSchedule:
         final_log_std: -3.0
 
-# The 3-D task (Ascent3DEnv-v0: pitch and yaw, 11 observations). Started from the planar
-# AscentEnv-v0 block (5 s decisions, gSDE annealed, small steps); n_timesteps is the budget
-# the shipped ppo-3d trained with (agents/pretrained/README.md).
+# The 3-D task (Ascent3DEnv-v0: pitch and yaw, 11 observations): the planar AscentEnv-v0
+# block (5 s decisions, gSDE annealed, small steps) as it is; n_timesteps is the budget the
+# shipped ppo-3d trained with, which did not learn the task (agents/pretrained/README.md).
 Ascent3DEnv-v0:
   n_envs: 32
-  n_timesteps: !!float 1.6e6
+  n_timesteps: !!float 6e6
   policy: MlpPolicy
   env_wrapper:
     - ascent_gym.agents.action_hold.HoldActionEnv:
@@ -100,7 +100,7 @@ Ascent3DEnv-v0:
 # 9 m dispersed), where the mass-law missed by 130 m.
 ascent-gym-residual-3d:
   n_envs: 16
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 9.6e4
   policy: MlpPolicy
   n_steps: 64
   batch_size: 256
