@@ -29,10 +29,8 @@ Several seeds train in parallel with :func:`train_seeds`; :func:`ship` picks the
 on the selection suite and writes it as a shipped agent.
 
 The 3-D agents (``ppo-3d``, ``ppo-residual-3d``: pitch and yaw on ``Ascent3DEnv-v0``, the
-residual one over UPFG) go through the same steps. The evaluation protocol flies the planar
-task only, so their selection episodes are flown by :func:`fly_3d` (the one episode loop,
-:func:`~ascent_gym.envs.task.flight.fly_batch`, with the protocol's seeding: episode ``i`` of
-seed :data:`SELECTION_SEED` reset with ``episode_seed(seed, i)``).
+residual one over UPFG) go through the same steps; the evaluation protocol flies their
+selection suites on the 3-D task (a 3-D preset's suite is a 3-D suite).
 
 A resumed run continues the model, optimizer, normalisation statistics and schedules from the
 checkpoint, but not the environments' random streams nor the episodes in flight, so its curve
@@ -66,16 +64,13 @@ import ascent_gym.agents
 import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
 from ascent_gym.agents.action_hold import HoldActionEnv
 from ascent_gym.agents.ppo import export_agent
-from ascent_gym.agents.registry import PolicySpec, build_policy
+from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.agents.threads import set_torch_threads
-from ascent_gym.envs.targeting.dispersions import episode_seed, seeded_generator
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
 from ascent_gym.envs.task.files import write_bytes_atomic, write_json_atomic
-from ascent_gym.envs.task.flight import fly_batch
 from ascent_gym.envs.task.scenarios import DEFAULT_SCENARIO, DEFAULT_SCENARIO_3D
-from ascent_gym.envs.task.task3d import Ascent3DTask
 from ascent_gym.experiments.evaluation.protocol import evaluate
 from ascent_gym.experiments.evaluation.results_files import provenance
 from ascent_gym.experiments.evaluation.suite import Suite
@@ -549,52 +544,12 @@ class EvaluationCallback(BaseCallback):
             self.progress(min(self.num_timesteps, total), total)
 
 
-def fly_3d(
-    spec: PolicySpec, scenario: str, episodes: int, seed: int, *, dispersions: bool = True
-) -> list[dict[str, Any]]:
-    """End-of-episode ``info`` of ``episodes`` episodes of the 3-D task flown by ``spec``.
-
-    Episode ``i`` starts from ``seeded_generator(episode_seed(seed, i))``, as the evaluation
-    protocol seeds the planar task's, flown as one batch through
-    :func:`~ascent_gym.envs.task.flight.fly_batch` to cutoff, exhaustion or re-entry.
-    """
-    task = Ascent3DTask.from_options(scenario=scenario, dispersions=dispersions)
-    policy = build_policy(spec, task, batched=True)
-    rngs = [seeded_generator(episode_seed(seed, i)) for i in range(episodes)]
-    batch = task.batch(episodes)
-    for k, rng in enumerate(rngs):
-        task.begin_row(batch, k, task.start(rng))
-    policy.reset()
-    flight = fly_batch(task, batch, policy, rngs)
-    infos = []
-    for k, termination in enumerate(flight.terminations):
-        info = task.row_info(batch, k)
-        info.update(task.row_outcome(batch, k, termination or "truncated")[1])
-        infos.append(info)
-    return infos
-
-
-def summary_3d(infos: list[dict[str, Any]]) -> dict[str, Any]:
-    """The protocol summary's selection keys (and the wedge) of :func:`fly_3d`'s episodes."""
-    errors = np.array([float(i["insertion_error_km"]) for i in infos])
-    wedge_deg = np.degrees([float(i["wedge_rad"]) for i in infos])
-    return {
-        "insertion_error_km": {
-            "median": float(np.median(errors)),
-            "p95": float(np.percentile(errors, 95)),
-        },
-        "wedge_deg": {"median": float(np.median(wedge_deg)), "max": float(np.max(wedge_deg))},
-        "success_rate": float(np.mean([bool(i["success"]) for i in infos])),
-    }
-
-
 def selection_summary(spec: PolicySpec, agent: str, scenario: str, episodes: int) -> dict[str, Any]:
     """``spec`` on ``episodes`` selection episodes (seed :data:`SELECTION_SEED`) of its task.
 
-    The planar agents' through the evaluation protocol; the 3-D agents' by :func:`fly_3d`.
+    Through the evaluation protocol, which flies either task (the suite resolves the scenario's
+    task: a 3-D preset flies the 3-D one).
     """
-    if ENV_IDS[agent] == "Ascent3DEnv-v0":
-        return summary_3d(fly_3d(spec, scenario, episodes, SELECTION_SEED))
     suite = Suite(scenario, episodes, SELECTION_SEED)
     return evaluate(spec, suite, executor="serial").summary
 
@@ -733,8 +688,7 @@ def ship(
     scenario = records[0]["config"]["scenario"]
     agent = records[0]["config"]["agent"]
     reference_policy = REFERENCE_POLICIES[ENV_IDS[agent]]
-    spatial = ENV_IDS[agent] == "Ascent3DEnv-v0"
-    suite = Suite(scenario, selection_episodes, SELECTION_SEED) if not spatial else None
+    suite = Suite(scenario, selection_episodes, SELECTION_SEED)
     scored = []
     for rec in records:
         folder = Path(rec["config"]["out"]) / "best"
@@ -760,16 +714,7 @@ def ship(
         "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch "
         f"{chosen.get('torch_threads', 1)} thread(s)",
         "selection": {
-            "suite": suite.to_json()
-            if suite is not None
-            else {
-                "task": "ascent3d",
-                "scenario": scenario,
-                "episodes": selection_episodes,
-                "seed": SELECTION_SEED,
-                "nominal": False,
-                "flown_by": "experiments.training.train.fly_3d",
-            },
+            "suite": suite.to_json(),
             "insertion_error_median_km": median,
             "insertion_error_p95_km": summary["insertion_error_km"]["p95"],
             "success_rate": summary["success_rate"],

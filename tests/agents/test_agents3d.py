@@ -18,11 +18,11 @@ from ascent_gym.envs.targeting.dispersions import seeded_generator
 from ascent_gym.envs.task.flight import fly_episode
 from ascent_gym.envs.task.task import AscentTask
 from ascent_gym.envs.task.task3d import Ascent3DTask
+from ascent_gym.experiments.evaluation.protocol import evaluate
+from ascent_gym.experiments.evaluation.suite import Suite
 from ascent_gym.experiments.training.train import (
     SELECTION_SEED,
     TrainConfig,
-    fly_3d,
-    summary_3d,
     train,
 )
 
@@ -140,8 +140,8 @@ def test_ppo_3d_trains_exports_and_the_agent_flies(tmp_path, task3d):
     assert meta["decision_interval_s"] == 5.0 and meta["architecture"]["action_size"] == 2
     flight, _ = _fly(task3d, PPOAgent(best, task3d))
     assert flight.termination is not None
-    # the curve point is the agent flown on the selection episodes, as fly_3d flies them
-    again = summary_3d(fly_3d(f"ppo:{best}", "falcon9-iss", 3, SELECTION_SEED))
+    # the curve point is the agent flown on the selection episodes, through the protocol
+    again = evaluate(f"ppo:{best}", Suite("falcon9-iss", 3, SELECTION_SEED)).summary
     medians = [p["insertion_error_median_km"] for p in record["curve"]]
     assert again["insertion_error_km"]["median"] == min(medians)
 
@@ -163,5 +163,5 @@ def test_the_3d_residual_agent_starts_from_upfg(tmp_path):
     )
     meta = json.loads((tmp_path / "r" / "best" / "metadata.json").read_text())
     assert meta["residual_base"] == "upfg" and meta["architecture"]["action_size"] == 2
-    upfg = summary_3d(fly_3d("upfg", "falcon9-iss", 3, SELECTION_SEED))["insertion_error_km"]
+    upfg = evaluate("upfg", Suite("falcon9-iss", 3, SELECTION_SEED)).summary["insertion_error_km"]
     assert record["curve"][0]["insertion_error_median_km"] <= 2.0 * upfg["median"]
