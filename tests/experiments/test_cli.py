@@ -194,6 +194,8 @@ def test_leaderboard_run_flies_every_shipped_policy(tmp_path, capsys):
         "ppo",
         "ppo-residual",
         "upfg",
+        "ppo-3d",  # the 3-D agents, on their own scenario's track only
+        "ppo-residual-3d",
     }
     assert "vs mass-law" in out
     # agents fly only the scenario they were trained on
