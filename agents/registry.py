@@ -140,7 +140,7 @@ POLICIES: dict[str, PolicyEntry] = {
             "open-loop",
             "baseline",
             "NASA TM-X-66180's targeted burn: the planned attitude, never re-targeted "
-            "(in 3-D with zero yaw: the plan does not target the plane)",
+            "(in 3-D its constant yaw meets the target inclination, not the node)",
             _open_loop,
             ("ascent", "ascent3d"),
         ),
@@ -201,9 +201,9 @@ def shipped_agent(name: str) -> Path:
     return folder
 
 
-def describe() -> list[tuple[str, str, str]]:
-    """``(name, kind, description)`` of every registered policy, in registry order."""
-    return [(e.name, e.kind, e.description) for e in POLICIES.values()]
+def describe() -> list[tuple[str, str, str, str]]:
+    """``(name, kind, tasks, description)`` of every registered policy, in registry order."""
+    return [(e.name, e.kind, ",".join(e.tasks), e.description) for e in POLICIES.values()]
 
 
 def build_policy(spec: PolicySpec, task: AscentTask, batched: bool) -> Any:

@@ -101,11 +101,12 @@ def presets_table(presets: dict[str, Scenario], marks: dict[str, str] | None = N
 
 
 def policies_table() -> str:
-    """The policy registry (:data:`~ascent_gym.agents.registry.POLICIES`): name, kind, what."""
-    rows = [("policy", "kind", "description"), *describe()]
-    name_w = max(len(r[0]) for r in rows)
-    kind_w = max(len(r[1]) for r in rows)
-    return "\n".join(f"{n:<{name_w}}  {k:<{kind_w}}  {d}".rstrip() for n, k, d in rows)
+    """The policy registry (:data:`~ascent_gym.agents.registry.POLICIES`), a row each."""
+    rows = [("policy", "kind", "tasks", "description"), *describe()]
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join(
+        f"{n:<{widths[0]}}  {k:<{widths[1]}}  {t:<{widths[2]}}  {d}".rstrip() for n, k, t, d in rows
+    )
 
 
 def nominal_burn_report(scenario: str, every_s: float = 25.0) -> str:

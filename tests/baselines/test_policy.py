@@ -63,7 +63,7 @@ def _alone(task, name, seed):
 
 
 def test_every_registered_policy_builds_from_a_task_and_says_what_it_is(task):
-    assert [name for name, _, _ in describe()] == list(POLICIES)
+    assert [name for name, *_ in describe()] == list(POLICIES)
     assert set(KINDS) == {"baseline", "agent"}
     obs = task.observe(task.begin(task.start(np.random.default_rng(0))), None)
     for name, entry in POLICIES.items():

@@ -75,9 +75,9 @@ def _achieved_orbit_km(out):
 def test_policies_lists_the_registry(capsys):
     assert main(["policies"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split() == ["policy", "kind", "description"]
-    rows = {line.split()[0]: line.split()[1] for line in lines[1:]}
-    assert rows == {name: entry.kind for name, entry in POLICIES.items()}
+    assert lines[0].split() == ["policy", "kind", "tasks", "description"]
+    rows = {line.split()[0]: tuple(line.split()[1:3]) for line in lines[1:]}
+    assert rows == {n: (e.kind, ",".join(e.tasks)) for n, e in POLICIES.items()}
 
 
 def test_user_errors_exit_1_with_one_line(capsys):
