@@ -144,3 +144,38 @@ class DecisionClock:
         hold = hold_seconds(self.schedule, self.codec, obs)
         self._next = np.where(due, self._next + hold, self._next)
         return due
+
+
+def yaw_authority_action(
+    action: np.ndarray, yaw_authority_rad: float | None, yaw_limit_rad: float
+) -> np.ndarray:
+    """The env action of an agent whose yaw output ``a_y`` in [-1, 1] means ``a_y`` x authority.
+
+    The 3-D env scales its yaw action by its yaw limit (20 deg by default), so a small bias in
+    the agent's output is a large plane error; a smaller authority makes the whole output range
+    useful. None leaves the action as it is (the agents trained before the setting).
+    Used by :class:`YawAuthorityEnv` (training) and ``PPOAgent`` (evaluation).
+    """
+    if yaw_authority_rad is None:
+        return action
+    mapped = np.array(action, copy=True)
+    mapped[..., 1] = mapped[..., 1] * (yaw_authority_rad / yaw_limit_rad)
+    return mapped
+
+
+class YawAuthorityEnv(gym.ActionWrapper):
+    """A 3-D env whose yaw action spans ``yaw_authority_rad`` (:func:`yaw_authority_action`)."""
+
+    def __init__(self, env: gym.Env, yaw_authority_rad: float) -> None:
+        super().__init__(env)
+        self.yaw_limit_rad = float(env.unwrapped.config.yaw_limit_rad)
+        if not 0 < yaw_authority_rad <= self.yaw_limit_rad:
+            raise ValueError(
+                f"yaw_authority_rad = {yaw_authority_rad!r} must lie in (0, the env's yaw "
+                f"limit {self.yaw_limit_rad!r}]"
+            )
+        self.yaw_authority_rad = float(yaw_authority_rad)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        """The env action of the agent's ``action``."""
+        return yaw_authority_action(action, self.yaw_authority_rad, self.yaw_limit_rad)

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
+from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule, yaw_authority_action
 from ascent_gym.agents.registry import task_name
 from ascent_gym.agents.residual import RESIDUAL_BASES, residual_action, residual_base
 from ascent_gym.baselines.policy import check_mask, task_of
@@ -223,11 +223,14 @@ def export_agent(
     record: dict[str, Any] | None = None,
     fine_decisions: dict[str, float] | None = None,
     residual_base: str | None = None,
+    yaw_authority_rad: float | None = None,
 ) -> Path:
     """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically).
 
     ``residual_base`` names the guidance a residual corrects; None (the key left out) means
-    the mass-law, as for the agents written before there was a choice.
+    the mass-law, as for the agents written before there was a choice. ``yaw_authority_rad``
+    is the yaw a 3-D agent's full yaw output commands; None (the key left out) means the
+    env's yaw limit, so the agents written before the setting read as they were trained.
     """
     policy = model.policy
     activation = next(k for k, v in ACTIVATIONS.items() if policy.activation_fn is v)
@@ -253,6 +256,8 @@ def export_agent(
     }
     if residual_base is not None:
         metadata["residual_base"] = residual_base
+    if yaw_authority_rad is not None:
+        metadata["yaw_authority_rad"] = float(yaw_authority_rad)
     folder = Path(folder)
     buffer = io.BytesIO()
     torch.save(policy.state_dict(), buffer)
@@ -371,6 +376,20 @@ class PPOAgent:
             raise ValueError(f"{folder}: bad decision schedule ({err})") from None
         self._held: np.ndarray | None = None
         self.action_size = int(act_space.shape[0])
+        self.yaw_authority_rad = metadata.get("yaw_authority_rad")
+        self.yaw_limit_rad = float(getattr(task.config, "yaw_limit_rad", math.nan))
+        if self.yaw_authority_rad is not None:
+            yaw = self.yaw_authority_rad
+            if (
+                self.action_size != 2
+                or isinstance(yaw, bool)
+                or not isinstance(yaw, int | float)
+                or not 0 < yaw <= self.yaw_limit_rad
+            ):
+                raise ValueError(
+                    f"{folder}: yaw_authority_rad = {yaw!r} must be a number in (0, the 3-D "
+                    f"task's yaw limit {self.yaw_limit_rad!r}]"
+                )
         self.codec = task.codec
         self.metadata = metadata
 
@@ -412,6 +431,8 @@ class PPOAgent:
                 self._held = action
             self._held = np.where(due[:, None], action, self._held)
             action = self._held
+        # the agent's yaw output spans its authority, as in training (agents/action_hold.py)
+        action = yaw_authority_action(action, self.yaw_authority_rad, self.yaw_limit_rad)
         if self.base is not None:
             # The residual acts only in its window (agents/residual.py), as in training.
             base = self.base(obs)

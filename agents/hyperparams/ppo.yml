@@ -64,11 +64,13 @@ ascent-gym-residual:
         final_log_std: -3.0
 
 # The 3-D task (Ascent3DEnv-v0: pitch and yaw, 11 observations): the planar AscentEnv-v0
-# block (5 s decisions, gSDE annealed, small steps) as it is; n_timesteps is the budget the
-# shipped ppo-3d trained with, which did not learn the task (agents/pretrained/README.md).
+# block (5 s decisions, gSDE annealed, small steps), with the agent's yaw output spanning
+# yaw_authority_rad (0.035 = 2 deg) instead of the env's 20 deg yaw limit: at 20 deg a small
+# bias in the output yawed the plane away by 1.3 deg (agents/pretrained/README.md).
 Ascent3DEnv-v0:
   n_envs: 32
-  n_timesteps: !!float 6e6
+  n_timesteps: !!float 4e6
+  yaw_authority_rad: 0.035
   policy: MlpPolicy
   env_wrapper:
     - ascent_gym.agents.action_hold.HoldActionEnv:

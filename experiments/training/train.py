@@ -62,7 +62,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 import ascent_gym.agents
 import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
-from ascent_gym.agents.action_hold import HoldActionEnv
+from ascent_gym.agents.action_hold import HoldActionEnv, YawAuthorityEnv
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
@@ -241,7 +241,9 @@ class AgentSettings:
     ``hold`` is the plain agent's decision schedule (:class:`HoldActionEnv` keyword
     arguments; None: one decision per env step, on the native vector env);
     ``residual_scale``, ``window_s`` and ``residual_base`` (the guidance corrected; None: the
-    mass-law) are the residual agent's; ``ppo`` holds the arguments left for SB3's ``PPO``.
+    mass-law) are the residual agent's; ``yaw_authority_rad`` is the yaw a 3-D plain agent's
+    full output commands (None: the env's yaw limit); ``ppo`` holds the arguments left for
+    SB3's ``PPO``.
     """
 
     n_envs: int
@@ -252,6 +254,7 @@ class AgentSettings:
     callbacks: Any
     ppo: dict[str, Any]
     residual_base: str | None = None
+    yaw_authority_rad: float | None = None
 
     @property
     def decision_interval_s(self) -> float | None:
@@ -283,11 +286,24 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
     window = hp.pop("residual_window_s", None)
     base = hp.pop("residual_base", None)
     hold = hold_schedule(hp.pop("env_wrapper", None))
+    yaw = hp.pop("yaw_authority_rad", None)
     if hold is not None and residual is not None:
         raise ValueError("decision_interval_s is for the plain agent, not the residual one")
+    if yaw is not None and (hold is None or ENV_IDS[config.agent] != "Ascent3DEnv-v0"):
+        raise ValueError("yaw_authority_rad is for the plain 3-D agent with a decision hold")
     if residual is not None and window is None:
         window = DEFAULT_WINDOW_S
-    return AgentSettings(n_envs, normalize, residual, window, hold, callbacks, hp, base)
+    return AgentSettings(
+        n_envs,
+        normalize,
+        residual,
+        window,
+        hold,
+        callbacks,
+        hp,
+        base,
+        None if yaw is None else float(yaw),
+    )
 
 
 def _single_env(config: TrainConfig, settings: AgentSettings) -> gym.Env:
@@ -298,6 +314,8 @@ def _single_env(config: TrainConfig, settings: AgentSettings) -> gym.Env:
             env, settings.residual_scale, settings.window_s, settings.residual_base or "mass-law"
         )
     assert settings.hold is not None
+    if settings.yaw_authority_rad is not None:
+        env = YawAuthorityEnv(env, settings.yaw_authority_rad)
     return HoldActionEnv(env, **settings.hold)
 
 
@@ -307,9 +325,10 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     The plain agent with a decision hold: SB3's ``DummyVecEnv`` over
     :class:`~ascent_gym.agents.action_hold.HoldActionEnv` (one SB3 step per decision); without
     one, the native vector env through :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`.
-    The residual agent: ``DummyVecEnv`` over
-    :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the guidance's
-    terminal window, so one SB3 step is one decision that matters).
+    A 3-D plain agent's ``yaw_authority_rad`` maps its yaw output inside the hold
+    (:class:`~ascent_gym.agents.action_hold.YawAuthorityEnv`). The residual agent:
+    ``DummyVecEnv`` over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only
+    in the guidance's terminal window, so one SB3 step is one decision that matters).
     """
     settings = settings or agent_settings(config)
     env: VecEnv
@@ -427,6 +446,7 @@ def export(
         fine_decisions=settings.fine_decisions,
         record=record,
         residual_base=settings.residual_base,
+        yaw_authority_rad=settings.yaw_authority_rad,
     )
 
 

@@ -9,6 +9,7 @@ import torch
 from stable_baselines3 import PPO
 
 import ascent_gym.envs  # noqa: F401
+from ascent_gym.agents.action_hold import YawAuthorityEnv, yaw_authority_action
 from ascent_gym.agents.ppo import PPOAgent, export_agent
 from ascent_gym.agents.registry import POLICIES, build_policy, shipped_agent
 from ascent_gym.agents.residual import ResidualWindowEnv
@@ -52,6 +53,16 @@ def untrained(tmp_path_factory):
     return folder
 
 
+def _with_yaw_authority(folder, dest, value):
+    """A copy of the agent folder ``folder`` whose metadata gives ``yaw_authority_rad``."""
+    dest.mkdir()
+    meta = json.loads((folder / "metadata.json").read_text())
+    meta["yaw_authority_rad"] = value
+    (dest / "metadata.json").write_text(json.dumps(meta))
+    (dest / "policy.pt").write_bytes((folder / "policy.pt").read_bytes())
+    return dest
+
+
 def _fly(task, policy, seed=0):
     rng = seeded_generator(seed)
     episode = task.begin(task.start(rng))
@@ -90,6 +101,39 @@ def test_the_3d_agents_are_registered_for_the_3d_task_only(task3d):
         assert entry.flies(task3d) and not entry.flies(AscentTask.from_options())
         with pytest.raises(ValueError, match="flies ascent3d only, not ascent"):
             build_policy(name, AscentTask.from_options(), batched=True)
+
+
+def test_the_yaw_authority_maps_the_yaw_output_onto_the_env_action():
+    limit = np.radians(20.0)
+    action = np.array([[0.5, 1.0], [-0.25, -0.5]], np.float32)
+    mapped = yaw_authority_action(action, 0.035, limit)
+    np.testing.assert_array_equal(mapped[:, 0], action[:, 0])
+    np.testing.assert_allclose(mapped[:, 1] * limit, action[:, 1] * 0.035, rtol=1e-6)
+    assert mapped.dtype == np.float32 and action[0, 1] == 1.0  # a new array
+    assert yaw_authority_action(action, None, limit) is action  # no key: unchanged
+    env = YawAuthorityEnv(gym.make("Ascent3DEnv-v0", yaw_limit_rad=limit), 0.035)
+    np.testing.assert_array_equal(env.action(action[0]), mapped[0])
+    with pytest.raises(ValueError, match="yaw_authority_rad"):
+        YawAuthorityEnv(gym.make("Ascent3DEnv-v0"), 1.0)
+
+
+def test_an_agent_flies_its_yaw_authority_and_one_without_the_key_is_unchanged(
+    untrained, task3d, tmp_path
+):
+    assert "yaw_authority_rad" not in json.loads((untrained / "metadata.json").read_text())
+    rng = np.random.default_rng(1)
+    obs = np.stack([task3d.observe(task3d.begin(task3d.start(rng)), None) for _ in range(4)])
+    plain = PPOAgent(untrained, task3d, batched=True)
+    raw = np.clip(plain._network(np.clip((obs - plain.mean) / plain.std, -10, 10)), -1, 1)
+    np.testing.assert_array_equal(plain(obs), raw.astype(np.float32))
+    limited = PPOAgent(_with_yaw_authority(untrained, tmp_path / "a", 0.035), task3d, batched=True)
+    action = limited(obs)
+    np.testing.assert_array_equal(action[:, 0], raw[:, 0].astype(np.float32))
+    expected = raw[:, 1] * 0.035 / task3d.config.yaw_limit_rad
+    np.testing.assert_allclose(action[:, 1], expected, rtol=1e-6, atol=1e-9)
+    for bad, name in ((1.0, "b"), (-0.01, "c"), ("x", "d")):
+        with pytest.raises(ValueError, match="yaw_authority_rad"):
+            PPOAgent(_with_yaw_authority(untrained, tmp_path / name, bad), task3d)
 
 
 def test_the_sb3_adapter_takes_pitch_and_yaw_on_the_3d_vector_env():
@@ -138,6 +182,7 @@ def test_ppo_3d_trains_exports_and_the_agent_flies(tmp_path, task3d):
     best = tmp_path / "p" / "best"
     meta = json.loads((best / "metadata.json").read_text())
     assert meta["decision_interval_s"] == 5.0 and meta["architecture"]["action_size"] == 2
+    assert meta["yaw_authority_rad"] == 0.035  # the 3-D block's, applied in training too
     flight, _ = _fly(task3d, PPOAgent(best, task3d))
     assert flight.termination is not None
     # the curve point is the agent flown on the selection episodes, through the protocol
