@@ -591,9 +591,11 @@ def render(
         "apoapsis height errors; success = cutoff with both within "
         f"{SUCCESS_TOLERANCE_KM:g} km; CIs are percentile bootstraps over episodes "
         f"({BOOTSTRAP_RESAMPLES} resamples); IQM = mean of the middle 50 %. Ranked by median. "
-        f"The paired column is the median over episodes of (error - {PAIRED_REFERENCE}'s error "
+        "The paired column is the median over episodes of (error - the reference's error "
         "on the same episode), with its bootstrap CI (negative: better), and the episodes "
-        "each side wins. "
+        f"each side wins; the reference is named in its header: {PAIRED_REFERENCE} on the "
+        f"planar track, {reference_for(TASK_3D)} on the 3-D track, "
+        f"{' or '.join(sorted({t.reference for t in FAULT_TRACKS}))} on the fault tracks. "
         f"p99.73 = the {TAIL_PERCENTILE:g} % quantile of the insertion error (linear "
         f"interpolation, as numpy's default); marked {TAIL_MARK} below "
         f"{TAIL_QUANTILE_MIN_EPISODES} episodes, where fewer than one episode is expected "
@@ -618,8 +620,7 @@ def render(
             "3-D tables (Ascent3DEnv-v0): the insertion error is the root sum square of the "
             "height RMS and the plane error, the wedge angle between the achieved and the "
             "target orbit plane as a length at the target's periapsis radius; success also "
-            f"needs the wedge within {math.degrees(SUCCESS_WEDGE_RAD):g} deg. Their paired "
-            f"column is against {reference_for(TASK_3D)}."
+            f"needs the wedge within {math.degrees(SUCCESS_WEDGE_RAD):g} deg."
         )
     return "\n\n".join([*blocks, *_training_notes(documents), *notes])
 
