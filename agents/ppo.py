@@ -25,11 +25,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule, yaw_authority_action
+from ascent_gym.agents.history import ObservationHistory, check_frames
 from ascent_gym.agents.registry import task_name
 from ascent_gym.agents.residual import RESIDUAL_BASES, residual_action, residual_base
 from ascent_gym.baselines.policy import check_mask, task_of
@@ -224,6 +226,7 @@ def export_agent(
     fine_decisions: dict[str, float] | None = None,
     residual_base: str | None = None,
     yaw_authority_rad: float | None = None,
+    observation_history: int = 1,
 ) -> Path:
     """Write ``policy.pt`` and ``metadata.json`` of an SB3 PPO ``model`` (atomically).
 
@@ -231,6 +234,8 @@ def export_agent(
     the mass-law, as for the agents written before there was a choice. ``yaw_authority_rad``
     is the yaw a 3-D agent's full yaw output commands; None (the key left out) means the
     env's yaw limit, so the agents written before the setting read as they were trained.
+    ``observation_history`` is the number of decision observations the network reads
+    (:mod:`ascent_gym.agents.history`); 1 (the key left out) is the observation alone.
     """
     policy = model.policy
     activation = next(k for k, v in ACTIVATIONS.items() if policy.activation_fn is v)
@@ -258,6 +263,8 @@ def export_agent(
         metadata["residual_base"] = residual_base
     if yaw_authority_rad is not None:
         metadata["yaw_authority_rad"] = float(yaw_authority_rad)
+    if check_frames(observation_history, str(folder)) > 1:
+        metadata["observation_history"] = observation_history
     folder = Path(folder)
     buffer = io.BytesIO()
     torch.save(policy.state_dict(), buffer)
@@ -310,19 +317,26 @@ class PPOAgent:
         if arch.get("activation") not in ACTIVATIONS:
             raise ValueError(f"{folder}: unknown activation {arch.get('activation')!r}")
         obs_space, act_space = task_spaces(task)
-        if arch.get("observation_size") != obs_space.shape[0]:
+        frames = check_frames(metadata.get("observation_history", 1), folder)
+        size = frames * obs_space.shape[0]
+        if arch.get("observation_size") != size:
+            history = f" ({frames} decisions of {obs_space.shape[0]})" if frames > 1 else ""
             raise ValueError(
                 f"{folder}: agent expects {arch.get('observation_size')} "
-                f"observations, the environment gives {obs_space.shape[0]}"
+                f"observations, the environment gives {size}{history}"
             )
         if arch.get("action_size") != act_space.shape[0]:
             raise ValueError(
                 f"{folder}: agent gives {arch.get('action_size')} actions, the environment "
                 f"takes {act_space.shape[0]}"
             )
-        _check_normalization(metadata.get("normalization"), obs_space.shape[0], folder)
+        _check_normalization(metadata.get("normalization"), size, folder)
+        self.history = ObservationHistory(frames, obs_space.shape[0]) if frames > 1 else None
+        network_space = (
+            obs_space if frames == 1 else gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        )
         self.policy = ActorCriticPolicy(
-            obs_space,
+            network_space,
             act_space,
             lambda _: 0.0,
             net_arch=arch["net_arch"],
@@ -394,9 +408,11 @@ class PPOAgent:
         self.metadata = metadata
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Reset the rows in ``mask`` (every row for None): base guidance, clock, held action."""
-        if self.base is None and self.clock is None:
+        """Reset the rows in ``mask`` (every row for None): base guidance, clock, history."""
+        if self.base is None and self.clock is None and self.history is None:
             check_mask(mask)  # no memory to reset: the mask is still checked
+        if self.history is not None:
+            self.history.reset(mask)
         if self.base is not None:
             self.base.reset(mask)
         if self.clock is not None:
@@ -423,20 +439,27 @@ class PPOAgent:
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """Deterministic action(s) for the observation(s)."""
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
-        normed = np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
+        due = None if self.clock is None else self.clock.due(obs)
+        base = active = None
+        if self.base is not None:
+            base = self.base(obs)
+            active = (self.base.time_to_go_s < self.window_s)[:, None]
+        seen = obs
+        if self.history is not None:
+            # updated where training's SB3 saw an observation (agents/history.py)
+            rows = np.ones(obs.shape[0], dtype=bool) if due is None else due
+            seen = self.history.push(obs, rows if active is None else rows & active[:, 0])
+        normed = np.clip((seen - self.mean) / self.std, -self.clip, self.clip)
         action = np.clip(self._network(normed), -1.0, 1.0)
-        if self.clock is not None:  # hold the last decision between decision instants
-            due = self.clock.due(obs)
+        if due is not None:  # hold the last decision between decision instants
             if self._held is None or self._held.shape != action.shape:
                 self._held = action
             self._held = np.where(due[:, None], action, self._held)
             action = self._held
         # the agent's yaw output spans its authority, as in training (agents/action_hold.py)
         action = yaw_authority_action(action, self.yaw_authority_rad, self.yaw_limit_rad)
-        if self.base is not None:
+        if base is not None:
             # The residual acts only in its window (agents/residual.py), as in training.
-            base = self.base(obs)
-            active = (self.base.time_to_go_s < self.window_s)[:, None]
             action = residual_action(base, np.where(active, action, 0.0), self.residual_scale)
         action = action.astype(np.float32)
         size = self.action_size

@@ -60,13 +60,14 @@ import numpy as np
 import yaml
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack, VecNormalize
 
 import ascent_gym.agents
 import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
 from ascent_gym.agents.action_hold import HoldActionEnv, HoldSchedule, YawAuthorityEnv
 from ascent_gym.agents.curriculum import JumpStartSchedule, jump_start_options, jump_start_wrapper
 from ascent_gym.agents.fault_randomization import FaultMixEnv, fault_variants
+from ascent_gym.agents.history import check_frames
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
@@ -272,6 +273,8 @@ class AgentSettings:
     #: episode (:mod:`ascent_gym.agents.fault_randomization`); None: the scenario as it is.
     fault_randomization: dict[str, list[float]] | None = None
     jump_start: dict[str, Any] | None = None  # the plain agent's curriculum (agents.curriculum)
+    #: Decision observations the network reads (agents/history.py); 1: the observation alone.
+    observation_history: int = 1
 
     @property
     def decision_interval_s(self) -> float | None:
@@ -309,6 +312,7 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
         raise ValueError(f"vec_env {vec_env!r}: expected one of {VEC_ENVS}")
     randomization = hp.pop("fault_randomization", None)
     jump = jump_start_options(hp.pop("jump_start", None))
+    frames = check_frames(hp.pop("observation_history", 1), f"{config.agent} hyperparameters")
     if jump is not None and hold is None:
         raise ValueError("jump_start is for the plain agent with a decision hold")
     if hold is not None and residual is not None:
@@ -330,6 +334,7 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
         vec_env,
         randomization,
         jump,
+        frames,
     )
 
 
@@ -365,7 +370,10 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     ``DummyVecEnv`` path (the mass-law flies a drawn first part of each episode; :func:`train`
     anneals it away). The residual agent:
     ``DummyVecEnv`` over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only
-    in the guidance's terminal window, so one SB3 step is one decision that matters).
+    in the guidance's terminal window, so one SB3 step is one decision that matters). An
+    ``observation_history:`` of more than one stacks that many decision observations with
+    SB3's ``VecFrameStack`` (the rule :class:`~ascent_gym.agents.history.ObservationHistory`
+    repeats at evaluation).
     """
     settings = settings or agent_settings(config)
     env: VecEnv
@@ -383,6 +391,8 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     else:
         env = DummyVecEnv([partial(_single_env, config, settings)] * settings.n_envs)
     env.seed(seed)
+    if settings.observation_history > 1:
+        env = VecFrameStack(env, settings.observation_history)
     return env
 
 
@@ -487,6 +497,7 @@ def export(
         record=record,
         residual_base=settings.residual_base,
         yaw_authority_rad=settings.yaw_authority_rad,
+        observation_history=settings.observation_history,
     )
 
 
