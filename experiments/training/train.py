@@ -65,6 +65,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 import ascent_gym.agents
 import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
 from ascent_gym.agents.action_hold import HoldActionEnv, HoldSchedule, YawAuthorityEnv
+from ascent_gym.agents.behaviour_cloning import cloning_options, warm_start
 from ascent_gym.agents.curriculum import JumpStartSchedule, jump_start_options, jump_start_wrapper
 from ascent_gym.agents.fault_randomization import FaultMixEnv, fault_variants
 from ascent_gym.agents.ppo import export_agent
@@ -272,6 +273,8 @@ class AgentSettings:
     #: episode (:mod:`ascent_gym.agents.fault_randomization`); None: the scenario as it is.
     fault_randomization: dict[str, list[float]] | None = None
     jump_start: dict[str, Any] | None = None  # the plain agent's curriculum (agents.curriculum)
+    #: The plain agent's warm start by imitation (agents.behaviour_cloning); None: PPO alone.
+    behaviour_cloning: dict[str, Any] | None = None
 
     @property
     def decision_interval_s(self) -> float | None:
@@ -311,6 +314,13 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
     jump = jump_start_options(hp.pop("jump_start", None))
     if jump is not None and hold is None:
         raise ValueError("jump_start is for the plain agent with a decision hold")
+    cloning = cloning_options(hp.pop("behaviour_cloning", None))
+    if cloning is not None and (
+        hold is None or jump is not None or ENV_IDS[config.agent] != "AscentEnv-v0"
+    ):
+        raise ValueError("behaviour_cloning is for the plain planar agent, without jump_start")
+    if cloning is not None and not normalize:
+        raise ValueError("behaviour_cloning fits normalised observations: it needs normalize: true")
     if hold is not None and residual is not None:
         raise ValueError("decision_interval_s is for the plain agent, not the residual one")
     if yaw is not None and (hold is None or ENV_IDS[config.agent] != "Ascent3DEnv-v0"):
@@ -330,6 +340,7 @@ def agent_settings(config: TrainConfig) -> AgentSettings:
         vec_env,
         randomization,
         jump,
+        cloning,
     )
 
 
@@ -444,6 +455,8 @@ class RunState:
     best_median_km: float
     started: float
     rollout_errors: list[float] = field(default_factory=list)
+    #: The behaviour-cloning warm start's record, if the run had one.
+    cloning: dict[str, Any] | None = None
 
     @classmethod
     def begin(cls, saved: Mapping[str, Any] | None) -> RunState:
@@ -452,7 +465,10 @@ class RunState:
             return cls([], math.inf, time.perf_counter())
         elapsed = float(saved["wall_s"])
         return cls(
-            list(saved["curve"]), float(saved["best_median_km"]), time.perf_counter() - elapsed
+            list(saved["curve"]),
+            float(saved["best_median_km"]),
+            time.perf_counter() - elapsed,
+            cloning=saved.get("behaviour_cloning"),
         )
 
     @property
@@ -515,6 +531,7 @@ def save_checkpoint(
             "curve": run.curve,
             "best_median_km": run.best_median_km if math.isfinite(run.best_median_km) else 1e300,
             "wall_s": run.wall_s,
+            "behaviour_cloning": run.cloning,
         },
     )
     for old in folder.glob("*-*.*"):
@@ -604,6 +621,40 @@ class EvaluationCallback(BaseCallback):
             self.progress(min(self.num_timesteps, total), total)
 
 
+def clone_expert(
+    config: TrainConfig, settings: AgentSettings, model: PPO, norm: VecNormalize
+) -> dict[str, Any]:
+    """Warm-start the actor by imitating an expert (:mod:`ascent_gym.agents.behaviour_cloning`).
+
+    The fit's observation statistics become ``VecNormalize``'s, weighted as many observations
+    as the fit saw, so that PPO's running statistics start there and move slowly. The cloned
+    actor, before any PPO update, is exported to ``out/cloned`` and flown on the selection
+    suite; its median is in the returned record (it is not a candidate for ``out/best``: the
+    shipped agent is one PPO has trained).
+    """
+    assert settings.behaviour_cloning is not None and settings.hold is not None
+    mean, var, record = warm_start(
+        model.policy,
+        ENV_IDS[config.agent],
+        config.scenario,
+        HoldSchedule(**settings.hold),
+        settings.behaviour_cloning,
+        config.seed,
+    )
+    if settings.normalize:
+        norm.obs_rms.mean = mean.astype(np.float64)
+        norm.obs_rms.var = var.astype(np.float64)
+        norm.obs_rms.count = float(record["rounds"][-1]["samples"])
+    folder = Path(config.out) / "cloned"
+    export(model, norm, settings, folder, {"timesteps": 0, "behaviour_cloning": record})
+    summary = selection_summary(
+        f"ppo:{folder}", config.agent, config.scenario, config.eval_episodes
+    )
+    record["selection_median_km"] = summary["insertion_error_km"]["median"]
+    record["selection_p95_km"] = summary["insertion_error_km"]["p95"]
+    return record
+
+
 def selection_summary(spec: PolicySpec, agent: str, scenario: str, episodes: int) -> dict[str, Any]:
     """``spec`` on ``episodes`` selection episodes (seed :data:`SELECTION_SEED`) of its task.
 
@@ -659,6 +710,8 @@ def train(
     write_json_atomic(out / "config.json", {"config": asdict(config), "hyperparameters": hp})
 
     run = RunState.begin(saved)
+    if settings.behaviour_cloning is not None and saved is None:
+        run.cloning = clone_expert(config, settings, model, norm)
     model.learn(
         config.timesteps - (saved["timesteps"] if saved else 0),
         callback=[*callbacks, EvaluationCallback(config, settings, run, norm, report, progress)],
@@ -675,6 +728,7 @@ def train(
         "wall_s": run.wall_s,
         "decisions_per_s": model.num_timesteps / run.wall_s,
         "best_insertion_error_median_km": run.best_median_km,
+        "behaviour_cloning": run.cloning,
         "torch_threads": threads,
         "curve": run.curve,
         "provenance": started_provenance,
