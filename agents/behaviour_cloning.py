@@ -34,11 +34,13 @@ import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
 from ascent_gym.agents.action_hold import DecisionClock, HoldSchedule
 from ascent_gym.agents.registry import build_policy
@@ -57,6 +59,7 @@ DEFAULTS: dict[str, Any] = {
     "learning_rate": 1e-3,
     "batch_size": 256,
     "huber_delta": 0.01,
+    "critic_warmup": 0.0,
 }
 #: Base of the cloning episodes' seed stream (apart from the suites' 0 and 1000003).
 SEED_STREAM = 2_000_003
@@ -100,6 +103,10 @@ def cloning_options(entry: Mapping[str, Any] | None) -> dict[str, Any] | None:
             kind = "a positive number" if positive else "a number >= 0"
             raise ValueError(f"behaviour_cloning.{key} = {value!r}: {kind}")
         options[key] = float(value)
+    warmup = options["critic_warmup"]
+    if isinstance(warmup, bool) or not isinstance(warmup, int | float) or not 0 <= warmup < 1:
+        raise ValueError(f"behaviour_cloning.critic_warmup = {warmup!r}: a fraction in [0, 1)")
+    options["critic_warmup"] = float(warmup)
     return options
 
 
@@ -323,3 +330,39 @@ def warm_start(
     policy.load_state_dict(best[2])
     record = {"options": dict(options), "rounds": rounds, "kept_round": best[1]}
     return mean, var, record
+
+
+def actor_moved(policy: Any, cloned_folder: Path) -> bool:
+    """Whether ``policy``'s actor differs from the exported clone's in ``cloned_folder``.
+
+    Read from its ``policy.pt`` (tensors only), so a resumed run answers as the first did.
+    """
+    state = torch.load(cloned_folder / "policy.pt", weights_only=True, map_location="cpu")
+    own = policy.state_dict()
+    keys = [k for k in own if k.startswith(("mlp_extractor.policy_net.", "action_net."))]
+    return any(not torch.equal(own[k].cpu(), state[k]) for k in keys)
+
+
+class CriticWarmup(BaseCallback):
+    """Hold the cloned actor fixed while PPO's value function learns, for ``fraction`` of training.
+
+    The critic starts untrained, so the first advantages are noise; PPO steps on them would
+    move the actor away from the fit before there is a baseline to judge its returns by. The
+    actor's parameters (:func:`actor_parameters`) take no gradient until the fraction of the
+    budget done reaches ``fraction`` (read at the start of each rollout, so a resumed run goes
+    on with the same schedule).
+    """
+
+    def __init__(self, fraction: float, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if not 0.0 <= fraction < 1.0:
+            raise ValueError(f"critic warmup fraction = {fraction!r} must be in [0, 1)")
+        self.fraction = float(fraction)
+
+    def _on_rollout_start(self) -> None:
+        done = 1.0 - float(self.model._current_progress_remaining)
+        for parameter in actor_parameters(self.model.policy):
+            parameter.requires_grad_(done >= self.fraction)
+
+    def _on_step(self) -> bool:
+        return True

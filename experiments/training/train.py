@@ -18,7 +18,10 @@
 3. :func:`make_model`: ``VecNormalize`` (observations and returns) and stable-baselines3 PPO,
    seeded, or both loaded from the run's checkpoint; torch on one thread unless told otherwise
    (:mod:`ascent_gym.agents.threads`, ``--torch-threads``), so the same seed and
-   hardware give the same training curve.
+   hardware give the same training curve. With a ``behaviour_cloning:`` block (the plain
+   agent), :func:`clone_expert` first fits the new actor to a guidance law by imitation
+   (:mod:`ascent_gym.agents.behaviour_cloning`) and installs the fit's observation statistics
+   in ``VecNormalize``; PPO then fine-tunes from those weights.
 4. ``model.learn`` with :class:`EvaluationCallback`: every ``eval_every`` steps,
    :func:`evaluate_and_checkpoint`: evaluation through the evaluation protocol (insertion
    error, on a suite seeded apart from the leaderboard's), the best agent exported safely
@@ -65,7 +68,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 import ascent_gym.agents
 import ascent_gym.envs  # registers AscentEnv-v0 and Ascent3DEnv-v0
 from ascent_gym.agents.action_hold import HoldActionEnv, HoldSchedule, YawAuthorityEnv
-from ascent_gym.agents.behaviour_cloning import cloning_options, warm_start
+from ascent_gym.agents.behaviour_cloning import (
+    CriticWarmup,
+    actor_moved,
+    cloning_options,
+    warm_start,
+)
 from ascent_gym.agents.curriculum import JumpStartSchedule, jump_start_options, jump_start_wrapper
 from ascent_gym.agents.fault_randomization import FaultMixEnv, fault_variants
 from ascent_gym.agents.ppo import export_agent
@@ -552,8 +560,9 @@ def evaluate_and_checkpoint(
 
     The agent is exported to ``out/last`` and flown through the evaluation protocol on
     ``config.eval_episodes`` episodes of the selection suite (seed :data:`SELECTION_SEED`);
-    a lower median insertion error than any before exports it to ``out/best`` too. The curve
-    point is appended and written to ``curve.json``; returns it.
+    a lower median insertion error than any before exports it to ``out/best`` too (after a
+    behaviour-cloning warm start, only once PPO has changed the actor: ``actor_trained`` in
+    the point). The curve point is appended and written to ``curve.json``; returns it.
     """
     out = Path(config.out)
     export(model, norm, settings, out / "last")
@@ -574,7 +583,11 @@ def evaluate_and_checkpoint(
     errors.clear()
     model.logger.record("eval/insertion_error_median_km", median)
     model.logger.record("eval/success_rate", summary["success_rate"])
-    if median < run.best_median_km:
+    # a warm-started run ships an actor PPO has trained, never the clone it started from
+    trained = run.cloning is None or actor_moved(model.policy, Path(config.out) / "cloned")
+    if run.cloning is not None:
+        point["actor_trained"] = trained
+    if median < run.best_median_km and trained:
         run.best_median_km = median
         export(model, norm, settings, out / "best", {"timesteps": step, "config": asdict(config)})
     write_json_atomic(out / "curve.json", run.curve)
@@ -626,13 +639,16 @@ def clone_expert(
 ) -> dict[str, Any]:
     """Warm-start the actor by imitating an expert (:mod:`ascent_gym.agents.behaviour_cloning`).
 
-    The fit's observation statistics become ``VecNormalize``'s, weighted as many observations
-    as the fit saw, so that PPO's running statistics start there and move slowly. The cloned
+    The fit's observation statistics become ``VecNormalize``'s, frozen for the whole run (so
+    is the return scale, left at 1: the rewards are O(1)): with running statistics the cloned
+    actor's inputs drift under it, which measured took it from 0.14 km to 1.5 km median within
+    10 k decisions at a learning rate of zero. The cloned
     actor, before any PPO update, is exported to ``out/cloned`` and flown on the selection
     suite; its median is in the returned record (it is not a candidate for ``out/best``: the
     shipped agent is one PPO has trained).
     """
     assert settings.behaviour_cloning is not None and settings.hold is not None
+    started = time.perf_counter()
     mean, var, record = warm_start(
         model.policy,
         ENV_IDS[config.agent],
@@ -641,10 +657,11 @@ def clone_expert(
         settings.behaviour_cloning,
         config.seed,
     )
-    if settings.normalize:
-        norm.obs_rms.mean = mean.astype(np.float64)
-        norm.obs_rms.var = var.astype(np.float64)
-        norm.obs_rms.count = float(record["rounds"][-1]["samples"])
+    norm.obs_rms.mean = mean.astype(np.float64)
+    norm.obs_rms.var = var.astype(np.float64)
+    norm.obs_rms.count = float(record["rounds"][-1]["samples"])
+    norm.training = False  # frozen: a fit this precise is moved by drifting input statistics
+    record["wall_s"] = time.perf_counter() - started
     folder = Path(config.out) / "cloned"
     export(model, norm, settings, folder, {"timesteps": 0, "behaviour_cloning": record})
     summary = selection_summary(
@@ -704,6 +721,8 @@ def train(
     callbacks = build_callbacks(settings.callbacks)
     if settings.jump_start is not None:
         callbacks.append(JumpStartSchedule(settings.jump_start["end_fraction"]))
+    if settings.behaviour_cloning is not None and settings.behaviour_cloning["critic_warmup"]:
+        callbacks.append(CriticWarmup(settings.behaviour_cloning["critic_warmup"]))
     env = make_env(config, config.seed, settings)
     model, norm = make_model(config, env, settings, saved)
     hp = hyperparameters(config.agent, config.overrides)
@@ -727,7 +746,9 @@ def train(
         "timesteps": model.num_timesteps,
         "wall_s": run.wall_s,
         "decisions_per_s": model.num_timesteps / run.wall_s,
-        "best_insertion_error_median_km": run.best_median_km,
+        "best_insertion_error_median_km": run.best_median_km
+        if math.isfinite(run.best_median_km)
+        else None,  # no candidate yet: a warm start still in its critic warm-up
         "behaviour_cloning": run.cloning,
         "torch_threads": threads,
         "curve": run.curve,
@@ -811,6 +832,15 @@ def ship(
         summary = selection_summary(f"ppo:{folder}", agent, scenario, selection_episodes)
         scored.append((summary["insertion_error_km"]["median"], rec, folder, summary))
     median, chosen, folder, summary = min(scored, key=lambda s: s[0])
+    cloning = chosen.get("behaviour_cloning")
+    if cloning is not None:  # the clone PPO started from, on the same episodes
+        clone = Path(chosen["config"]["out"]) / "cloned"
+        cloned = selection_summary(f"ppo:{clone}", agent, scenario, selection_episodes)
+        cloning = {
+            **cloning,
+            "before_ppo_selection_median_km": cloned["insertion_error_km"]["median"],
+            "before_ppo_selection_p95_km": cloned["insertion_error_km"]["p95"],
+        }
     reference = selection_summary(reference_policy, agent, scenario, selection_episodes)
     metadata = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
     metadata["record"] = {
@@ -827,6 +857,7 @@ def ship(
         "wall_s_selected_seed": chosen["wall_s"],
         "wall_s_all_seeds": sum(r["wall_s"] for r in records),
         "decisions_per_s": chosen["decisions_per_s"],
+        "behaviour_cloning": cloning,
         "hardware_note": f"{os.cpu_count()} cores, one training process per seed, torch "
         f"{chosen.get('torch_threads', 1)} thread(s)",
         "selection": {

@@ -1,3 +1,5 @@
+import json
+import math
 import re
 
 import gymnasium as gym
@@ -23,6 +25,7 @@ from ascent_gym.experiments.training.train import (
     SELECTION_SEED,
     TrainConfig,
     agent_settings,
+    train,
 )
 
 SCHEDULE = HoldSchedule(5.0, fine_interval_s=1.0, fine_time_to_go_s=20.0)
@@ -81,7 +84,7 @@ def test_round_seeds_are_deterministic_and_apart_from_the_suites():
 
 def test_warm_start_repeats_exactly_and_runs_its_rounds():
     options = cloning_options(
-        {"expert": "mass-law", "episodes": 2, "dagger_rounds": 2, "epochs": 2}
+        {"expert": "mass-law", "episodes": 2, "dagger_rounds": 1, "epochs": 1}
     )
     runs = []
     for _ in range(2):
@@ -92,7 +95,7 @@ def test_warm_start_repeats_exactly_and_runs_its_rounds():
         )
         runs.append((mean, var, record, policy.state_dict()))
     (m0, v0, r0, w0), (m1, v1, r1, w1) = runs
-    assert len(r0["rounds"]) == 3 and r0 == r1
+    assert len(r0["rounds"]) == 2 and r0 == r1
     samples = [r["samples"] for r in r0["rounds"]]
     assert samples == sorted(samples) and samples[0] < samples[-1]  # DAgger pools the rounds
     np.testing.assert_array_equal(m0, m1)
@@ -124,6 +127,7 @@ def test_a_tiny_fit_reduces_the_imitation_loss():
         ({"learning_rate": 0}, "behaviour_cloning.learning_rate"),
         ({"huber_delta": float("nan")}, "behaviour_cloning.huber_delta"),
         ({"rounds": 3}, "unknown key"),
+        ({"critic_warmup": 1.0}, "behaviour_cloning.critic_warmup"),
         ([1, 2], "expected a mapping"),
     ],
 )
@@ -144,3 +148,36 @@ def test_the_block_is_read_and_checked_by_the_training_settings():
         agent_settings(TrainConfig(overrides={"behaviour_cloning": {"episodes": "many"}}))
     with pytest.raises(ValueError, match="normalize"):
         agent_settings(TrainConfig(overrides={"behaviour_cloning": {}, "normalize": False}))
+
+
+def test_training_with_the_block_starts_ppo_from_the_frozen_fit(tmp_path):
+    block = {"expert": "mass-law", "episodes": 2, "dagger_rounds": 1, "epochs": 1}
+    config = TrainConfig(
+        timesteps=256,
+        seed=3,
+        n_envs=4,
+        eval_every=256,
+        eval_episodes=2,
+        out=str(tmp_path / "bc"),
+        overrides={
+            "behaviour_cloning": {**block, "critic_warmup": 0.9},
+            "n_steps": 32,
+            "batch_size": 64,
+            "n_epochs": 2,
+        },
+    )
+    record = train(config)
+    cloning = record["behaviour_cloning"]
+    assert len(cloning["rounds"]) == 2 and math.isfinite(cloning["selection_median_km"])
+    cloned = json.loads((tmp_path / "bc" / "cloned" / "metadata.json").read_text())
+    last = json.loads((tmp_path / "bc" / "last" / "metadata.json").read_text())
+    assert cloned["normalization"] == last["normalization"]  # frozen for the run
+    before = torch.load(tmp_path / "bc" / "cloned" / "policy.pt", weights_only=True)
+    after = torch.load(tmp_path / "bc" / "last" / "policy.pt", weights_only=True)
+    actor = [k for k in before if k.startswith(("mlp_extractor.policy_net", "action_net"))]
+    critic = [k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))]
+    assert actor and all(torch.equal(before[k], after[k]) for k in actor)  # warm-up: held
+    assert any(not torch.equal(before[k], after[k]) for k in critic)  # the critic learned
+    # the clone is never the run's best: only an actor PPO has changed is
+    assert [p["actor_trained"] for p in record["curve"]] == [False]
+    assert not (tmp_path / "bc" / "best").exists()

@@ -127,7 +127,13 @@ def test_training_wires_the_wrapper_under_the_hold_and_anneals_it_to_zero(tmp_pa
         eval_every=256,
         eval_episodes=2,
         out=str(tmp_path / "run"),
-        overrides={"n_steps": 32, "batch_size": 64, "n_epochs": 1, "jump_start": jump},
+        overrides={
+            "n_steps": 32,
+            "batch_size": 64,
+            "n_epochs": 1,
+            "jump_start": jump,
+            "behaviour_cloning": None,  # the jump start is the other way to begin
+        },
     )
     env = make_env(config, 1)
     inside = list(jump_start_envs(env))

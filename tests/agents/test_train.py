@@ -18,6 +18,9 @@ from ascent_gym.experiments.training.train import (
     train_seeds,
 )
 
+#: Tiny runs train PPO alone: the plain agent's behaviour-cloning warm start takes a minute.
+NO_CLONING = {"behaviour_cloning": None}
+
 
 def _run(tmp_path, name, agent="ppo", **kwargs):
     config = TrainConfig(
@@ -28,7 +31,7 @@ def _run(tmp_path, name, agent="ppo", **kwargs):
         eval_every=kwargs.pop("eval_every", 128),
         eval_episodes=3,
         out=str(tmp_path / name),
-        overrides=kwargs.pop("overrides", {"batch_size": 256}),  # a divisor of 4 x 128
+        overrides=kwargs.pop("overrides", {"batch_size": 256, **NO_CLONING}),  # 256 | 4 x 128
         **kwargs,
     )
     return train(config)
@@ -57,7 +60,7 @@ def test_the_vector_hold_and_dummy_vec_env_train_the_same_curve(tmp_path):
     # the default (the native vector env holding decisions) flies DummyVecEnv's transitions,
     # so the same seed gives the same agent on either path
     fast = _run(tmp_path, "native")
-    slow = _run(tmp_path, "dummy", overrides={"batch_size": 256, "vec_env": "dummy"})
+    slow = _run(tmp_path, "dummy", overrides={"batch_size": 256, "vec_env": "dummy", **NO_CLONING})
     strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
     assert strip(fast["curve"]) == strip(slow["curve"])
     assert fast["hyperparameters"].get("vec_env") is None
@@ -78,13 +81,13 @@ def test_residual_agent_starts_from_the_mass_law(tmp_path):
 
 def test_hyperparameters_are_plain_rl_zoo_data():
     hp = hyperparameters("ppo")
-    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 1.6e6 and hp["use_sde"] is True
+    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 2e5 and hp["use_sde"] is True
     assert hp["policy_kwargs"]["net_arch"] == [64, 64]
     with pytest.raises(ValueError, match="unknown agent"):
         hyperparameters("dqn")
 
 
-SMALL = {"n_steps": 32, "batch_size": 64, "n_epochs": 2}
+SMALL = {"n_steps": 32, "batch_size": 64, "n_epochs": 2, **NO_CLONING}
 
 
 @pytest.mark.slow

@@ -122,7 +122,7 @@ def test_training_runs_torch_on_the_count_it_is_given(threads_env, monkeypatch, 
         eval_every=128,
         eval_episodes=1,
         out=str(tmp_path / "run"),
-        overrides={"batch_size": 128, "n_steps": 32},
+        overrides={"batch_size": 128, "n_steps": 32, "behaviour_cloning": None},
     )
     torch.set_num_threads(3)  # whatever torch had; the run is told 2
     monkeypatch.setenv(TORCH_THREADS_ENV, "2")
