@@ -81,7 +81,7 @@ def test_residual_agent_starts_from_the_mass_law(tmp_path):
 
 def test_hyperparameters_are_plain_rl_zoo_data():
     hp = hyperparameters("ppo")
-    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 2e5 and hp["use_sde"] is True
+    assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] == 4e5 and hp["use_sde"] is True
     assert hp["policy_kwargs"]["net_arch"] == [64, 64]
     with pytest.raises(ValueError, match="unknown agent"):
         hyperparameters("dqn")
@@ -155,10 +155,11 @@ def test_overrides_replace_keys_and_merge_policy_kwargs():
 
 
 def test_env_wrapper_entries_name_only_the_decision_hold():
+    hold = {"decision_interval_s": 5.0, "fine_interval_s": 1.0, "fine_time_to_go_s": 20.0}
     assert hyperparameters("ppo")["env_wrapper"] == [
-        {"ascent_gym.agents.action_hold.HoldActionEnv": {"decision_interval_s": 5.0}}
+        {"ascent_gym.agents.action_hold.HoldActionEnv": hold}
     ]
-    assert hold_schedule(hyperparameters("ppo")["env_wrapper"]) == {"decision_interval_s": 5.0}
+    assert hold_schedule(hyperparameters("ppo")["env_wrapper"]) == hold
     assert hold_schedule(None) is None
     for bad in (
         [{"gymnasium.wrappers.RecordVideo": {"video_folder": "/tmp"}}],
