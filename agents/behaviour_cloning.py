@@ -1,10 +1,10 @@
 """Behaviour-cloning warm start for the plain agent: imitate a guidance law, then PPO.
 
-Plain PPO plateaus at a few km on the planar task: its gradient, estimated from a reward paid
-once at cutoff, is too noisy to set a pitch program to the ~0.01 deg that metres of insertion
-error need. Supervised regression onto an expert's actions has no credit to assign and reaches
-that precision. The expert (a registered guidance law, :data:`EXPERTS`; UPFG by default) is a
-training-time teacher only: the agent it starts flies alone at evaluation.
+Plain PPO plateaued at 1.7 km on the planar task: its gradient, estimated from a reward paid
+once at cutoff, is too noisy to set a pitch program as precisely as a guidance law does.
+Supervised regression onto an expert's actions has no credit to assign and gets much closer.
+The expert (a registered guidance law, :data:`EXPERTS`; UPFG by default) is a training-time
+teacher only: the agent it starts flies alone at evaluation.
 
 The data are gathered on the agent's own decision schedule
 (:class:`~ascent_gym.agents.action_hold.HoldSchedule`: the instants where it decides at
@@ -25,7 +25,8 @@ the next round's episodes; their median insertion error scores the fit, and the 
 round's weights are kept. Observations are normalised by round 0's mean and variance, which the
 caller installs as ``VecNormalize``'s statistics, so PPO fine-tunes the network on the inputs it
 was fitted on. Each round flies its own episodes, seeded by :func:`round_seed` from the run
-seed on a stream apart from the evaluation suites'.
+seed on a stream apart from the evaluation suites'. The block's ``critic_warmup`` is for the
+PPO that follows (:class:`CriticWarmup`).
 """
 
 from __future__ import annotations
@@ -149,6 +150,8 @@ def fly_labelled(
     is called on every env step, and its clean action at each decision instant of ``schedule``
     is the label of that step's observation.
     """
+    if learner is None and noise > 0 and rng is None:
+        raise ValueError("fly_labelled: noise on the expert's actions needs an rng")
     n = env.num_envs
     clock = DecisionClock(schedule, task_of(env).codec)
     obs, _ = env.reset(seed=seed)
