@@ -261,8 +261,15 @@ def _training_notes(documents: list[dict[str, Any]]) -> list[str]:
             continue
         try:
             record = json.loads((shipped_agent(name) / "metadata.json").read_text())["record"]
+            cloning = record.get("behaviour_cloning")
+            how = (
+                "PPO"
+                if cloning is None
+                else f"PPO warm-started by behaviour cloning of {cloning['options']['expert']} "
+                f"(DAgger, {cloning['options']['dagger_rounds']} rounds)"
+            )
             lines.append(
-                f"`{name}`: PPO, seeds {record['seeds']} x {record['timesteps_per_seed']:,} "
+                f"`{name}`: {how}, seeds {record['seeds']} x {record['timesteps_per_seed']:,} "
                 f"decisions each, {record['wall_s_all_seeds'] / 60:.1f} min of training in all "
                 f"({record['hardware_note']}); shipped: seed {record['selected_seed']} at "
                 f"{record['selected_checkpoint_timesteps']:,} decisions, chosen on "

@@ -174,7 +174,8 @@ def test_a_two_trial_sweep_reports_and_checkpoints_each_trial(ray_instance, tmp_
     summary = sweep(
         "ppo",
         [0, 1],
-        space={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
+        # the shipped block's behaviour-cloning warm start (minutes) is not what is tested here
+        space={"n_steps": 32, "batch_size": 64, "n_epochs": 1, "behaviour_cloning": None},
         storage=tmp_path,
         timesteps=256,
         n_envs=4,
