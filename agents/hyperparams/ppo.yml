@@ -134,15 +134,18 @@ ascent-gym-residual-3d:
         final_log_std: -3.0
 
 # ascent-gym's planar residual agent over UPFG on falcon9-leo200-actuator (the flown attitude
-# lags the command by 8 s and turns at most 0.005 rad/s; UPFG assumes an ideal actuator and
-# misses by ~0.5 km, periapsis low and apoapsis high). The planar residual block with UPFG as
-# the base and the mass-law agent's scale (0.01 = 0.9 deg), since the miss is of its size.
+# lags the command by 16 s and turns at most 0.005 rad/s; UPFG assumes an ideal actuator and
+# misses by ~0.8 km, a third of its episodes by more than 1 km). The planar residual block with
+# UPFG as the base and the mass-law agent's scale (0.01 = 0.9 deg): a constant residual of 0.3
+# over the 20 s window already brings UPFG's miss to ~0.2 km (40 episodes), so both suffice.
 # fault_randomization (training only, agents/fault_randomization.py): each episode's lag is
 # drawn from the list (the scenario's rate limit kept), 0 s the ideal actuator, so the agent
-# learns not to correct where UPFG needs no help.
+# learns not to correct where UPFG needs no help. 20 s is left out: with it in the list the
+# agent learnt the track more slowly (seed 0 at 24 k decisions, 50 selection episodes: median
+# 0.71 km against 0.56 km).
 ascent-gym-residual-actuator:
   n_envs: 16
-  n_timesteps: !!float 4.8e4
+  n_timesteps: !!float 1.6e5
   policy: MlpPolicy
   n_steps: 64
   batch_size: 256
@@ -157,7 +160,7 @@ ascent-gym-residual-actuator:
   residual_window_s: 20.0
   residual_base: upfg
   fault_randomization:
-    attitude_lag_s: [0.0, 2.0, 4.0, 6.0, 8.0]
+    attitude_lag_s: [0.0, 4.0, 8.0, 12.0, 16.0]
   policy_kwargs:
     log_std_init: -1.0
     net_arch: [64, 64]

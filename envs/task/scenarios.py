@@ -527,13 +527,13 @@ _F9_THRUST_LOSS = FaultModels(
 # flown without its acceptance-test calibration and a payload mass known to a few percent.
 _CENTAUR_PERFORMANCE = FaultModels(exhaust_velocity_sigma_fraction=0.01, mass_sigma_kg=150.0)
 # Falcon-9-like stage whose attitude loop is degraded: the flown attitude lags the command with
-# an 8 s time constant, then turns at most 0.005 rad/s (0.29 deg/s). Our choice, with no public
-# figure for a degraded loop to take: the harshest values of the range measured with UPFG (lags
-# 2-8 s, limits 0.005-0.02 rad/s; its median miss grows from 0.19 to 0.53 km over it, with no
-# failure at 8 s in 1705 episodes). The guidance laws assume an ideal actuator. At 8 s the lag,
-# not the rate limit, sets UPFG's miss (the same to the metre with the limit off, 50 episodes):
-# the limit bounds fast corrections, not UPFG's smooth program.
-_F9_ACTUATOR = FaultModels(attitude_lag_s=8.0, pitch_rate_limit_rad_s=0.005)
+# a 16 s time constant, then turns at most 0.005 rad/s (0.29 deg/s). Our choice, with no public
+# figure for a degraded loop to take: the lag at which UPFG's ideal-actuator assumption makes it
+# fail about a third of its episodes while a law that corrects for the lag still inserts. UPFG
+# measured with the limit kept (200 dispersed episodes, suite seed 0; median miss, failures):
+# 8 s 0.533 km, 0; 12 s 0.575, 1; 14 s 0.569, 5; 16 s 0.785, 69 (p99.73 1.43 km); 20 s 2.22,
+# 200. The mass-law family fails every episode at all of these.
+_F9_ACTUATOR = FaultModels(attitude_lag_s=16.0, pitch_rate_limit_rad_s=0.005)
 _CENTAUR_HEAVY_PAYLOAD_KG = 9_000.0
 _CENTAUR_HEAVY_VEHICLE = Vehicle(
     name="Centaur-like upper stage, 9 t payload",
@@ -566,7 +566,7 @@ SCENARIOS.update(
             SCENARIOS["falcon9-leo200"],
             name="falcon9-leo200-actuator",
             description="falcon9-leo200 with a degraded attitude actuator the guidance does not "
-            "model: the flown attitude lags the command first-order with an 8 s time constant, "
+            "model: the flown attitude lags the command first-order with a 16 s time constant, "
             "then turns at most 0.005 rad/s (our choice of a degraded loop).",
             faults=_F9_ACTUATOR,
         ),

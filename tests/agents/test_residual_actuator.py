@@ -39,7 +39,7 @@ def test_the_agent_is_a_planar_residual_over_upfg_trained_on_the_actuator_track(
     settings = agent_settings(TrainConfig(agent=AGENT, scenario=TRACK))
     assert settings.residual_base == "upfg" and settings.hold is None
     assert settings.residual_scale == 0.01 and settings.window_s == 20.0
-    assert settings.fault_randomization == {"attitude_lag_s": [0.0, 2.0, 4.0, 6.0, 8.0]}
+    assert settings.fault_randomization == {"attitude_lag_s": [0.0, 4.0, 8.0, 12.0, 16.0]}
     with pytest.raises(ValueError, match="flies ascent only, not ascent3d"):
         build_policy(AGENT, Ascent3DTask.from_options(scenario="falcon9-iss"), batched=True)
 
@@ -100,7 +100,7 @@ def test_fault_variants_set_one_field_and_refuse_anything_else():
 @pytest.mark.slow
 def test_each_episode_flies_one_variant_drawn_reproducibly_under_the_residual():
     def mix():
-        variants = fault_variants(TRACK, {"attitude_lag_s": [0.0, 8.0]})
+        variants = fault_variants(TRACK, {"attitude_lag_s": [0.0, 16.0]})
         envs = [gym.make("AscentEnv-v0", scenario=v) for v in variants]
         return ResidualWindowEnv(FaultMixEnv(envs), 0.01, base="upfg")
 
@@ -114,4 +114,4 @@ def test_each_episode_flies_one_variant_drawn_reproducibly_under_the_residual():
             lags.append(env.unwrapped.task.scenario.faults.attitude_lag_s)
         runs.append((first, lags))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
-    assert runs[0][1] == runs[1][1] and set(runs[0][1]) == {0.0, 8.0}
+    assert runs[0][1] == runs[1][1] and set(runs[0][1]) == {0.0, 16.0}

@@ -87,7 +87,7 @@ def test_the_fault_presets_have_their_models_on_and_cite_a_source():
         assert SCENARIOS[name].faults.drawn, name
     actuator = SCENARIOS["falcon9-leo200-actuator"].faults
     assert actuator.actuated and not actuator.drawn  # a deterministic model: nothing drawn
-    assert (actuator.attitude_lag_s, actuator.pitch_rate_limit_rad_s) == (8.0, 0.005)
+    assert (actuator.attitude_lag_s, actuator.pitch_rate_limit_rad_s) == (16.0, 0.005)
     assert "our choice" in SCENARIOS["falcon9-leo200-actuator"].description
     for name in FAULT_PRESETS_3D:
         assert SCENARIOS_3D[name].faults.drawn, name
