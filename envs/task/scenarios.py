@@ -529,10 +529,11 @@ _CENTAUR_PERFORMANCE = FaultModels(exhaust_velocity_sigma_fraction=0.01, mass_si
 # Falcon-9-like stage whose attitude loop is degraded: the flown attitude lags the command with
 # a 16 s time constant, then turns at most 0.005 rad/s (0.29 deg/s). Our choice, with no public
 # figure for a degraded loop to take: the lag at which UPFG's ideal-actuator assumption makes it
-# fail about a third of its episodes while a law that corrects for the lag still inserts. UPFG
-# measured with the limit kept (200 dispersed episodes, suite seed 0; median miss, failures):
-# 8 s 0.534 km, 0; 12 s 0.575, 1; 14 s 0.569, 5; 16 s 0.785, 69 (p99.73 1.43 km); 20 s 2.22,
-# 200. The mass-law family fails every episode at all of these.
+# fail about a third of its episodes while a law that corrects for the lag still inserts (the
+# residual agent over UPFG, ppo-residual-actuator, fails none of 1705). UPFG measured with the
+# limit kept (200 dispersed episodes, suite seed 0; median miss, failures): 8 s 0.534 km, 0;
+# 12 s 0.575, 1; 14 s 0.569, 5; 16 s 0.785, 69 (p99.73 1.43 km); 20 s 2.22, 200.
+# mass-law-tuned fails every episode at each of these lags.
 _F9_ACTUATOR = FaultModels(attitude_lag_s=16.0, pitch_rate_limit_rad_s=0.005)
 _CENTAUR_HEAVY_PAYLOAD_KG = 9_000.0
 _CENTAUR_HEAVY_VEHICLE = Vehicle(
