@@ -164,7 +164,10 @@ ascent-gym-residual-3d:
 # drawn from the list (the scenario's rate limit kept), 0 s the ideal actuator, so the agent
 # learns not to correct where UPFG needs no help. 20 s is left out: with it in the list the
 # agent learnt the track more slowly (seed 0 at 24 k decisions, 50 selection episodes: median
-# 0.71 km against 0.56 km).
+# 0.71 km against 0.56 km). observation_history: 4 (agents/history.py): the network reads its
+# last 4 decisions' observations, from which it can tell the lag (one observation holds the
+# last command, not the flown attitude); without it the agent flew the track as well but made
+# much the same correction at every lag, worse at 0-8 s (agents/pretrained/README.md).
 ascent-gym-residual-actuator:
   n_envs: 16
   n_timesteps: !!float 1.6e5
@@ -183,6 +186,7 @@ ascent-gym-residual-actuator:
   residual_base: upfg
   fault_randomization:
     attitude_lag_s: [0.0, 4.0, 8.0, 12.0, 16.0]
+  observation_history: 4
   policy_kwargs:
     log_std_init: -1.0
     net_arch: [64, 64]
