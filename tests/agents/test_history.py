@@ -113,42 +113,45 @@ def _flown(model, agent, venv, seed):
             return infos[0]
 
 
+def _exported_flies_as_trained(make_env, frames, folder, suite, **settings):
+    """Train a tiny model on ``make_env`` stacked, export it, and fly it both ways: equal."""
+    model, norm = _model(VecFrameStack(DummyVecEnv([make_env]), frames), frames)
+    export_agent(
+        model,
+        folder,
+        obs_mean=norm.obs_rms.mean,
+        obs_var=norm.obs_rms.var,
+        clip_obs=10.0,
+        observation_history=frames,
+        **settings,
+    )
+    assert json.loads((folder / "metadata.json").read_text())["observation_history"] == frames
+    evaluated = evaluate(f"ppo:{folder}", suite, executor="serial")
+    alone = VecFrameStack(DummyVecEnv([make_env]), frames)
+    agent = PPOAgent(folder, gym.make("AscentEnv-v0").unwrapped)
+    for k in range(suite.episodes):
+        info = _flown(model, agent, alone, suite.episode_seed(k))
+        assert info["insertion_error_km"] == pytest.approx(
+            evaluated.episodes[k]["insertion_error_km"], abs=1e-5
+        )
+    return json.loads((folder / "metadata.json").read_text())
+
+
 def test_a_residual_agent_with_history_evaluates_as_it_trained(tmp_path):
     """The protocol's flight of the exported agent equals the training env's flight."""
-    frames = 3
-    overrides = {"observation_history": frames}
+    overrides = {"observation_history": 3}
     config = TrainConfig(agent="ppo-residual", out=str(tmp_path), overrides=overrides)
-    settings = agent_settings(config)
-    env = make_env(config, seed=0, settings=settings)
+    env = make_env(config, seed=0, settings=agent_settings(config))
     assert isinstance(env, VecFrameStack)
     env.close()
 
     def residual():
         return ResidualWindowEnv(gym.make("AscentEnv-v0"), residual_scale=0.5, window_s=20.0)
 
-    model, norm = _model(VecFrameStack(DummyVecEnv([residual]), frames), frames)
-    export_agent(
-        model,
-        tmp_path,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=0.5,
-        residual_window_s=20.0,
-        observation_history=frames,
+    meta = _exported_flies_as_trained(
+        residual, 3, tmp_path, Suite(episodes=2, seed=4), residual_scale=0.5, residual_window_s=20.0
     )
-    assert json.loads((tmp_path / "metadata.json").read_text())["observation_history"] == 3
-    suite = Suite(episodes=2, seed=4)
-    evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial")
-    alone = VecFrameStack(DummyVecEnv([residual]), frames)
-    agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
-    for k in range(2):
-        info = _flown(model, agent, alone, suite.episode_seed(k))
-        assert info["insertion_error_km"] == pytest.approx(
-            evaluated.episodes[k]["insertion_error_km"], abs=1e-5
-        )
     # the history matters: the same weights fed one observation's worth would not load
-    meta = json.loads((tmp_path / "metadata.json").read_text())
     meta.pop("observation_history")
     (tmp_path / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="agent expects 24 observations, the environment gives 8"):
@@ -157,32 +160,13 @@ def test_a_residual_agent_with_history_evaluates_as_it_trained(tmp_path):
 
 def test_a_holding_agent_with_history_evaluates_as_it_trained(tmp_path):
     """5 s decisions: the history advances once a decision, in training and at evaluation."""
-    frames = 2
 
     def held():
         return HoldActionEnv(gym.make("AscentEnv-v0"), decision_interval_s=5.0)
 
-    model, norm = _model(VecFrameStack(DummyVecEnv([held]), frames), frames)
-    export_agent(
-        model,
-        tmp_path,
-        obs_mean=norm.obs_rms.mean,
-        obs_var=norm.obs_rms.var,
-        clip_obs=10.0,
-        residual_scale=None,
-        decision_interval_s=5.0,
-        observation_history=frames,
+    meta = _exported_flies_as_trained(
+        held, 2, tmp_path, Suite(episodes=2, seed=9), residual_scale=None, decision_interval_s=5.0
     )
-    suite = Suite(episodes=2, seed=9)
-    evaluated = evaluate(f"ppo:{tmp_path}", suite, executor="serial")
-    alone = VecFrameStack(DummyVecEnv([held]), frames)
-    agent = PPOAgent(tmp_path, gym.make("AscentEnv-v0").unwrapped)
-    for k in range(2):
-        info = _flown(model, agent, alone, suite.episode_seed(k))
-        assert info["insertion_error_km"] == pytest.approx(
-            evaluated.episodes[k]["insertion_error_km"], abs=1e-5
-        )
-    meta = json.loads((tmp_path / "metadata.json").read_text())
     meta["observation_history"] = 0
     (tmp_path / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="observation_history = 0"):
