@@ -71,6 +71,7 @@ def _fly(task, policy, seed=0):
     return flight, task.outcome(episode, flight.termination or "truncated")[1]
 
 
+@pytest.mark.slow
 def test_a_3d_agent_flies_the_3d_task_and_refuses_the_planar_one(untrained, task3d):
     meta = json.loads((untrained / "metadata.json").read_text())
     assert meta["architecture"]["observation_size"] == 11

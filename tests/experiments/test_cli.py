@@ -96,6 +96,7 @@ def test_bad_usage_exits_2():
     assert exc.value.code == 2
 
 
+@pytest.mark.slow
 def test_console_script_installed():
     res = subprocess.run(
         [sys.executable, "-m", "ascent_gym.experiments.cli", "scenarios"],

@@ -45,6 +45,7 @@ def _walk_finite(info: dict, where: str = "info") -> None:
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "kwargs",
     [{}, {"render_mode": "rgb_array", "observation_noise": 0.05, "control_interval_s": 5.0}],
@@ -291,6 +292,7 @@ def test_stepping_a_finished_or_unstarted_episode_raises():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_rgb_array_frames_change_and_no_mode_renders_nothing():
     env = Ascent3DEnv(render_mode="rgb_array", control_interval_s=10.0)
     env.reset(seed=0)

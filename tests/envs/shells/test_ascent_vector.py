@@ -279,6 +279,7 @@ def test_vector_spaces_are_the_batched_single_spaces():
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
 
 
+@pytest.mark.slow
 def test_a_step_limit_shorter_than_the_full_burn_warns():
     """centaur-leo185 at 0.5 s: 1500 steps are 750 s; its nominal cutoff is at 751.6 s."""
     from ascent_gym.baselines.mass_law import MassLawGuidance

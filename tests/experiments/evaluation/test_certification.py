@@ -190,6 +190,7 @@ def test_a_forged_certification_block_is_refused(mass_law, tmp_path, key, value,
     assert fragment in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_an_older_file_without_the_block_loads_and_ranks_with_the_same_numbers(mass_law, tmp_path):
     new = write_results(mass_law, tmp_path / "new" / "r.json")
     doc = json.loads(new.read_text())

@@ -160,6 +160,7 @@ def test_a_3d_file_passed_off_as_planar_is_refused(upfg_file):
         read_results(upfg_file)
 
 
+@pytest.mark.slow
 def test_batched_single_and_local_flights_of_the_3d_task_agree(upfg_3d):
     suite = Suite("falcon9-iss", episodes=6, seed=2)
     single = evaluate("upfg", suite, batched=False, executor="serial")
@@ -172,6 +173,7 @@ def test_local_workers_fly_the_3d_task_bit_for_bit(upfg_3d):
     assert pooled.timing["chunks"] == 3 and pooled.episodes == upfg_3d.episodes
 
 
+@pytest.mark.slow
 def test_the_leaderboard_renders_the_3d_track_with_its_paired_column(upfg_file, tmp_path):
     other = evaluate(_zero_yaw_upfg, SMALL_3D)
     other_file = write_results(other, tmp_path / "zero-yaw.json")
@@ -214,6 +216,7 @@ def test_shipped_policies_of_a_track_are_those_that_fly_its_task():
     assert "mass-law" in leaderboard.shipped_policies("falcon9-leo200")
 
 
+@pytest.mark.slow
 def test_cli_evaluates_a_3d_preset_and_lists_the_3d_presets(tmp_path, capsys):
     path = tmp_path / "r.json"
     args = ["evaluate", "upfg", "--scenario", "falcon9-iss", "--episodes", "3"]

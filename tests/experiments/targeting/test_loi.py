@@ -60,6 +60,8 @@ from ascent_gym.envs.targeting.flight import IntegratedBurn, integrate_burn
 from ascent_gym.envs.targeting.solver import solve
 from ascent_gym.experiments.targeting import loi
 
+pytestmark = pytest.mark.slow  # the LOI table's solves (Table I is in the fast test_targeting)
+
 REPORT = {row.burn_duration_s: row for row in loi.TABLE_I}
 MU_MOON = loi._scenario().body.mu_m3_s2
 V_CIRC = math.sqrt(MU_MOON / loi.RCA_M)  # 1420.755 m/s
