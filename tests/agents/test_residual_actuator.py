@@ -48,7 +48,8 @@ def test_the_agent_is_a_planar_residual_over_upfg_trained_on_the_actuator_track(
 def test_the_shipped_agent_records_its_track_and_base_and_beats_upfg_there():
     folder = shipped_agent(AGENT)
     meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
-    assert meta["residual_base"] == "upfg" and meta["architecture"]["observation_size"] == 8
+    assert meta["residual_base"] == "upfg" and meta["observation_history"] == 4
+    assert meta["architecture"]["observation_size"] == 4 * 8  # its last 4 decisions' observations
     record = meta["record"]
     assert record["scenario"] == TRACK and record["agent"] == AGENT
     assert "upfg_median_km" in record["selection"]  # set beside UPFG, the guidance it corrects
