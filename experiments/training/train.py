@@ -894,7 +894,7 @@ def ship(
     plot_training_curves(
         curves,
         dest / "training_curves.png",
-        f"{chosen['config']['agent']} on {scenario}: {len(records)} seeds, "
+        f"{chosen['config']['agent']} on {scenario}\n{len(records)} seeds, "
         f"{per_point} selection episodes per point",
         reference_km=selection_summary(reference_policy, agent, scenario, per_point)[
             "insertion_error_km"
