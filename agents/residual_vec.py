@@ -1,0 +1,245 @@
+"""The residual agent's training env on the native vector env: ``ResidualWindowEnv``, batched.
+
+:class:`ResidualSB3VecEnv` is an SB3 ``VecEnv`` of ``n`` sub-environments whose row ``i``
+flies what ``DummyVecEnv`` over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` flies in
+its ``i``-th env: the guidance alone up to the window (an episode that ends before it is flown
+again), then one agent decision per SB3 step, ``residual_action(base, a, scale)``, with
+same-step autoreset as :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`.
+
+Why two rows per sub-environment. The guidance-only flight to the window is ~17 of every 18
+steps flown, and episodes end at different SB3 steps, so flying each new episode alone when its
+row ends would step the batch a few rows at a time, slower than single envs. Instead the
+native batch has ``2 n`` rows: sub-environment ``i`` owns rows ``i`` and ``n + i``, one flying
+its current episode in the window, the other its next episode, drawn as soon as the current
+one reached its window and flown towards its own window together with every other row's next
+episode, in the same batch steps. Both rows share one generator, so the episodes are drawn in
+the single env's order; this needs a generator that nothing but an episode's start draws from,
+so the env refuses observation noise and navigation errors (their draws in the current episode
+would come after the next one's start).
+
+The guidance's memory is per row and advances with every call; the policy interface has no row
+mask, so a call on some rows swaps in a memory of those rows only (:func:`call_rows`): the
+guidance then computes on exactly the rows a single env would, one row on its float path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from ascent_gym.agents.residual import DEFAULT_WINDOW_S, residual_action, residual_base
+from ascent_gym.envs.task.inputs import require_actions
+
+
+def call_rows(policy: Any, observations: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The batched ``policy``'s actions on ``observations[rows]``, advancing only those rows.
+
+    ``policy`` keeps its rows in a dataclass of arrays ``_memory`` (the mass-law's and UPFG's):
+    the rows' memory is taken out, the policy called on them alone, and written back.
+    """
+    full = policy._memory
+    if full is None:
+        raise RuntimeError("call_rows needs the policy's memory: call it once on every row")
+    fields = vars(full)
+    policy._memory = type(full)(**{name: value[rows] for name, value in fields.items()})
+    try:
+        actions = policy(observations[rows])
+        for name, value in vars(policy._memory).items():
+            fields[name][rows] = value
+    finally:
+        policy._memory = full
+    return actions
+
+
+class ResidualSB3VecEnv(VecEnv):
+    """``DummyVecEnv`` over ``ResidualWindowEnv``, on the native batch (module docstring).
+
+    Parameters
+    ----------
+    env : AscentVectorEnv or Ascent3DVectorEnv
+        The native batch, of ``2 n`` rows for ``n`` sub-environments.
+    residual_scale, window_s, base
+        As :class:`~ascent_gym.agents.residual.ResidualWindowEnv`'s.
+
+    Raises
+    ------
+    ValueError
+        For an odd number of rows, a scale or window out of range, observation noise or a
+        navigation error.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        residual_scale: float,
+        window_s: float = DEFAULT_WINDOW_S,
+        base: str = "mass-law",
+    ) -> None:
+        if env.num_envs % 2:
+            raise ValueError(f"the native batch needs 2 rows per env, got {env.num_envs}")
+        if not (0.0 < residual_scale <= 1.0) or not window_s > 0.0:
+            raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
+        config = env.task.config
+        if config.observation_noise > 0.0 or config.scenario.navigation is not None:
+            raise ValueError(
+                "the vector residual env needs a generator drawn only at episode starts: "
+                "no observation noise or navigation error (use DummyVecEnv)"
+            )
+        n = env.num_envs // 2
+        self.env = env
+        super().__init__(n, env.single_observation_space, env.single_action_space)
+        self.residual_scale = float(residual_scale)
+        self.window_s = float(window_s)
+        self.base = residual_base(base, env.task, batched=True)
+        rows = 2 * n
+        self._action_shape = tuple(env.single_action_space.shape)
+        self._current = np.arange(n)  # the row flying each env's current episode
+        self._ready = np.zeros(rows, dtype=bool)  # rows whose episode is in its window
+        self._obs = np.zeros((rows, *env.single_observation_space.shape), dtype=np.float32)
+        self._base_action = np.zeros((rows, *self._action_shape), dtype=np.float32)
+        self._actions: np.ndarray | None = None
+
+    # ---- rows ------------------------------------------------------------------------------
+    def _share_generators(self) -> None:
+        """Row ``n + i`` draws from row ``i``'s generator (one generator per env)."""
+        rngs = self.env._rngs
+        for i in range(self.num_envs):
+            rngs[self.num_envs + i] = rngs[i]
+
+    def _mask(self, rows: np.ndarray) -> np.ndarray:
+        mask = np.zeros(2 * self.num_envs, dtype=bool)
+        mask[rows] = True
+        return mask
+
+    def _start(self, rows: np.ndarray) -> None:
+        """Start a new episode on ``rows`` (from their generators); its guidance forgets them."""
+        mask = self._mask(rows)
+        obs, _ = self.env.reset(options={"reset_mask": mask})
+        self._obs[mask] = obs[mask]
+        self._ready[mask] = False
+        self.base.reset(mask)
+
+    def _fly_to_windows(self, needed: np.ndarray) -> None:
+        """Fly the guidance on every row not in its window until the rows ``needed`` are.
+
+        Each row is ``ResidualWindowEnv.reset``'s flight: the guidance's action, then the
+        window check, then the step; an episode that ends before its window starts again.
+        """
+        zeros = np.zeros((2 * self.num_envs, *self._action_shape), dtype=np.float32)
+        while not self._ready[needed].all():
+            flying = np.flatnonzero(~self._ready)
+            action = call_rows(self.base, self._obs, flying)
+            arrived = self.base.time_to_go_s[flying] < self.window_s
+            self._base_action[flying[arrived]] = action[arrived]
+            self._ready[flying[arrived]] = True
+            step = flying[~arrived]
+            if step.size == 0:
+                continue
+            actions = zeros.copy()
+            actions[step] = action[~arrived]
+            obs, _, terminated, truncated, _ = self.env.step(actions, rows=self._mask(step))
+            self._obs[step] = obs[step]
+            ended = step[(terminated | truncated)[step]]
+            if ended.size:
+                self._start(ended)
+
+    def _switch(self, envs: np.ndarray) -> None:
+        """Envs ``envs`` go on to their next episode; the row freed draws the one after."""
+        n = self.num_envs
+        freed = self._current[envs]
+        nxt = np.where(freed < n, freed + n, freed - n)
+        self._fly_to_windows(nxt)
+        self._current[envs] = nxt
+        self._start(freed)
+
+    # ---- VecEnv ----------------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Reset every env (with the seeds given to :meth:`seed`, if any): first observations.
+
+        Without seeds each env goes on to its next episode, the one its generator draws next.
+        """
+        n = self.num_envs
+        if self.env._started.all() and not any(s is not None for s in self._seeds):
+            self._switch(np.arange(n))
+        else:
+            seeds = list(self._seeds) if any(s is not None for s in self._seeds) else [None] * n
+            # every row starts (a step needs them all started); rows n.. hold theirs back and
+            # draw their first one once the first episodes are in their windows
+            obs, _ = self.env.reset(seed=seeds + [None] * n)
+            self._share_generators()
+            self._obs[:] = obs
+            self._current = np.arange(n)
+            self._ready[:n] = False
+            self._ready[n:] = True
+            everything = np.ones(2 * n, dtype=bool)
+            if self.base._memory is None:  # one call on every row creates the memory
+                self.base(self._obs)
+            self.base.reset(everything)
+            self._fly_to_windows(np.arange(n))
+            self._start(np.arange(n, 2 * n))
+        self._reset_seeds()
+        return self._obs[self._current].copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the agent's residuals (checked as ``ResidualWindowEnv.step`` checks them)."""
+        self._actions = require_actions(
+            np.asarray(actions).reshape(self.num_envs, *self._action_shape),
+            (self.num_envs, *self._action_shape),
+        ).astype(np.float32)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """One decision of every env; the envs whose episode ended go on to their next one."""
+        assert self._actions is not None
+        n = self.num_envs
+        cur = self._current
+        actions = np.zeros((2 * n, *self._action_shape), dtype=np.float32)
+        actions[cur] = residual_action(self._base_action[cur], self._actions, self.residual_scale)
+        obs, reward, terminated, truncated, info = self.env.step(actions, rows=self._mask(cur))
+        self._obs[cur] = obs[cur]
+        done = (terminated | truncated)[cur]
+        infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        for i in np.flatnonzero(done):
+            r = cur[i]
+            infos[i]["terminal_observation"] = obs[r].copy()
+            infos[i]["TimeLimit.truncated"] = bool(truncated[r] and not terminated[r])
+            for key in ("insertion_error_km", "termination"):
+                if key in info and info.get("_" + key, np.zeros(0, bool))[r]:
+                    infos[i][key] = info[key][r]
+        going = cur[~done]
+        if going.size:
+            self._base_action[going] = call_rows(self.base, self._obs, going)
+        rewards = reward[cur].astype(np.float32)
+        if done.any():
+            self._switch(np.flatnonzero(done))
+        return self._obs[self._current].copy(), rewards, done, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """The native env's attribute, once per selected sub-environment."""
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute on the native env."""
+        setattr(self.env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        """Call a method of the native env."""
+        return [getattr(self.env, method_name)(*args, **kwargs)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        """Sub-environments carry no Gymnasium wrappers."""
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
