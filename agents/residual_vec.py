@@ -54,6 +54,16 @@ def call_rows(policy: Any, observations: np.ndarray, rows: np.ndarray) -> np.nda
     return actions
 
 
+def draws_only_at_starts(task: Any) -> bool:
+    """Whether ``task``'s episodes draw from their generator only at their start.
+
+    No observation noise and no navigation error: the condition of the episode order of
+    :class:`ResidualSB3VecEnv`.
+    """
+    config = task.config
+    return not config.observation_noise > 0.0 and config.scenario.navigation is None
+
+
 class ResidualSB3VecEnv(VecEnv):
     """``DummyVecEnv`` over ``ResidualWindowEnv``, on the native batch (module docstring).
 
@@ -82,8 +92,7 @@ class ResidualSB3VecEnv(VecEnv):
             raise ValueError(f"the native batch needs 2 rows per env, got {env.num_envs}")
         if not (0.0 < residual_scale <= 1.0) or not window_s > 0.0:
             raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
-        config = env.task.config
-        if config.observation_noise > 0.0 or config.scenario.navigation is not None:
+        if not draws_only_at_starts(env.task):
             raise ValueError(
                 "the vector residual env needs a generator drawn only at episode starts: "
                 "no observation noise or navigation error (use DummyVecEnv)"

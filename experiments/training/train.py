@@ -80,6 +80,7 @@ from ascent_gym.agents.history import check_frames
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
+from ascent_gym.agents.residual_vec import ResidualSB3VecEnv, draws_only_at_starts
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.agents.threads import set_torch_threads
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
@@ -389,18 +390,36 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     :class:`~ascent_gym.agents.action_hold.YawAuthorityEnv`). A ``jump_start:`` block puts
     :class:`~ascent_gym.agents.curriculum.JumpStartEnv` under ``HoldActionEnv`` on the
     ``DummyVecEnv`` path (the mass-law flies a drawn first part of each episode; :func:`train`
-    anneals it away). The residual agent:
-    ``DummyVecEnv`` over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only
-    in the guidance's terminal window, so one SB3 step is one decision that matters). An
+    anneals it away). The residual agent acts only in the guidance's terminal window, so one
+    SB3 step is one decision that matters: on the native vector env (two rows per env) through
+    :class:`~ascent_gym.agents.residual_vec.ResidualSB3VecEnv`; with ``vec_env: dummy``, a
+    ``fault_randomization:`` block or a scenario whose steps draw from the generator (noise,
+    navigation errors), ``DummyVecEnv`` over
+    :class:`~ascent_gym.agents.residual.ResidualWindowEnv`, which flies the same transitions. An
     ``observation_history:`` of more than one stacks that many decision observations with
     SB3's ``VecFrameStack`` (the rule :class:`~ascent_gym.agents.history.ObservationHistory`
     repeats at evaluation).
     """
     settings = settings or agent_settings(config)
-    env: VecEnv
+    env: VecEnv | None = None
+    if settings.residual_scale is not None:
+        if settings.vec_env == "native" and settings.fault_randomization is None:
+            venv = gym.make_vec(
+                ENV_IDS[config.agent],
+                num_envs=2 * settings.n_envs,
+                vectorization_mode="vector_entry_point",
+                scenario=config.scenario,
+            )
+            if draws_only_at_starts(venv.task):
+                assert settings.window_s is not None
+                env = ResidualSB3VecEnv(
+                    venv,
+                    settings.residual_scale,
+                    settings.window_s,
+                    settings.residual_base or "mass-law",
+                )
     # the jump start flies one env's episode with the guide: DummyVecEnv over HoldActionEnv
-    native = (settings.hold is None or settings.vec_env == "native") and not settings.jump_start
-    if settings.residual_scale is None and native:
+    elif (settings.hold is None or settings.vec_env == "native") and not settings.jump_start:
         venv = gym.make_vec(
             ENV_IDS[config.agent],
             num_envs=settings.n_envs,
@@ -409,7 +428,7 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
         )
         hold = None if settings.hold is None else HoldSchedule(**settings.hold)
         env = AscentSB3VecEnv(venv, hold, settings.yaw_authority_rad)
-    else:
+    if env is None:
         env = DummyVecEnv([partial(_single_env, config, settings)] * settings.n_envs)
     env.seed(seed)
     if settings.observation_history > 1:

@@ -8,6 +8,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import ascent_gym.envs  # noqa: F401  (registers the envs)
 from ascent_gym.agents.residual import ResidualWindowEnv
 from ascent_gym.agents.residual_vec import ResidualSB3VecEnv
+from ascent_gym.experiments.training.train import TrainConfig, train
 
 #: A large residual, so that a wrong base action or a wrong row would show in the flight.
 SCALE = 1.0
@@ -49,6 +50,50 @@ def _fly_both(fast, slow, decisions, action_size, seed=0):
 
 @pytest.mark.parametrize("base", ["mass-law", "upfg"])
 def test_vector_residual_gives_the_transitions_of_dummy_vec_env_over_the_window_env(base):
-    fast, slow = _pair("AscentEnv-v0", 3, base, window_s=12.0)
-    ends = _fly_both(fast, slow, 60, 1)
+    # the mass-law's time to go freezes under its 10 s terminal switch: a window above it
+    n, window_s = (3, 12.0) if base == "mass-law" else (2, 8.0)
+    fast, slow = _pair("AscentEnv-v0", n, base, window_s)
+    ends = _fly_both(fast, slow, 50 if base == "mass-law" else 40, 1)
     assert all(e >= 2 for e in ends)  # across several episode ends of every row
+
+
+def test_vector_residual_on_the_3d_task_over_upfg():
+    fast, slow = _pair("Ascent3DEnv-v0", 2, "upfg", window_s=8.0)
+    ends = _fly_both(fast, slow, 14, 2)
+    assert all(e >= 1 for e in ends)
+
+
+def test_a_reset_without_seeds_goes_on_to_each_env_s_next_episode():
+    fast, slow = _pair("AscentEnv-v0", 2, "mass-law", window_s=12.0)
+    _fly_both(fast, slow, 5, 1)
+    _fly_both(fast, slow, 5, 1, seed=1)  # the second reset: unseeded, mid-episode
+
+
+def test_vector_residual_refuses_noise_and_an_odd_batch():
+    noisy = gym.make_vec(
+        "AscentEnv-v0", num_envs=2, vectorization_mode="vector_entry_point", observation_noise=0.01
+    )
+    with pytest.raises(ValueError, match="no observation noise"):
+        ResidualSB3VecEnv(noisy, 0.1)
+    odd = gym.make_vec("AscentEnv-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="2 rows per env"):
+        ResidualSB3VecEnv(odd, 0.1)
+
+
+def test_the_residual_agent_trains_the_same_curve_on_either_path(tmp_path):
+    def run(name, **overrides):
+        config = TrainConfig(
+            agent="ppo-residual",
+            timesteps=128,
+            seed=3,
+            n_envs=2,
+            eval_every=128,
+            eval_episodes=1,
+            out=str(tmp_path / name),
+            overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 2, **overrides},
+        )
+        return train(config)
+
+    strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
+    fast, slow = run("native"), run("dummy", vec_env="dummy")
+    assert strip(fast["curve"]) == strip(slow["curve"])
