@@ -33,6 +33,10 @@ from stable_baselines3.common.vec_env import VecEnv
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, residual_action, residual_base
 from ascent_gym.envs.task.inputs import require_actions
 
+#: Rows per env of the native batch: the current episode and the next ones, flown to their
+#: windows together (measured: see the residual rows of the training-rate benchmark).
+SLOTS = 4
+
 
 def call_rows(policy: Any, observations: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """The batched ``policy``'s actions on ``observations[rows]``, advancing only those rows.
@@ -70,15 +74,17 @@ class ResidualSB3VecEnv(VecEnv):
     Parameters
     ----------
     env : AscentVectorEnv or Ascent3DVectorEnv
-        The native batch, of ``2 n`` rows for ``n`` sub-environments.
+        The native batch, of ``slots * n`` rows for ``n`` sub-environments.
     residual_scale, window_s, base
         As :class:`~ascent_gym.agents.residual.ResidualWindowEnv`'s.
+    slots : int
+        Rows per sub-environment: its current episode and the ``slots - 1`` next ones.
 
     Raises
     ------
     ValueError
-        For an odd number of rows, a scale or window out of range, observation noise or a
-        navigation error.
+        For fewer than 2 slots or a batch that is not a multiple of them, a scale or window
+        out of range, observation noise or a navigation error.
     """
 
     def __init__(
@@ -87,9 +93,12 @@ class ResidualSB3VecEnv(VecEnv):
         residual_scale: float,
         window_s: float = DEFAULT_WINDOW_S,
         base: str = "mass-law",
+        slots: int = SLOTS,
     ) -> None:
-        if env.num_envs % 2:
-            raise ValueError(f"the native batch needs 2 rows per env, got {env.num_envs}")
+        if slots < 2 or env.num_envs % slots:
+            raise ValueError(
+                f"the native batch needs {slots} (>= 2) rows per env, got {env.num_envs}"
+            )
         if not (0.0 < residual_scale <= 1.0) or not window_s > 0.0:
             raise ValueError(f"residual_scale = {residual_scale!r} must be in (0, 1], window_s > 0")
         if not draws_only_at_starts(env.task):
@@ -97,29 +106,34 @@ class ResidualSB3VecEnv(VecEnv):
                 "the vector residual env needs a generator drawn only at episode starts: "
                 "no observation noise or navigation error (use DummyVecEnv)"
             )
-        n = env.num_envs // 2
+        n = env.num_envs // slots
         self.env = env
         super().__init__(n, env.single_observation_space, env.single_action_space)
         self.residual_scale = float(residual_scale)
         self.window_s = float(window_s)
+        self.slots = slots
         self.base = residual_base(base, env.task, batched=True)
-        rows = 2 * n
+        rows = env.num_envs
         self._action_shape = tuple(env.single_action_space.shape)
-        self._current = np.arange(n)  # the row flying each env's current episode
-        self._ready = np.zeros(rows, dtype=bool)  # rows whose episode is in its window
+        #: Each env's rows in episode order: the current episode's first.
+        self._order = np.arange(rows).reshape(slots, n).T.copy()
+        self._flying = np.zeros(rows, dtype=bool)  # flown by the guidance, not yet in the window
+        self._pending = np.zeros(rows, dtype=bool)  # waiting to draw an episode
+        #: The generator's state before each row's draw (to draw again from there).
+        self._drawn_from: list[Any] = [None] * rows
         self._obs = np.zeros((rows, *env.single_observation_space.shape), dtype=np.float32)
         self._base_action = np.zeros((rows, *self._action_shape), dtype=np.float32)
         self._actions: np.ndarray | None = None
 
     # ---- rows ------------------------------------------------------------------------------
     def _share_generators(self) -> None:
-        """Row ``n + i`` draws from row ``i``'s generator (one generator per env)."""
+        """Every row of env ``i`` draws from row ``i``'s generator (one generator per env)."""
         rngs = self.env._rngs
-        for i in range(self.num_envs):
-            rngs[self.num_envs + i] = rngs[i]
+        for row in range(self.num_envs, self.env.num_envs):
+            rngs[row] = rngs[row % self.num_envs]
 
     def _mask(self, rows: np.ndarray) -> np.ndarray:
-        mask = np.zeros(2 * self.num_envs, dtype=bool)
+        mask = np.zeros(self.env.num_envs, dtype=bool)
         mask[rows] = True
         return mask
 
@@ -128,22 +142,60 @@ class ResidualSB3VecEnv(VecEnv):
         mask = self._mask(rows)
         obs, _ = self.env.reset(options={"reset_mask": mask})
         self._obs[mask] = obs[mask]
-        self._ready[mask] = False
+        self._flying |= mask
+        self._pending &= ~mask
         self.base.reset(mask)
 
+    def _draw(self) -> None:
+        """Start every pending row, each env's in episode order (one row per env at a time).
+
+        The draw is ahead of time: an episode ahead that ends before its window must draw
+        again before the later ones, which :meth:`_redraw` then takes back.
+        """
+        rngs = self.env._rngs
+        while True:
+            pending = self._pending[self._order]
+            envs = np.flatnonzero(pending.any(axis=1))
+            if envs.size == 0:
+                return
+            rows = self._order[envs, pending[envs].argmax(axis=1)]
+            for i, row in zip(envs.tolist(), rows.tolist(), strict=True):
+                self._drawn_from[row] = rngs[i].bit_generator.state
+            self._start(rows)
+
+    def _redraw(self, ended: np.ndarray) -> None:
+        """Episodes ``ended`` before their windows: draw again, and the later ones after them.
+
+        The generator goes back to where it was before the first later draw, so the draws are
+        the single env's: each episode, then (if it ended before its window) its second draw.
+        """
+        rngs = self.env._rngs
+        mask = self._mask(ended)[self._order]
+        first = mask.argmax(axis=1)
+        envs = np.flatnonzero(mask.any(axis=1))
+        for i in envs.tolist():
+            later = self._order[i, first[i] + 1 :]
+            drawn = later[~self._pending[later]]
+            if drawn.size:
+                rngs[i].bit_generator.state = self._drawn_from[drawn[0]]
+            self._flying[later] = False
+            self._pending[later] = True
+        self._start(self._order[envs, first[envs]])
+        self._draw()
+
     def _fly_to_windows(self, needed: np.ndarray) -> None:
-        """Fly the guidance on every row not in its window until the rows ``needed`` are.
+        """Fly the guidance on every flying row until the rows ``needed`` are in their windows.
 
         Each row is ``ResidualWindowEnv.reset``'s flight: the guidance's action, then the
         window check, then the step; an episode that ends before its window starts again.
         """
-        zeros = np.zeros((2 * self.num_envs, *self._action_shape), dtype=np.float32)
-        while not self._ready[needed].all():
-            flying = np.flatnonzero(~self._ready)
+        zeros = np.zeros((self.env.num_envs, *self._action_shape), dtype=np.float32)
+        while self._flying[needed].any():
+            flying = np.flatnonzero(self._flying)
             action = call_rows(self.base, self._obs, flying)
             arrived = self.base.time_to_go_s[flying] < self.window_s
             self._base_action[flying[arrived]] = action[arrived]
-            self._ready[flying[arrived]] = True
+            self._flying[flying[arrived]] = False
             step = flying[~arrived]
             if step.size == 0:
                 continue
@@ -153,16 +205,15 @@ class ResidualSB3VecEnv(VecEnv):
             self._obs[step] = obs[step]
             ended = step[(terminated | truncated)[step]]
             if ended.size:
-                self._start(ended)
+                self._redraw(ended)
 
     def _switch(self, envs: np.ndarray) -> None:
-        """Envs ``envs`` go on to their next episode; the row freed draws the one after."""
-        n = self.num_envs
-        freed = self._current[envs]
-        nxt = np.where(freed < n, freed + n, freed - n)
-        self._fly_to_windows(nxt)
-        self._current[envs] = nxt
-        self._start(freed)
+        """Envs ``envs`` go on to their next episode; the row freed waits to draw a later one."""
+        freed = self._order[envs, 0]
+        self._order[envs] = np.roll(self._order[envs], -1, axis=1)
+        self._pending[freed] = True
+        self._draw()
+        self._fly_to_windows(self._order[envs, 0])
 
     # ---- VecEnv ----------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -175,22 +226,23 @@ class ResidualSB3VecEnv(VecEnv):
             self._switch(np.arange(n))
         else:
             seeds = list(self._seeds) if any(s is not None for s in self._seeds) else [None] * n
-            # every row starts (a step needs them all started); rows n.. hold theirs back and
-            # draw their first one once the first episodes are in their windows
-            obs, _ = self.env.reset(seed=seeds + [None] * n)
+            # every row starts (a step needs them all started); the rows after the first of
+            # each env draw their first episode in turn, once the ones ahead are in the window
+            obs, _ = self.env.reset(seed=seeds + [None] * (self.env.num_envs - n))
             self._share_generators()
             self._obs[:] = obs
-            self._current = np.arange(n)
-            self._ready[:n] = False
-            self._ready[n:] = True
-            everything = np.ones(2 * n, dtype=bool)
+            self._order = np.arange(self.env.num_envs).reshape(self.slots, n).T.copy()
+            self._flying[:] = False
+            self._flying[:n] = True
+            self._pending[:] = True
+            self._pending[:n] = False
             if self.base._memory is None:  # one call on every row creates the memory
                 self.base(self._obs)
-            self.base.reset(everything)
+            self.base.reset(np.ones(self.env.num_envs, dtype=bool))
+            self._draw()
             self._fly_to_windows(np.arange(n))
-            self._start(np.arange(n, 2 * n))
         self._reset_seeds()
-        return self._obs[self._current].copy()
+        return self._obs[self._order[:, 0]].copy()
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the agent's residuals (checked as ``ResidualWindowEnv.step`` checks them)."""
@@ -203,8 +255,8 @@ class ResidualSB3VecEnv(VecEnv):
         """One decision of every env; the envs whose episode ended go on to their next one."""
         assert self._actions is not None
         n = self.num_envs
-        cur = self._current
-        actions = np.zeros((2 * n, *self._action_shape), dtype=np.float32)
+        cur = self._order[:, 0].copy()
+        actions = np.zeros((self.env.num_envs, *self._action_shape), dtype=np.float32)
         actions[cur] = residual_action(self._base_action[cur], self._actions, self.residual_scale)
         obs, reward, terminated, truncated, info = self.env.step(actions, rows=self._mask(cur))
         self._obs[cur] = obs[cur]
@@ -223,7 +275,7 @@ class ResidualSB3VecEnv(VecEnv):
         rewards = reward[cur].astype(np.float32)
         if done.any():
             self._switch(np.flatnonzero(done))
-        return self._obs[self._current].copy(), rewards, done, infos
+        return self._obs[self._order[:, 0]].copy(), rewards, done, infos
 
     def close(self) -> None:
         """Nothing to release."""

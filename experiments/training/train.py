@@ -80,7 +80,7 @@ from ascent_gym.agents.history import check_frames
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
-from ascent_gym.agents.residual_vec import ResidualSB3VecEnv, draws_only_at_starts
+from ascent_gym.agents.residual_vec import SLOTS, ResidualSB3VecEnv, draws_only_at_starts
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.agents.threads import set_torch_threads
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
@@ -391,7 +391,7 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     :class:`~ascent_gym.agents.curriculum.JumpStartEnv` under ``HoldActionEnv`` on the
     ``DummyVecEnv`` path (the mass-law flies a drawn first part of each episode; :func:`train`
     anneals it away). The residual agent acts only in the guidance's terminal window, so one
-    SB3 step is one decision that matters: on the native vector env (two rows per env) through
+    SB3 step is one decision that matters: on the native vector env (a few rows per env) through
     :class:`~ascent_gym.agents.residual_vec.ResidualSB3VecEnv`; with ``vec_env: dummy``, a
     ``fault_randomization:`` block or a scenario whose steps draw from the generator (noise,
     navigation errors), ``DummyVecEnv`` over
@@ -406,7 +406,7 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
         if settings.vec_env == "native" and settings.fault_randomization is None:
             venv = gym.make_vec(
                 ENV_IDS[config.agent],
-                num_envs=2 * settings.n_envs,
+                num_envs=SLOTS * settings.n_envs,
                 vectorization_mode="vector_entry_point",
                 scenario=config.scenario,
             )

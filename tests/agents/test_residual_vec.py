@@ -7,7 +7,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import ascent_gym.envs  # noqa: F401  (registers the envs)
 from ascent_gym.agents.residual import ResidualWindowEnv
-from ascent_gym.agents.residual_vec import ResidualSB3VecEnv
+from ascent_gym.agents.residual_vec import SLOTS, ResidualSB3VecEnv
 from ascent_gym.experiments.training.train import TrainConfig, train
 
 #: A large residual, so that a wrong base action or a wrong row would show in the flight.
@@ -18,7 +18,9 @@ def _pair(env_id, n, base, window_s=20.0, **options):
     def single():
         return ResidualWindowEnv(gym.make(env_id, **options), SCALE, window_s, base)
 
-    venv = gym.make_vec(env_id, num_envs=2 * n, vectorization_mode="vector_entry_point", **options)
+    venv = gym.make_vec(
+        env_id, num_envs=SLOTS * n, vectorization_mode="vector_entry_point", **options
+    )
     fast = ResidualSB3VecEnv(venv, SCALE, window_s, base)
     slow = DummyVecEnv([single] * n)
     for env in (fast, slow):
@@ -71,12 +73,12 @@ def test_a_reset_without_seeds_goes_on_to_each_env_s_next_episode():
 
 def test_vector_residual_refuses_noise_and_an_odd_batch():
     noisy = gym.make_vec(
-        "AscentEnv-v0", num_envs=2, vectorization_mode="vector_entry_point", observation_noise=0.01
+        "AscentEnv-v0", num_envs=4, vectorization_mode="vector_entry_point", observation_noise=0.01
     )
     with pytest.raises(ValueError, match="no observation noise"):
         ResidualSB3VecEnv(noisy, 0.1)
     odd = gym.make_vec("AscentEnv-v0", num_envs=3, vectorization_mode="vector_entry_point")
-    with pytest.raises(ValueError, match="2 rows per env"):
+    with pytest.raises(ValueError, match="rows per env"):
         ResidualSB3VecEnv(odd, 0.1)
 
 
@@ -97,3 +99,19 @@ def test_the_residual_agent_trains_the_same_curve_on_either_path(tmp_path):
     strip = lambda c: [{k: v for k, v in p.items() if k != "wall_s"} for p in c]  # noqa: E731
     fast, slow = run("native"), run("dummy", vec_env="dummy")
     assert strip(fast["curve"]) == strip(slow["curve"])
+
+
+def test_episodes_that_end_before_their_window_are_drawn_again_in_the_single_env_s_order():
+    # at this pitch limit the mass-law loses about every other episode before its window: the
+    # episodes drawn ahead of time behind it are taken back and drawn again after it
+    fast, slow = _pair("AscentEnv-v0", 2, "mass-law", 12.0, pitch_limit_rad=0.13)
+    redraws = [0]
+    redraw = fast._redraw
+
+    def counted(ended):
+        redraws[0] += ended.size
+        redraw(ended)
+
+    fast._redraw = counted
+    ends = _fly_both(fast, slow, 15, 1)
+    assert redraws[0] >= 3 and all(e >= 1 for e in ends)
