@@ -34,8 +34,9 @@ from ascent_gym.agents.residual import DEFAULT_WINDOW_S, residual_action, residu
 from ascent_gym.envs.task.inputs import require_actions
 
 #: Rows per env of the native batch: the current episode and the next ones, flown to their
-#: windows together (measured: see the residual rows of the training-rate benchmark).
-SLOTS = 4
+#: windows together. The batch steps of the flight per decision fall as 1 / (SLOTS - 1);
+#: measured on 16 envs (env alone, 2 cores): 6,300 decisions/s at 4, 10,900 at 8, 12,200 at 12.
+SLOTS = 8
 
 
 def call_rows(policy: Any, observations: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -14,14 +14,16 @@ and, for the rate only, at 32 and :data:`FAST_ENVS` envs with the same samples p
 (``n_steps`` scaled); the former PPO-only agent's training (``DummyVecEnv`` of single envs with
 a 5 s hold, 32 envs x 128, batch 1024: ``vec_env: dummy``), the row the speed-up is read
 against; the former agent's transitions on ``SubprocVecEnv`` (a process per env), the native
-vector env with one decision per env step, and the residual agent as trained (``DummyVecEnv`` of
-``ResidualWindowEnv``; each of its decisions also carries the guidance-only flight up to the
-window). CartPole-v1 runs at each set-up's ``n_envs`` and ``n_steps``, and each ratio is to
-CartPole under the same settings. Env-steps count every control interval flown: each
-``env.step`` (for the vector hold, each row stepped), and the residual env's guidance-only
-flight through the task's episode loop. Rates are per second of wall time; the console also
-prints them per second of this process's CPU time, which a machine shared with other work
-disturbs less.
+vector env with one decision per env step, and the residual agent on both its paths: as trained
+(the native vector env through ``ResidualSB3VecEnv``, ``SLOTS`` rows per env flying the next
+episodes to their windows together) and on ``DummyVecEnv`` of ``ResidualWindowEnv``
+(``vec_env: dummy``), which flies the same transitions; each of its decisions also carries the
+guidance-only flight up to the window. CartPole-v1 runs at each set-up's ``n_envs`` and
+``n_steps``, and each ratio is to CartPole under the same settings. Env-steps count every
+control interval flown: each ``env.step`` (for the vector hold, each row stepped), and the
+residual env's guidance-only flight through the task's episode loop (on the native path, each
+row stepped). Rates are per second of wall time; the console also prints them per second of
+this process's CPU time, which a machine shared with other work disturbs less.
 
 Run: ``python -m ascent_gym.experiments.benchmarks.training_rate [--rollouts R] [--docs]``.
 With ``--docs`` the run's figures are also written between this benchmark's markers of
@@ -40,6 +42,7 @@ import numpy as np
 import torch
 
 import ascent_gym.envs  # noqa: F401  (registers AscentEnv-v0)
+from ascent_gym.agents.residual_vec import SLOTS
 from ascent_gym.envs.task.files import replace_section
 from ascent_gym.experiments.benchmarks.machine import DOCS_PAGE, machine_summary, require_counts
 from ascent_gym.experiments.training.train import hold_schedule, hyperparameters
@@ -123,6 +126,23 @@ def _native(env_id: str, n: int, hold: dict[str, float] | None) -> Any:
 
     venv.step = counted
     return AscentSB3VecEnv(venv, None if hold is None else HoldSchedule(**hold))
+
+
+def _native_residual(n: int, res: dict[str, Any]) -> Any:
+    """The residual agent's vector env (``SLOTS`` native rows per env), counting rows stepped."""
+    from ascent_gym.agents.residual_vec import ResidualSB3VecEnv
+
+    venv = gym.make_vec("AscentEnv-v0", num_envs=SLOTS * n, vectorization_mode="vector_entry_point")
+    step = venv.step
+
+    def counted(actions: Any, rows: Any = None) -> Any:
+        _StepCounter.count += venv.num_envs if rows is None else int(np.count_nonzero(rows))
+        return step(actions, rows)
+
+    venv.step = counted
+    return ResidualSB3VecEnv(
+        venv, float(res["residual_scale"]), float(res["residual_window_s"]), slots=SLOTS
+    )
 
 
 def measured_rate(rows: list[tuple[str, float, str, str]], label_start: str) -> float:
@@ -236,7 +256,14 @@ def main() -> None:
             True,
         ),
         (
-            f"residual agent, DummyVecEnv + window, {settings(res)}",
+            f"residual agent as trained: native vector env + window ({SLOTS} rows per env), "
+            f"{settings(res)}",
+            lambda: _native_residual(int(res["n_envs"]), res),
+            res,
+            True,
+        ),
+        (
+            f"residual agent, DummyVecEnv + window (vec_env: dummy), {settings(res)}",
             lambda: DummyVecEnv([residual] * int(res["n_envs"])),
             res,
             True,
