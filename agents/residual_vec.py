@@ -6,16 +6,19 @@ its ``i``-th env: the guidance alone up to the window (an episode that ends befo
 again), then one agent decision per SB3 step, ``residual_action(base, a, scale)``, with
 same-step autoreset as :class:`~ascent_gym.agents.sb3_vec.AscentSB3VecEnv`.
 
-Why two rows per sub-environment. The guidance-only flight to the window is ~17 of every 18
-steps flown, and episodes end at different SB3 steps, so flying each new episode alone when its
-row ends would step the batch a few rows at a time, slower than single envs. Instead the
-native batch has ``2 n`` rows: sub-environment ``i`` owns rows ``i`` and ``n + i``, one flying
-its current episode in the window, the other its next episode, drawn as soon as the current
-one reached its window and flown towards its own window together with every other row's next
-episode, in the same batch steps. Both rows share one generator, so the episodes are drawn in
-the single env's order; this needs a generator that nothing but an episode's start draws from,
-so the env refuses observation noise and navigation errors (their draws in the current episode
-would come after the next one's start).
+Why several rows per sub-environment. The guidance-only flight to the window is ~17 of every
+18 steps flown, and episodes end at different SB3 steps, so flying each new episode alone when
+its row ends would step the batch a few rows at a time, slower than single envs. Instead the
+native batch has ``SLOTS * n`` rows: sub-environment ``i`` owns rows ``i, n + i, 2 n + i, ...``,
+one flying its current episode in the window, the others its next episodes, in order; each is
+drawn as soon as its row is free and flown towards its window in the same batch steps as every
+other env's next episodes, so a batch step flies many rows and an env seldom waits for one.
+The rows of an env share one generator and draw in episode order, so the episodes are the single
+env's: when one ends before its window, the generator goes back to where it was before the
+next draw, that episode draws again and the later ones are drawn again after it. This needs a
+generator that nothing but an episode's start draws from, so the env refuses observation noise
+and navigation errors (their draws in the current episode would come after the next one's
+start).
 
 The guidance's memory is per row and advances with every call; the policy interface has no row
 mask, so a call on some rows swaps in a memory of those rows only (:func:`call_rows`): the
