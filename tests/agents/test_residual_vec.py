@@ -14,14 +14,14 @@ from ascent_gym.experiments.training.train import TrainConfig, train
 SCALE = 1.0
 
 
-def _pair(env_id, n, base, window_s=20.0, **options):
+def _pair(env_id, n, base, window_s=20.0, slots=SLOTS, **options):
     def single():
         return ResidualWindowEnv(gym.make(env_id, **options), SCALE, window_s, base)
 
     venv = gym.make_vec(
-        env_id, num_envs=SLOTS * n, vectorization_mode="vector_entry_point", **options
+        env_id, num_envs=slots * n, vectorization_mode="vector_entry_point", **options
     )
-    fast = ResidualSB3VecEnv(venv, SCALE, window_s, base)
+    fast = ResidualSB3VecEnv(venv, SCALE, window_s, base, slots)
     slow = DummyVecEnv([single] * n)
     for env in (fast, slow):
         env.seed(5)
@@ -50,11 +50,11 @@ def _fly_both(fast, slow, decisions, action_size, seed=0):
     return ends
 
 
-@pytest.mark.parametrize("base", ["mass-law", "upfg"])
-def test_vector_residual_gives_the_transitions_of_dummy_vec_env_over_the_window_env(base):
+@pytest.mark.parametrize(("base", "slots"), [("mass-law", SLOTS), ("mass-law", 2), ("upfg", SLOTS)])
+def test_vector_residual_gives_the_transitions_of_dummy_vec_env_over_the_window_env(base, slots):
     # the mass-law's time to go freezes under its 10 s terminal switch: a window above it
     n, window_s = (3, 12.0) if base == "mass-law" else (2, 8.0)
-    fast, slow = _pair("AscentEnv-v0", n, base, window_s)
+    fast, slow = _pair("AscentEnv-v0", n, base, window_s, slots)
     ends = _fly_both(fast, slow, 50 if base == "mass-law" else 40, 1)
     assert all(e >= 2 for e in ends)  # across several episode ends of every row
 
@@ -71,15 +71,17 @@ def test_a_reset_without_seeds_goes_on_to_each_env_s_next_episode():
     _fly_both(fast, slow, 5, 1, seed=1)  # the second reset: unseeded, mid-episode
 
 
-def test_vector_residual_refuses_noise_and_an_odd_batch():
+def test_vector_residual_refuses_noise_and_a_batch_not_a_multiple_of_its_slots():
     noisy = gym.make_vec(
         "AscentEnv-v0", num_envs=4, vectorization_mode="vector_entry_point", observation_noise=0.01
     )
     with pytest.raises(ValueError, match="no observation noise"):
-        ResidualSB3VecEnv(noisy, 0.1)
+        ResidualSB3VecEnv(noisy, 0.1, slots=2)
     odd = gym.make_vec("AscentEnv-v0", num_envs=3, vectorization_mode="vector_entry_point")
     with pytest.raises(ValueError, match="rows per env"):
-        ResidualSB3VecEnv(odd, 0.1)
+        ResidualSB3VecEnv(odd, 0.1, slots=2)
+    with pytest.raises(ValueError, match="rows per env"):
+        ResidualSB3VecEnv(odd, 0.1, slots=1)
 
 
 def test_the_residual_agent_trains_the_same_curve_on_either_path(tmp_path):
