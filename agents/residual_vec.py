@@ -84,6 +84,13 @@ class ResidualSB3VecEnv(VecEnv):
     slots : int
         Rows per sub-environment: its current episode and the ``slots - 1`` next ones.
 
+    Notes
+    -----
+    The batch's step limit (``max_episode_steps``) counts every step flown, the single env's
+    ``TimeLimit`` only the decisions (its flight to the window bypasses it), and a flight cut
+    by the limit is flown again here: the same while a burn is shorter than the limit (the
+    registration's 1500 steps against a ~360-step burn at the default 1 s interval).
+
     Raises
     ------
     ValueError

@@ -12,9 +12,11 @@
    5 s by the rule of :class:`~ascent_gym.agents.action_hold.HoldActionEnv` (``vec_env:
    native``, the default), or SB3's ``DummyVecEnv`` over ``HoldActionEnv`` (``vec_env:
    dummy`` in the YAML block or the run's overrides: the same transitions, several times
-   slower); the residual agent: ``DummyVecEnv`` over
-   :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
-   terminal window, so one SB3 step is one decision that matters).
+   slower); the residual agent (it acts only in the guidance's terminal window, so one SB3
+   step is one decision that matters): the native vector env through
+   :class:`~ascent_gym.agents.residual_vec.ResidualSB3VecEnv`, or ``DummyVecEnv`` over
+   :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (``vec_env: dummy``, fault
+   randomisation, noise: the same transitions).
 3. :func:`make_model`: ``VecNormalize`` (observations and returns) and stable-baselines3 PPO,
    seeded, or both loaded from the run's checkpoint; torch on one thread unless told otherwise
    (:mod:`ascent_gym.agents.threads`, ``--torch-threads``), so the same seed and
@@ -264,7 +266,7 @@ class AgentSettings:
     arguments; None: one decision per env step, on the native vector env);
     ``residual_scale``, ``window_s`` and ``residual_base`` (the guidance corrected; None: the
     mass-law) are the residual agent's; ``yaw_authority_rad`` is the yaw a 3-D plain agent's
-    full output commands (None: the env's yaw limit); ``vec_env`` is the plain agent's
+    full output commands (None: the env's yaw limit); ``vec_env`` is the agent's
     training batch (one of :data:`VEC_ENVS`); ``ppo`` holds the arguments left for SB3's
     ``PPO``.
     """
