@@ -12,9 +12,11 @@
    5 s by the rule of :class:`~ascent_gym.agents.action_hold.HoldActionEnv` (``vec_env:
    native``, the default), or SB3's ``DummyVecEnv`` over ``HoldActionEnv`` (``vec_env:
    dummy`` in the YAML block or the run's overrides: the same transitions, several times
-   slower); the residual agent: ``DummyVecEnv`` over
-   :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only in the mass-law's
-   terminal window, so one SB3 step is one decision that matters).
+   slower); the residual agent (it acts only in the guidance's terminal window, so one SB3
+   step is one decision that matters): the native vector env through
+   :class:`~ascent_gym.agents.residual_vec.ResidualSB3VecEnv`, or ``DummyVecEnv`` over
+   :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (``vec_env: dummy``, fault
+   randomisation, noise: the same transitions).
 3. :func:`make_model`: ``VecNormalize`` (observations and returns) and stable-baselines3 PPO,
    seeded, or both loaded from the run's checkpoint; torch on one thread unless told otherwise
    (:mod:`ascent_gym.agents.threads`, ``--torch-threads``), so the same seed and
@@ -80,6 +82,7 @@ from ascent_gym.agents.history import check_frames
 from ascent_gym.agents.ppo import export_agent
 from ascent_gym.agents.registry import PolicySpec
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, ResidualWindowEnv
+from ascent_gym.agents.residual_vec import SLOTS, ResidualSB3VecEnv, draws_only_at_starts
 from ascent_gym.agents.sb3_vec import AscentSB3VecEnv
 from ascent_gym.agents.threads import set_torch_threads
 from ascent_gym.envs.task.codec import OBSERVATION_BOUND
@@ -263,7 +266,7 @@ class AgentSettings:
     arguments; None: one decision per env step, on the native vector env);
     ``residual_scale``, ``window_s`` and ``residual_base`` (the guidance corrected; None: the
     mass-law) are the residual agent's; ``yaw_authority_rad`` is the yaw a 3-D plain agent's
-    full output commands (None: the env's yaw limit); ``vec_env`` is the plain agent's
+    full output commands (None: the env's yaw limit); ``vec_env`` is the agent's
     training batch (one of :data:`VEC_ENVS`); ``ppo`` holds the arguments left for SB3's
     ``PPO``.
     """
@@ -389,18 +392,36 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
     :class:`~ascent_gym.agents.action_hold.YawAuthorityEnv`). A ``jump_start:`` block puts
     :class:`~ascent_gym.agents.curriculum.JumpStartEnv` under ``HoldActionEnv`` on the
     ``DummyVecEnv`` path (the mass-law flies a drawn first part of each episode; :func:`train`
-    anneals it away). The residual agent:
-    ``DummyVecEnv`` over :class:`~ascent_gym.agents.residual.ResidualWindowEnv` (it acts only
-    in the guidance's terminal window, so one SB3 step is one decision that matters). An
+    anneals it away). The residual agent acts only in the guidance's terminal window, so one
+    SB3 step is one decision that matters: on the native vector env (a few rows per env) through
+    :class:`~ascent_gym.agents.residual_vec.ResidualSB3VecEnv`; with ``vec_env: dummy``, a
+    ``fault_randomization:`` block or a scenario whose steps draw from the generator (noise,
+    navigation errors), ``DummyVecEnv`` over
+    :class:`~ascent_gym.agents.residual.ResidualWindowEnv`, which flies the same transitions. An
     ``observation_history:`` of more than one stacks that many decision observations with
     SB3's ``VecFrameStack`` (the rule :class:`~ascent_gym.agents.history.ObservationHistory`
     repeats at evaluation).
     """
     settings = settings or agent_settings(config)
-    env: VecEnv
+    env: VecEnv | None = None
+    if settings.residual_scale is not None:
+        if settings.vec_env == "native" and settings.fault_randomization is None:
+            venv = gym.make_vec(
+                ENV_IDS[config.agent],
+                num_envs=SLOTS * settings.n_envs,
+                vectorization_mode="vector_entry_point",
+                scenario=config.scenario,
+            )
+            if draws_only_at_starts(venv.task):
+                assert settings.window_s is not None
+                env = ResidualSB3VecEnv(
+                    venv,
+                    settings.residual_scale,
+                    settings.window_s,
+                    settings.residual_base or "mass-law",
+                )
     # the jump start flies one env's episode with the guide: DummyVecEnv over HoldActionEnv
-    native = (settings.hold is None or settings.vec_env == "native") and not settings.jump_start
-    if settings.residual_scale is None and native:
+    elif (settings.hold is None or settings.vec_env == "native") and not settings.jump_start:
         venv = gym.make_vec(
             ENV_IDS[config.agent],
             num_envs=settings.n_envs,
@@ -409,7 +430,7 @@ def make_env(config: TrainConfig, seed: int, settings: AgentSettings | None = No
         )
         hold = None if settings.hold is None else HoldSchedule(**settings.hold)
         env = AscentSB3VecEnv(venv, hold, settings.yaw_authority_rad)
-    else:
+    if env is None:
         env = DummyVecEnv([partial(_single_env, config, settings)] * settings.n_envs)
     env.seed(seed)
     if settings.observation_history > 1:
