@@ -59,6 +59,7 @@ def test_vector_residual_gives_the_transitions_of_dummy_vec_env_over_the_window_
     assert all(e >= 2 for e in ends)  # across several episode ends of every row
 
 
+@pytest.mark.slow
 def test_vector_residual_on_the_3d_task_over_upfg():
     fast, slow = _pair("Ascent3DEnv-v0", 2, "upfg", window_s=8.0)
     ends = _fly_both(fast, slow, 14, 2)
@@ -84,6 +85,7 @@ def test_vector_residual_refuses_noise_and_a_batch_not_a_multiple_of_its_slots()
         ResidualSB3VecEnv(odd, 0.1, slots=1)
 
 
+@pytest.mark.slow
 def test_the_residual_agent_trains_the_same_curve_on_either_path(tmp_path):
     def run(name, **overrides):
         config = TrainConfig(
@@ -103,6 +105,7 @@ def test_the_residual_agent_trains_the_same_curve_on_either_path(tmp_path):
     assert strip(fast["curve"]) == strip(slow["curve"])
 
 
+@pytest.mark.slow
 def test_episodes_that_end_before_their_window_are_drawn_again_in_the_single_env_s_order():
     # at this pitch limit the mass-law loses about every other episode before its window: the
     # episodes drawn ahead of time behind it are taken back and drawn again after it
