@@ -27,13 +27,12 @@ guidance then computes on exactly the rows a single env would, one row on its fl
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv
 
 from ascent_gym.agents.residual import DEFAULT_WINDOW_S, residual_action, residual_base
+from ascent_gym.agents.sb3_vec import NativeBatchVecEnv
 from ascent_gym.envs.task.inputs import require_actions
 
 #: Rows per env of the native batch: the current episode and the next ones, flown to their
@@ -72,7 +71,7 @@ def draws_only_at_starts(task: Any) -> bool:
     return not config.observation_noise > 0.0 and config.scenario.navigation is None
 
 
-class ResidualSB3VecEnv(VecEnv):
+class ResidualSB3VecEnv(NativeBatchVecEnv):
     """``DummyVecEnv`` over ``ResidualWindowEnv``, on the native batch (module docstring).
 
     Parameters
@@ -287,31 +286,3 @@ class ResidualSB3VecEnv(VecEnv):
         if done.any():
             self._switch(np.flatnonzero(done))
         return self._obs[self._order[:, 0]].copy(), rewards, done, infos
-
-    def close(self) -> None:
-        """Nothing to release."""
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        """The native env's attribute, once per selected sub-environment."""
-        return [getattr(self.env, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        """Set an attribute on the native env."""
-        setattr(self.env, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
-    ) -> list[Any]:
-        """Call a method of the native env."""
-        return [getattr(self.env, method_name)(*args, **kwargs)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        """Sub-environments carry no Gymnasium wrappers."""
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices: Any) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)

@@ -32,7 +32,45 @@ from ascent_gym.agents.action_hold import (
 )
 
 
-class AscentSB3VecEnv(VecEnv):
+class NativeBatchVecEnv(VecEnv):
+    """The SB3 ``VecEnv`` plumbing shared by the adapters over one native batch ``self.env``.
+
+    The batch is one object, not ``num_envs`` Gymnasium envs: attributes and methods are the
+    batch's, and no sub-environment carries a wrapper.
+    """
+
+    env: Any
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """The native env's attribute, once per selected sub-environment."""
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute on the native env."""
+        setattr(self.env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        """Call a method of the native env."""
+        return [getattr(self.env, method_name)(*args, **kwargs)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        """Sub-environments carry no Gymnasium wrappers."""
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+
+class AscentSB3VecEnv(NativeBatchVecEnv):
     """SB3 view of an ``AscentVectorEnv`` (see the module docstring).
 
     Parameters
@@ -119,31 +157,3 @@ class AscentSB3VecEnv(VecEnv):
             obs = np.where(done[:, None], fresh, obs)
         self._obs = obs
         return obs, rewards.astype(np.float32), done, infos
-
-    def close(self) -> None:
-        """Nothing to release."""
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        """The native env's attribute, once per selected sub-environment."""
-        return [getattr(self.env, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        """Set an attribute on the native env."""
-        setattr(self.env, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
-    ) -> list[Any]:
-        """Call a method of the native env."""
-        return [getattr(self.env, method_name)(*args, **kwargs)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        """Sub-environments carry no Gymnasium wrappers."""
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices: Any) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)
