@@ -145,6 +145,13 @@ def _stop_pool(pool: Any) -> None:
     for process in processes:
         with contextlib.suppress(Exception):
             process.join(timeout=2.0)
+    # Let the pool's manager thread finish closing its wakeup pipe now: at interpreter exit
+    # concurrent.futures wakes every manager, and one still closing its pipe then would race
+    # it and print an ignored "Bad file descriptor" traceback after our one-line message.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(timeout=2.0)
 
 
 class Chunks(Sequence[list[int]]):
